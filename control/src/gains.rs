@@ -1,0 +1,212 @@
+//! Controller gains and their admissibility (control.md sections 3-4; Table 1, eq. 16).
+//!
+//! A [`Gains`] value can only be built through [`Gains::new`] (or a
+//! [`GainUpdate`]), so holding one means the gains are admissible.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Admissible design parameters: `K` (eq. 30), `lambda`, `Kp`, `Kd` (eq. 15) and `K_s`
+/// (the controller's hysteresis gain in `D~` and `A`, eqs. 29, 31).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Gains {
+    k: f64,
+    lambda: f64,
+    kp: f64,
+    kd: f64,
+    k_s: f64,
+}
+
+/// A refused gain: which gain, and the bound of control.md section 4 it breaks.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GainError {
+    /// A gain is NaN or infinite.
+    #[error("{name} is {value}; gains must be finite numbers")]
+    NotFinite {
+        /// The gain's name.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// `K <= 0`.
+    #[error("K = {0} breaks K > 0")]
+    K(f64),
+    /// `lambda <= 0`.
+    #[error("lambda = {0} breaks lambda > 0")]
+    Lambda(f64),
+    /// `Kp` outside `(-1, 0)`.
+    #[error("Kp = {0} breaks -1 < Kp < 0 (the improved PD of eq. 15 needs it for convergence)")]
+    Kp(f64),
+    /// `Kd < 0`.
+    #[error("Kd = {0} breaks Kd >= 0")]
+    Kd(f64),
+    /// `K_s <= 0`.
+    #[error("K_s = {0} breaks K_s > 0")]
+    Ks(f64),
+}
+
+impl GainError {
+    /// Stable machine-readable code (the same over every interface).
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::NotFinite { .. } => "gain.not_finite",
+            Self::K(_) => "gain.k_out_of_range",
+            Self::Lambda(_) => "gain.lambda_out_of_range",
+            Self::Kp(_) => "gain.kp_out_of_range",
+            Self::Kd(_) => "gain.kd_out_of_range",
+            Self::Ks(_) => "gain.k_s_out_of_range",
+        }
+    }
+
+    /// The name of the gain the error is about, as in [`GainUpdate`]'s fields.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::NotFinite { name, .. } => name,
+            Self::K(_) => "k",
+            Self::Lambda(_) => "lambda",
+            Self::Kp(_) => "kp",
+            Self::Kd(_) => "kd",
+            Self::Ks(_) => "k_s",
+        }
+    }
+}
+
+impl Default for Gains {
+    /// Table 1's design parameters, with `K_s = 0.75` equal to the twin's
+    /// default (control.md section 7) so that the default controller matches
+    /// the default plant.
+    fn default() -> Self {
+        Self { k: 1.25, lambda: 4.10, kp: -0.63, kd: 1.0e-4, k_s: 0.75 }
+    }
+}
+
+impl Gains {
+    /// Checks every bound of control.md section 4; refuses rather than clamps.
+    pub fn new(k: f64, lambda: f64, kp: f64, kd: f64, k_s: f64) -> Result<Self, GainError> {
+        for (name, value) in [("k", k), ("lambda", lambda), ("kp", kp), ("kd", kd), ("k_s", k_s)] {
+            if !value.is_finite() {
+                return Err(GainError::NotFinite { name, value });
+            }
+        }
+        if k <= 0.0 {
+            return Err(GainError::K(k));
+        }
+        if lambda <= 0.0 {
+            return Err(GainError::Lambda(lambda));
+        }
+        if !(kp > -1.0 && kp < 0.0) {
+            return Err(GainError::Kp(kp));
+        }
+        if kd < 0.0 {
+            return Err(GainError::Kd(kd));
+        }
+        if k_s <= 0.0 {
+            return Err(GainError::Ks(k_s));
+        }
+        Ok(Self { k, lambda, kp, kd, k_s })
+    }
+
+    /// `K` of `B` (eq. 30).
+    pub fn k(&self) -> f64 {
+        self.k
+    }
+    /// `lambda` of `K_F` (eq. 15).
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+    /// `Kp` (eq. 15).
+    pub fn kp(&self) -> f64 {
+        self.kp
+    }
+    /// `Kd` (eq. 15).
+    pub fn kd(&self) -> f64 {
+        self.kd
+    }
+    /// The controller's `K_s` (eqs. 29, 31).
+    pub fn k_s(&self) -> f64 {
+        self.k_s
+    }
+
+    /// The convergence bound of eq. 16: every reference must stay below
+    /// `lambda (Kp + 1) / Kp^2` (3.8221 rad for Table 1).
+    pub fn convergence_bound(&self) -> f64 {
+        self.lambda * (self.kp + 1.0) / (self.kp * self.kp)
+    }
+
+    /// The largest admissible reference (rad): `min(pi, convergence bound)`
+    /// (pi is the end of the finger's working range, control.md section 2).
+    pub fn reference_limit(&self) -> f64 {
+        std::f64::consts::PI.min(self.convergence_bound())
+    }
+}
+
+/// Any subset of the gains; applied atomically (all or none).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainUpdate {
+    /// New `K`.
+    pub k: Option<f64>,
+    /// New `lambda`.
+    pub lambda: Option<f64>,
+    /// New `Kp`.
+    pub kp: Option<f64>,
+    /// New `Kd`.
+    pub kd: Option<f64>,
+    /// New `K_s`.
+    pub k_s: Option<f64>,
+}
+
+impl GainUpdate {
+    /// The gains after this update, or the first bound it breaks; `current` is untouched.
+    pub fn apply(&self, current: &Gains) -> Result<Gains, GainError> {
+        Gains::new(
+            self.k.unwrap_or(current.k),
+            self.lambda.unwrap_or(current.lambda),
+            self.kp.unwrap_or(current.kp),
+            self.kd.unwrap_or(current.kd),
+            self.k_s.unwrap_or(current.k_s),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_1_convergence_bound() {
+        let g = Gains::default();
+        assert!((g.convergence_bound() - 3.8221).abs() < 5e-5, "{}", g.convergence_bound());
+        assert_eq!(g.reference_limit(), std::f64::consts::PI);
+    }
+
+    #[test]
+    fn every_bound_is_enforced_with_its_code() {
+        let cases = [
+            ((0.0, 4.1, -0.63, 0.0, 1.0), "gain.k_out_of_range"),
+            ((1.0, 0.0, -0.63, 0.0, 1.0), "gain.lambda_out_of_range"),
+            ((1.0, 4.1, -1.0, 0.0, 1.0), "gain.kp_out_of_range"),
+            ((1.0, 4.1, 0.0, 0.0, 1.0), "gain.kp_out_of_range"),
+            ((1.0, 4.1, 0.5, 0.0, 1.0), "gain.kp_out_of_range"),
+            ((1.0, 4.1, -0.63, -1e-9, 1.0), "gain.kd_out_of_range"),
+            ((1.0, 4.1, -0.63, 0.0, 0.0), "gain.k_s_out_of_range"),
+            ((f64::NAN, 4.1, -0.63, 0.0, 1.0), "gain.not_finite"),
+            ((1.0, f64::INFINITY, -0.63, 0.0, 1.0), "gain.not_finite"),
+        ];
+        for ((k, l, kp, kd, ks), code) in cases {
+            let err = Gains::new(k, l, kp, kd, ks).unwrap_err();
+            assert_eq!(err.code(), code, "{err}");
+        }
+        assert!(Gains::new(1.25, 4.1, -0.63, 1e-4, 0.75).is_ok());
+    }
+
+    #[test]
+    fn update_is_all_or_none() {
+        let g = Gains::default();
+        let bad = GainUpdate { kd: Some(0.5), kp: Some(-2.0), ..Default::default() };
+        assert_eq!(bad.apply(&g).unwrap_err().field(), "kp");
+        let ok = GainUpdate { kd: Some(0.5), ..Default::default() }.apply(&g).unwrap();
+        assert_eq!(ok.kd(), 0.5);
+        assert_eq!(ok.kp(), g.kp());
+    }
+}
