@@ -1,0 +1,197 @@
+//! The command line: every command, flag and default, with an example each.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+const EXIT_CODES: &str = "\
+Exit codes: 0 ok; 1 I/O or internal error; 2 bad command line; \
+3 bad input file (trajectory, disturbance, model, run CSV); \
+4 refused value (a gain or parameter outside its bound).";
+
+/// fingerlab: the paper's soft-finger control method (An, Deng, Morohoshi,
+/// Electronics 2024) on a digital twin: simulate, compare methods, identify hysteresis.
+#[derive(Debug, Parser)]
+#[command(name = "fingerlab", version, after_help = EXIT_CODES)]
+pub struct Cli {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one method on the digital twin and write every sample as CSV.
+    #[command(after_help = "Example:\n  fingerlab sim --method proposed --reference staircase --seed 1 --out proposed.csv\n  \
+        fingerlab sim --method rcf --disturbance none --noise-rad 0 --delay-samples 0 --out rcf_clean.csv")]
+    Sim(SimArgs),
+    /// Run several methods on the same seeds; write CSVs, a score summary and the paper's figures.
+    #[command(after_help = "Example:\n  fingerlab compare --methods all --seeds 5 --out out/compare\n  \
+        fingerlab compare --methods proposed,c-rcf --reference sine --out out/sine")]
+    Compare(CompareArgs),
+    /// Drive the twin open loop with slow triangular pressure sweeps (for `identify`).
+    #[command(after_help = "Example:\n  fingerlab sweep --out sweep.csv\n  fingerlab sweep --amplitudes-kpa 20,40,60 --ramp-s 30 --out sweep.csv")]
+    Sweep(SweepArgs),
+    /// Fit K_s and the hysteresis weights to a sweep run (control.md section 9).
+    #[command(after_help = "Example:\n  fingerlab identify --run sweep.csv --out model.json\n  \
+        fingerlab sim --method proposed-inverse --model model.json --out identified.csv")]
+    Identify(IdentifyArgs),
+}
+
+/// The reference and how long to run.
+#[derive(Debug, Clone, Args)]
+pub struct ReferenceArgs {
+    /// A preset (staircase, sine, ramp) or a trajectory file: CSV with header
+    /// `t_s,angle_rad`, or JSON `{"schema":1,"points":[{"t_s":..,"angle_rad":..}]}`.
+    #[arg(long, value_name = "PRESET|FILE", default_value = "staircase")]
+    pub reference: String,
+    /// Run length in seconds [default: the trajectory's last time].
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+}
+
+/// The twin's parameters (control.md section 7).
+#[derive(Debug, Clone, Args)]
+pub struct TwinArgs {
+    /// Output disturbance: `default` (OU sigma 0.04 rad, tau 0.5 s, bound 0.3 rad),
+    /// `none`, or a JSON file `{"ou":{"sigma_rad":..,"tau_s":..},"sinusoids":[..],"steps":[..],"bound_rad":..}`.
+    #[arg(long, value_name = "default|none|FILE", default_value = "default")]
+    pub disturbance: String,
+    /// Measurement noise standard deviation (rad).
+    #[arg(long, value_name = "X", default_value_t = 0.005)]
+    pub noise_rad: f64,
+    /// Frame delay of the measurement (samples).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub delay_samples: usize,
+    /// The twin's hysteresis gain K_s.
+    #[arg(long, value_name = "X", default_value_t = 0.75)]
+    pub twin_ks: f64,
+    /// Pneumatic time constant tau_p (s).
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    pub tau_p: f64,
+    /// Give the twin an identified hysteresis model (MODEL.json) instead of the paper's density.
+    #[arg(long, value_name = "MODEL.json")]
+    pub twin_model: Option<PathBuf>,
+}
+
+/// The controller's design (Table 1 defaults; control.md section 4 bounds).
+#[derive(Debug, Clone, Args)]
+pub struct ControlArgs {
+    /// Sample period dt (s).
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    pub dt: f64,
+    /// K of B (eq. 30); K > 0.
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub k: Option<f64>,
+    /// lambda of K_F (eq. 15); lambda > 0.
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub lambda: Option<f64>,
+    /// Kp (eq. 15); -1 < Kp < 0.
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub kp: Option<f64>,
+    /// Kd (eq. 15); Kd >= 0.
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub kd: Option<f64>,
+    /// The controller's K_s (eqs. 29, 31); K_s > 0 [default: 0.75, or the model's].
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub ks: Option<f64>,
+    /// Use an identified hysteresis model (from `identify`) in the controller.
+    #[arg(long, value_name = "MODEL.json")]
+    pub model: Option<PathBuf>,
+}
+
+/// `fingerlab sim`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// Method id: rcf, c-rcf, c-pd-rcf, hs-c-pd-rcf, proposed, proposed-inverse.
+    #[arg(long, value_name = "ID", default_value = "proposed")]
+    pub method: String,
+    /// Seed of the twin's random parts.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+    /// Write the samples here; without it they go to standard output.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Print the scores as JSON instead of a table (with --out).
+    #[arg(long)]
+    pub json: bool,
+    /// Reference and run length.
+    #[command(flatten, next_help_heading = "Reference")]
+    pub reference: ReferenceArgs,
+    /// Twin parameters.
+    #[command(flatten, next_help_heading = "Digital twin")]
+    pub twin: TwinArgs,
+    /// Controller design.
+    #[command(flatten, next_help_heading = "Controller")]
+    pub control: ControlArgs,
+}
+
+/// `fingerlab compare`.
+#[derive(Debug, Clone, Args)]
+pub struct CompareArgs {
+    /// `all` or a comma-separated list of method ids.
+    #[arg(long, value_name = "all|ID,ID..", default_value = "all")]
+    pub methods: String,
+    /// Number of seeds (0..N) every method runs on.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub seeds: u64,
+    /// Output folder (CSV per run, summary.md, summary.json, figures/).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Reference and run length.
+    #[command(flatten, next_help_heading = "Reference")]
+    pub reference: ReferenceArgs,
+    /// Twin parameters.
+    #[command(flatten, next_help_heading = "Digital twin")]
+    pub twin: TwinArgs,
+    /// Controller design.
+    #[command(flatten, next_help_heading = "Controller")]
+    pub control: ControlArgs,
+}
+
+/// `fingerlab sweep`.
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// Triangle amplitudes (kPa), comma-separated.
+    #[arg(long, value_name = "KPA,..", value_delimiter = ',', default_value = "15,30,45,60")]
+    pub amplitudes_kpa: Vec<f64>,
+    /// Length of each up or down ramp (s).
+    #[arg(long, value_name = "S", default_value_t = 20.0)]
+    pub ramp_s: f64,
+    /// Sample period (s).
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    pub dt: f64,
+    /// Seed of the twin's random parts.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+    /// Write the samples here.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: PathBuf,
+    /// Twin parameters.
+    #[command(flatten, next_help_heading = "Digital twin")]
+    pub twin: TwinArgs,
+}
+
+/// `fingerlab identify`.
+#[derive(Debug, Clone, Args)]
+pub struct IdentifyArgs {
+    /// A run CSV with columns `command_kpa` and `angle_rad` (e.g. from `sweep`).
+    #[arg(long, value_name = "FILE.csv")]
+    pub run: PathBuf,
+    /// Where to write the model.
+    #[arg(long, value_name = "MODEL.json")]
+    pub out: PathBuf,
+    /// Number of thresholds n.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub thresholds: usize,
+    /// Largest command-to-angle delay to try (samples).
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub max_lag: usize,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}

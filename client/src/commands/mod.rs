@@ -1,0 +1,15 @@
+//! One module per command; each is a plain function from parsed arguments to
+//! files and printed output, so tests can call it directly.
+
+pub mod compare;
+pub mod identify;
+pub mod sim;
+pub mod sweep;
+
+use crate::failure::Failure;
+use fingerlab_control::sim::SimError;
+
+/// A run that cannot be set up is a refused value.
+pub(crate) fn refused(e: SimError) -> Failure {
+    Failure::refused(e.code(), e.to_string())
+}
