@@ -47,7 +47,7 @@ pub struct ReferenceArgs {
     #[arg(long, value_name = "PRESET|FILE", default_value = "staircase")]
     pub reference: String,
     /// Run length in seconds [default: the trajectory's last time].
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -59,16 +59,16 @@ pub struct TwinArgs {
     #[arg(long, value_name = "default|none|FILE", default_value = "default")]
     pub disturbance: String,
     /// Measurement noise standard deviation (rad).
-    #[arg(long, value_name = "X", default_value_t = 0.005)]
+    #[arg(long, value_name = "X", default_value_t = 0.005, allow_negative_numbers = true)]
     pub noise_rad: f64,
     /// Frame delay of the measurement (samples).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub delay_samples: usize,
     /// The twin's hysteresis gain K_s.
-    #[arg(long, value_name = "X", default_value_t = 0.75)]
+    #[arg(long, value_name = "X", default_value_t = 0.75, allow_negative_numbers = true)]
     pub twin_ks: f64,
     /// Pneumatic time constant tau_p (s).
-    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    #[arg(long, value_name = "S", default_value_t = 0.1, allow_negative_numbers = true)]
     pub tau_p: f64,
     /// Give the twin an identified hysteresis model (MODEL.json) instead of the paper's density.
     #[arg(long, value_name = "MODEL.json")]
@@ -79,7 +79,7 @@ pub struct TwinArgs {
 #[derive(Debug, Clone, Args)]
 pub struct ControlArgs {
     /// Sample period dt (s).
-    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    #[arg(long, value_name = "S", default_value_t = 0.1, allow_negative_numbers = true)]
     pub dt: f64,
     /// K of B (eq. 30); K > 0.
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
@@ -157,13 +157,13 @@ pub struct CompareArgs {
 #[derive(Debug, Clone, Args)]
 pub struct SweepArgs {
     /// Triangle amplitudes (kPa), comma-separated.
-    #[arg(long, value_name = "KPA,..", value_delimiter = ',', default_value = "15,30,45,60")]
+    #[arg(long, value_name = "KPA,..", value_delimiter = ',', default_value = "15,30,45,60", allow_negative_numbers = true)]
     pub amplitudes_kpa: Vec<f64>,
     /// Length of each up or down ramp (s).
-    #[arg(long, value_name = "S", default_value_t = 20.0)]
+    #[arg(long, value_name = "S", default_value_t = 20.0, allow_negative_numbers = true)]
     pub ramp_s: f64,
     /// Sample period (s).
-    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    #[arg(long, value_name = "S", default_value_t = 0.1, allow_negative_numbers = true)]
     pub dt: f64,
     /// Seed of the twin's random parts.
     #[arg(long, value_name = "N", default_value_t = 0)]
