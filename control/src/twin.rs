@@ -190,6 +190,8 @@ pub struct Twin {
     ou_a: f64,
     ou_b: f64,
     rng: ChaCha8Rng,
+    /// Sample index k; the time is `k dt` (no drift from summing dt).
+    k: u64,
     t: f64,
     p: f64,
     ou: f64,
@@ -254,6 +256,7 @@ impl Twin {
             ou_a,
             ou_b,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            k: 0,
             t: 0.0,
             p: 0.0,
             ou: 0.0,
@@ -338,7 +341,8 @@ impl Twin {
             let xi: f64 = StandardNormal.sample(&mut self.rng);
             self.ou = self.ou * self.ou_a + self.ou_b * xi;
         }
-        self.t += self.dt;
+        self.k += 1;
+        self.t = self.k as f64 * self.dt;
         self.disturbance = self.deterministic_disturbance(self.t);
     }
 }
