@@ -1,57 +1,11 @@
-//! The run CSV: one row per sample, units in the column names.
-//!
-//! The first ten columns are fixed (tools downstream rely on them); more may
-//! follow. Numbers are written in Rust's shortest round-trip form, so the same
-//! run gives the same bytes.
+//! Reading run CSVs (the format is `fingerlab_proto::run_csv`, shared with
+//! the server's recorder).
 
-use std::fmt::Write as _;
 use std::path::Path;
 
-use fingerlab_control::sim::Sample;
+pub use fingerlab_proto::run_csv::{COLUMNS, to_csv};
 
 use crate::failure::Failure;
-
-/// The header, in order.
-pub const COLUMNS: [&str; 12] = [
-    "t_s",
-    "reference_rad",
-    "angle_rad",
-    "nominal_rad",
-    "error_rad",
-    "f_rad",
-    "command_kpa",
-    "pressure_kpa",
-    "true_angle_rad",
-    "disturbance_rad",
-    "r_a_rad",
-    "seq",
-];
-
-/// The CSV text of `samples`.
-pub fn to_csv(samples: &[Sample]) -> String {
-    let mut out = String::with_capacity(samples.len() * 160);
-    out.push_str(&COLUMNS.join(","));
-    out.push('\n');
-    for s in samples {
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.t_s,
-            s.reference_rad,
-            s.angle_rad,
-            s.nominal_rad,
-            s.error_rad,
-            s.f_rad,
-            s.command_pa / 1e3,
-            s.pressure_pa / 1e3,
-            s.true_angle_rad,
-            s.disturbance_rad,
-            s.r_a_rad,
-            s.seq
-        );
-    }
-    out
-}
 
 /// Named numeric columns read from a run CSV.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,6 +65,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Table, Failure> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fingerlab_control::sim::Sample;
 
     #[test]
     fn round_trip_and_errors() {

@@ -143,6 +143,11 @@ impl Controller {
         self.dt
     }
 
+    /// The last applied command `u_{k-1}` (Pa).
+    pub fn last_command(&self) -> f64 {
+        self.u_prev
+    }
+
     /// The nominal output `y_a` of the last step (rad).
     pub fn nominal(&self) -> f64 {
         self.y_a_prev
@@ -185,6 +190,16 @@ impl Controller {
     /// to the command `u_k` (section 5, steps 1-6).
     #[inline]
     pub fn step(&mut self, r: f64, y: f64) -> StepOutput {
+        self.step_within(r, y, 0.0, self.u_max)
+    }
+
+    /// [`Controller::step`] with the command saturated to `[lo, hi]`, a
+    /// sub-range of `[0, u_max]` (a safety supervisor's slew limit). The
+    /// anti-windup of step 6 then accounts for the narrower range too.
+    #[inline]
+    pub fn step_within(&mut self, r: f64, y: f64, lo: f64, hi: f64) -> StepOutput {
+        let lo = lo.clamp(0.0, self.u_max);
+        let hi = hi.clamp(lo, self.u_max);
         let g = &self.gains;
         // 1. error and F (eq. 15)
         let x_e = r - y;
@@ -204,7 +219,7 @@ impl Controller {
             self.rcf.b_inv(omega_star - self.rcf.a(y_a))
         };
         // 6. saturation and anti-windup
-        let u = u_raw.clamp(0.0, self.u_max);
+        let u = u_raw.clamp(lo, hi);
         let model_out = self.model.step(u);
         let saturated = u != u_raw;
         if saturated {

@@ -269,6 +269,25 @@ impl Twin {
         Ok(twin)
     }
 
+    /// Back to rest at t = 0 with a new seed, as [`Twin::new`] would build it,
+    /// without allocating (a server starting a run).
+    pub fn reset(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.hysteresis.reset();
+        self.k = 0;
+        self.t = 0.0;
+        self.p = 0.0;
+        self.ou = 0.0;
+        self.delay_head = 0;
+        self.primed = false;
+        self.disturbance = self.deterministic_disturbance(0.0);
+    }
+
+    /// The sample period (s).
+    pub fn dt_s(&self) -> f64 {
+        self.dt
+    }
+
     /// The parameters the twin was built with.
     pub fn params(&self) -> &TwinParams {
         &self.params
@@ -414,6 +433,17 @@ mod tests {
         let t = twin.time();
         let expected = 0.1 * (2.0 * std::f64::consts::PI * 0.25 * t).sin() + 0.05;
         assert!((twin.truth().disturbance_rad - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reset_is_a_fresh_twin() {
+        let run = |twin: &mut Twin| (0..50).map(|k| { let y = twin.measure(); twin.apply(1000.0 * k as f64); y }).collect::<Vec<_>>();
+        let mut fresh = Twin::new(&TwinParams::default(), 0.1, 9).unwrap();
+        let expected = run(&mut fresh);
+        let mut used = Twin::new(&TwinParams::default(), 0.1, 1).unwrap();
+        run(&mut used);
+        used.reset(9);
+        assert_eq!(run(&mut used), expected);
     }
 
     #[test]

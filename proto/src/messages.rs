@@ -1,0 +1,247 @@
+//! Every message of the zenoh table (system.md), JSON with `"schema": 1` and
+//! units in the field names.
+
+use fingerlab_control::{Gains, Method};
+use serde::{Deserialize, Serialize};
+
+use crate::error::ProtoError;
+
+/// The schema version every payload carries.
+pub const SCHEMA: u32 = 1;
+
+fn schema() -> u32 {
+    SCHEMA
+}
+
+/// The reply to every command and query.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    /// Always 1.
+    #[serde(default = "schema")]
+    pub schema: u32,
+    /// Accepted or not.
+    pub ok: bool,
+    /// Why not: a stable code.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub code: Option<String>,
+    /// Why not: a sentence.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub message: Option<String>,
+    /// Why not: the field.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub field: Option<String>,
+    /// What an accepted command or query returns.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub data: Option<serde_json::Value>,
+}
+
+impl Reply {
+    /// Accepted, with optional data.
+    pub fn accepted(data: Option<serde_json::Value>) -> Self {
+        Self { schema: SCHEMA, ok: true, code: None, message: None, field: None, data }
+    }
+
+    /// Rejected.
+    pub fn rejected(e: &ProtoError) -> Self {
+        Self {
+            schema: SCHEMA,
+            ok: false,
+            code: Some(e.code.clone()),
+            message: Some(e.message.clone()),
+            field: e.field.clone(),
+            data: None,
+        }
+    }
+
+    /// The JSON text.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("reply serialises")
+    }
+}
+
+/// `fingerlab/<rig>/angle`: one per loop step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AngleMsg {
+    /// Always 1.
+    pub schema: u32,
+    /// Time since the server started (s).
+    pub t_s: f64,
+    /// Loop step counter since the server started; consecutive, never repeats.
+    pub seq: u64,
+    /// The run this sample belongs to (run number since start), if a run is active.
+    pub run: Option<u64>,
+    /// Time since the run started (s), if a run is active.
+    pub run_t_s: Option<f64>,
+    /// Reference (rad), while a run is active.
+    pub reference_rad: Option<f64>,
+    /// Measured angle (rad).
+    pub angle_rad: f64,
+    /// Nominal output y_a (rad), while a run is active.
+    pub nominal_rad: Option<f64>,
+    /// r - y (rad), while a run is active.
+    pub error_rad: Option<f64>,
+    /// The twin's true angle (rad), when the backend is the twin.
+    pub true_angle_rad: Option<f64>,
+}
+
+/// `fingerlab/<rig>/pressure`: one per loop step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PressureMsg {
+    /// Always 1.
+    pub schema: u32,
+    /// Time since the server started (s).
+    pub t_s: f64,
+    /// Loop step counter (the same as the angle message's).
+    pub seq: u64,
+    /// The applied command (kPa).
+    pub command_kpa: f64,
+    /// Measured pressure (kPa), where the backend has one.
+    pub pressure_kpa: Option<f64>,
+}
+
+/// Gains as they travel (the five of control.md section 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GainsMsg {
+    /// K.
+    pub k: f64,
+    /// lambda.
+    pub lambda: f64,
+    /// Kp.
+    pub kp: f64,
+    /// Kd.
+    pub kd: f64,
+    /// K_s.
+    pub k_s: f64,
+}
+
+impl From<Gains> for GainsMsg {
+    fn from(g: Gains) -> Self {
+        Self { k: g.k(), lambda: g.lambda(), kp: g.kp(), kd: g.kd(), k_s: g.k_s() }
+    }
+}
+
+/// The run part of the state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// A run is in progress.
+    pub active: bool,
+    /// The current (or last) run's id.
+    pub run_id: Option<String>,
+    /// Its label.
+    pub label: Option<String>,
+    /// Its planned length (s).
+    pub duration_s: Option<f64>,
+}
+
+/// Safety supervisor state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SafetyState {
+    /// `ok` or `tripped`.
+    pub state: String,
+    /// Why it tripped (kept until the next run starts).
+    pub reason: Option<String>,
+    /// Stable code of the reason.
+    pub code: Option<String>,
+    /// Trips since start.
+    pub trips: u64,
+}
+
+/// Who holds the control lease.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeaseState {
+    /// The holder's client name.
+    pub holder: String,
+    /// The holder's role.
+    pub role: String,
+    /// Seconds until the lease expires without news from the holder.
+    pub expires_in_s: f64,
+}
+
+/// Loop timing figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopStats {
+    /// Loop rate (Hz).
+    pub rate_hz: f64,
+    /// Loop steps since start.
+    pub steps: u64,
+    /// Deadlines missed (woke more than one period late) since start.
+    pub deadline_misses: u64,
+    /// Wake-up lateness p50 (us).
+    pub lateness_p50_us: f64,
+    /// Wake-up lateness p99 (us).
+    pub lateness_p99_us: f64,
+    /// Largest wake-up lateness (us).
+    pub lateness_max_us: f64,
+    /// Samples the publisher could not take (queue full).
+    pub telemetry_dropped: u64,
+    /// Samples the recorder could not take (queue full).
+    pub recorder_dropped: u64,
+}
+
+/// `fingerlab/<rig>/state`: on change and at 1 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateMsg {
+    /// Always 1.
+    pub schema: u32,
+    /// Rig id.
+    pub rig: String,
+    /// Backend name (`twin`, ...).
+    pub backend: String,
+    /// Run status.
+    pub run: RunState,
+    /// Current method.
+    pub method: Method,
+    /// Current gains.
+    pub gains: GainsMsg,
+    /// The installed reference: points and length.
+    pub reference: ReferenceInfo,
+    /// Safety.
+    pub safety: SafetyState,
+    /// Control lease, if held.
+    pub lease: Option<LeaseState>,
+    /// Loop timing.
+    pub timing: LoopStats,
+}
+
+/// What the installed reference is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceInfo {
+    /// Number of points.
+    pub points: usize,
+    /// Time of the last point (s).
+    pub duration_s: f64,
+    /// Largest angle (rad).
+    pub max_angle_rad: f64,
+}
+
+/// `fingerlab/<rig>/status` reply data: the state plus version and uptime.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusMsg {
+    /// Everything `state` holds.
+    #[serde(flatten)]
+    pub state: StateMsg,
+    /// Server version.
+    pub version: String,
+    /// Seconds since the server started.
+    pub uptime_s: f64,
+}
+
+/// `fingerlab/<rig>/events`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventMsg {
+    /// Always 1.
+    pub schema: u32,
+    /// Time since the server started (s).
+    pub t_s: f64,
+    /// Wall-clock time (RFC 3339).
+    pub time: String,
+    /// `safety_trip`, `estop`, `method_switch`, `gains_changed`, `reference_installed`,
+    /// `run_start`, `run_stop`, `rejected`, `lease`, `shutdown`.
+    pub kind: String,
+    /// A stable code for the event's reason, where there is one.
+    pub code: Option<String>,
+    /// A sentence.
+    pub message: String,
+    /// The loop step the event happened at, where it came from the loop.
+    pub seq: Option<u64>,
+}

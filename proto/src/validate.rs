@@ -1,0 +1,320 @@
+//! One validation function per incoming message: bytes in, a typed value or
+//! a [`ProtoError`] out. Nothing here changes any state; the caller applies a
+//! value only once it is fully valid, so a rejected command changes nothing.
+
+use fingerlab_control::{GainUpdate, Gains, Method, Trajectory};
+use serde_json::{Map, Value};
+
+use crate::error::ProtoError;
+use crate::messages::SCHEMA;
+
+/// Largest reference payload (bytes): room for 1 000 000 CSV points and more.
+pub const MAX_REFERENCE_BYTES: usize = 64 * 1024 * 1024;
+/// Largest payload of any other command (bytes).
+pub const MAX_COMMAND_BYTES: usize = 64 * 1024;
+/// Longest run label (characters).
+pub const MAX_LABEL_CHARS: usize = 64;
+/// Longest run a command may ask for (s).
+pub const MAX_RUN_S: f64 = 86_400.0;
+
+fn text<'a>(kind: &str, payload: &'a [u8], max: usize) -> Result<&'a str, ProtoError> {
+    if payload.len() > max {
+        return Err(ProtoError::new(
+            format!("{kind}.too_large"),
+            format!("the payload is {} bytes; at most {max} bytes are accepted", payload.len()),
+        ));
+    }
+    std::str::from_utf8(payload).map_err(|e| {
+        ProtoError::new(format!("{kind}.not_utf8"), format!("byte {} is not valid UTF-8; payloads are UTF-8 JSON", e.valid_up_to()))
+    })
+}
+
+/// Parses a JSON object with `"schema": 1`; `allow_empty` accepts an empty payload as `{}`.
+fn object(kind: &str, payload: &[u8], allow_empty: bool) -> Result<Map<String, Value>, ProtoError> {
+    let text = text(kind, payload, MAX_COMMAND_BYTES)?;
+    if allow_empty && text.trim().is_empty() {
+        return Ok(Map::new());
+    }
+    let value: Value = serde_json::from_str(text).map_err(|e| {
+        ProtoError::new(format!("{kind}.syntax"), format!("not valid JSON at line {}, column {}: {e}", e.line(), e.column()))
+    })?;
+    let Value::Object(map) = value else {
+        return Err(ProtoError::new(format!("{kind}.not_object"), "the payload must be a JSON object"));
+    };
+    match map.get("schema") {
+        Some(v) if v.as_u64() == Some(SCHEMA as u64) => Ok(map),
+        Some(v) => Err(ProtoError::new("schema.unsupported", format!("schema {v} is not supported; this server speaks schema 1")).field("schema")),
+        None if allow_empty && map.is_empty() => Ok(map),
+        None => Err(ProtoError::new("schema.missing", "the payload needs \"schema\": 1").field("schema")),
+    }
+}
+
+fn only_fields(kind: &str, map: &Map<String, Value>, allowed: &[&str]) -> Result<(), ProtoError> {
+    match map.keys().find(|k| k.as_str() != "schema" && !allowed.contains(&k.as_str())) {
+        Some(k) => Err(ProtoError::new(
+            format!("{kind}.unknown_field"),
+            format!("unknown field '{k}'; the fields are {}", allowed.join(", ")),
+        )
+        .field(k.as_str())),
+        None => Ok(()),
+    }
+}
+
+fn number(kind: &str, map: &Map<String, Value>, name: &str) -> Result<Option<f64>, ProtoError> {
+    match map.get(name) {
+        None => Ok(None),
+        Some(Value::Number(n)) => match n.as_f64() {
+            Some(v) if v.is_finite() => Ok(Some(v)),
+            _ => Err(ProtoError::new(format!("{kind}.not_finite"), format!("{name} must be a finite number")).field(name)),
+        },
+        Some(other) => Err(ProtoError::new(format!("{kind}.wrong_type"), format!("{name} must be a number, not {}", type_name(other))).field(name)),
+    }
+}
+
+fn string<'a>(kind: &str, map: &'a Map<String, Value>, name: &str) -> Result<Option<&'a str>, ProtoError> {
+    match map.get(name) {
+        None => Ok(None),
+        Some(Value::String(s)) => Ok(Some(s)),
+        Some(other) => Err(ProtoError::new(format!("{kind}.wrong_type"), format!("{name} must be a string, not {}", type_name(other))).field(name)),
+    }
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// `cmd/reference`: a trajectory as JSON (`{"schema":1,"points":[..]}`) or CSV
+/// text (`t_s,angle_rad`), each angle within `limit_rad`.
+pub fn reference(payload: &[u8], limit_rad: f64) -> Result<Trajectory, ProtoError> {
+    let text = text("trajectory", payload, MAX_REFERENCE_BYTES)?;
+    Trajectory::parse(text, limit_rad).map_err(|e| {
+        let field = match (e.line, e.column) {
+            (Some(l), Some(c)) => Some(format!("line {l}, column {c}")),
+            (Some(l), None) => Some(format!("line {l}")),
+            _ => None,
+        };
+        ProtoError { code: e.code().to_string(), message: e.to_string(), field }
+    })
+}
+
+/// `cmd/gains`: any subset of `k`, `lambda`, `kp`, `kd`, `k_s`, applied to
+/// `current` all or none; the result must also keep the installed reference
+/// (largest angle `reference_max_rad`) within the new convergence bound.
+pub fn gains(payload: &[u8], current: &Gains, reference_max_rad: f64) -> Result<Gains, ProtoError> {
+    let map = object("gains", payload, false)?;
+    const FIELDS: [&str; 5] = ["k", "lambda", "kp", "kd", "k_s"];
+    only_fields("gains", &map, &FIELDS)?;
+    let update = GainUpdate {
+        k: number("gains", &map, "k")?,
+        lambda: number("gains", &map, "lambda")?,
+        kp: number("gains", &map, "kp")?,
+        kd: number("gains", &map, "kd")?,
+        k_s: number("gains", &map, "k_s")?,
+    };
+    if update == GainUpdate::default() {
+        return Err(ProtoError::new("gains.empty", "give at least one of k, lambda, kp, kd, k_s"));
+    }
+    let new = update.apply(current).map_err(|e| ProtoError::new(e.code(), e.to_string()).field(e.field()))?;
+    if reference_max_rad > new.reference_limit() {
+        return Err(ProtoError::new(
+            "gain.breaks_reference_bound",
+            format!(
+                "with these gains the convergence bound of eq. 16 is {:.4} rad, below the installed reference's {reference_max_rad} rad",
+                new.convergence_bound()
+            ),
+        )
+        .field("lambda"));
+    }
+    Ok(new)
+}
+
+/// `cmd/method`: `{"schema":1,"method":"proposed"}`.
+pub fn method(payload: &[u8]) -> Result<Method, ProtoError> {
+    let map = object("method", payload, false)?;
+    only_fields("method", &map, &["method"])?;
+    let id = string("method", &map, "method")?
+        .ok_or_else(|| ProtoError::new("method.missing", "give \"method\": one of the method ids").field("method"))?;
+    id.parse::<Method>().map_err(|e| ProtoError::new(e.code(), e.to_string()).field("method"))
+}
+
+/// A validated `cmd/run`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunCmd {
+    /// Start a run.
+    Start {
+        /// Label (printable, at most 64 characters).
+        label: Option<String>,
+        /// Seed for the twin (the server's default when absent).
+        seed: Option<u64>,
+        /// Run length (s); the reference's length when absent.
+        duration_s: Option<f64>,
+    },
+    /// Stop the run.
+    Stop,
+}
+
+/// `cmd/run`: `{"schema":1,"action":"start","label":"..","seed":N,"duration_s":S}` or `{"schema":1,"action":"stop"}`.
+pub fn run(payload: &[u8]) -> Result<RunCmd, ProtoError> {
+    let map = object("run", payload, false)?;
+    only_fields("run", &map, &["action", "label", "seed", "duration_s"])?;
+    let action = string("run", &map, "action")?;
+    match action {
+        Some("start") => {
+            let label = string("run", &map, "label")?;
+            if let Some(l) = label {
+                if l.chars().count() > MAX_LABEL_CHARS || l.chars().any(char::is_control) {
+                    return Err(ProtoError::new(
+                        "run.bad_label",
+                        format!("the label must be at most {MAX_LABEL_CHARS} printable characters"),
+                    )
+                    .field("label"));
+                }
+            }
+            let seed = match map.get("seed") {
+                None => None,
+                Some(v) => Some(v.as_u64().ok_or_else(|| {
+                    ProtoError::new("run.wrong_type", "seed must be a whole number from 0 to 2^64-1").field("seed")
+                })?),
+            };
+            let duration_s = number("run", &map, "duration_s")?;
+            if let Some(d) = duration_s {
+                if !(d > 0.0 && d <= MAX_RUN_S) {
+                    return Err(ProtoError::new("run.duration_out_of_range", format!("duration_s must be in (0, {MAX_RUN_S}] s")).field("duration_s"));
+                }
+            }
+            Ok(RunCmd::Start { label: label.map(str::to_string), seed, duration_s })
+        }
+        Some("stop") => Ok(RunCmd::Stop),
+        Some(other) => Err(ProtoError::new("run.unknown_action", format!("action '{other}' is not start or stop")).field("action")),
+        None => Err(ProtoError::new("run.missing_action", "give \"action\": \"start\" or \"stop\"").field("action")),
+    }
+}
+
+/// `cmd/estop`: an empty payload or `{"schema":1}` (an emergency stop needs no more).
+pub fn estop(payload: &[u8]) -> Result<(), ProtoError> {
+    let map = object("estop", payload, true)?;
+    only_fields("estop", &map, &["reason"])?;
+    Ok(())
+}
+
+/// A validated `cmd/lease`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeaseCmd {
+    /// Take the lease if it is free (or renew it if held).
+    Acquire,
+    /// Renew a held lease.
+    Renew,
+    /// Give the lease up.
+    Release,
+    /// Take the lease from its holder (admin).
+    Take,
+}
+
+/// `cmd/lease`: `{"schema":1,"action":"acquire"|"renew"|"release"|"take"}`.
+pub fn lease(payload: &[u8]) -> Result<LeaseCmd, ProtoError> {
+    let map = object("lease", payload, false)?;
+    only_fields("lease", &map, &["action"])?;
+    match string("lease", &map, "action")? {
+        Some("acquire") => Ok(LeaseCmd::Acquire),
+        Some("renew") => Ok(LeaseCmd::Renew),
+        Some("release") => Ok(LeaseCmd::Release),
+        Some("take") => Ok(LeaseCmd::Take),
+        Some(other) => Err(ProtoError::new("lease.unknown_action", format!("action '{other}' is not acquire, renew, release or take")).field("action")),
+        None => Err(ProtoError::new("lease.missing_action", "give \"action\"").field("action")),
+    }
+}
+
+/// A validated `cmd/fault` (tests only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultCmd {
+    /// The backend stops answering.
+    StallBackend,
+    /// The backend answers again.
+    ResumeBackend,
+    /// The loop overruns its deadline for `samples` steps.
+    Overrun {
+        /// How many steps.
+        samples: u32,
+    },
+}
+
+/// `cmd/fault`: `{"schema":1,"fault":"stall_backend"|"resume_backend"|"overrun","samples":N}`.
+pub fn fault(payload: &[u8]) -> Result<FaultCmd, ProtoError> {
+    let map = object("fault", payload, false)?;
+    only_fields("fault", &map, &["fault", "samples"])?;
+    match string("fault", &map, "fault")? {
+        Some("stall_backend") => Ok(FaultCmd::StallBackend),
+        Some("resume_backend") => Ok(FaultCmd::ResumeBackend),
+        Some("overrun") => {
+            let samples = map.get("samples").and_then(Value::as_u64).unwrap_or(5).min(1000) as u32;
+            Ok(FaultCmd::Overrun { samples })
+        }
+        _ => Err(ProtoError::new("fault.unknown", "fault must be stall_backend, resume_backend or overrun").field("fault")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn code<T: std::fmt::Debug>(r: Result<T, ProtoError>) -> String {
+        r.unwrap_err().code
+    }
+
+    #[test]
+    fn gains_are_checked_field_by_field() {
+        let g = Gains::default();
+        let ok = gains(br#"{"schema":1,"kp":-0.5}"#, &g, 1.5).unwrap();
+        assert_eq!(ok.kp(), -0.5);
+        assert_eq!(ok.k(), g.k());
+        assert_eq!(code(gains(br#"{"schema":1,"kp":-1.5}"#, &g, 1.5)), "gain.kp_out_of_range");
+        assert_eq!(code(gains(br#"{"schema":1,"kp":"x"}"#, &g, 1.5)), "gains.wrong_type");
+        assert_eq!(code(gains(br#"{"schema":1,"kq":1}"#, &g, 1.5)), "gains.unknown_field");
+        assert_eq!(code(gains(br#"{"schema":1}"#, &g, 1.5)), "gains.empty");
+        assert_eq!(code(gains(br#"{"kp":-0.5}"#, &g, 1.5)), "schema.missing");
+        assert_eq!(code(gains(br#"{"schema":2,"kp":-0.5}"#, &g, 1.5)), "schema.unsupported");
+        assert_eq!(code(gains(br#"{"schema":1,"kp":NaN}"#, &g, 1.5)), "gains.syntax");
+        assert_eq!(code(gains(br#"[1]"#, &g, 1.5)), "gains.not_object");
+        assert_eq!(code(gains(b"\xff", &g, 1.5)), "gains.not_utf8");
+        assert_eq!(code(gains(&vec![b' '; MAX_COMMAND_BYTES + 1], &g, 1.5)), "gains.too_large");
+        assert_eq!(code(gains(br#"{"schema":1,"lambda":1.0}"#, &g, 1.5)), "gain.breaks_reference_bound");
+    }
+
+    #[test]
+    fn other_commands() {
+        assert_eq!(method(br#"{"schema":1,"method":"c-rcf"}"#).unwrap(), Method::CRcf);
+        assert_eq!(code(method(br#"{"schema":1,"method":"pid"}"#)), "method.unknown");
+        assert_eq!(code(method(br#"{"schema":1,"method":3}"#)), "method.wrong_type");
+        assert_eq!(code(method(br#"{"schema":1}"#)), "method.missing");
+        assert_eq!(
+            run(br#"{"schema":1,"action":"start","label":"a","seed":3}"#).unwrap(),
+            RunCmd::Start { label: Some("a".into()), seed: Some(3), duration_s: None }
+        );
+        assert_eq!(code(run(br#"{"schema":1,"action":"go"}"#)), "run.unknown_action");
+        assert_eq!(code(run(br#"{"schema":1,"action":"start","seed":-1}"#)), "run.wrong_type");
+        assert_eq!(code(run(br#"{"schema":1,"action":"start","duration_s":0}"#)), "run.duration_out_of_range");
+        let long = format!(r#"{{"schema":1,"action":"start","label":"{}"}}"#, "x".repeat(65));
+        assert_eq!(code(run(long.as_bytes())), "run.bad_label");
+        assert!(estop(b"").is_ok());
+        assert!(estop(br#"{"schema":1}"#).is_ok());
+        assert_eq!(code(estop(br#"{"schema":1,"x":1}"#)), "estop.unknown_field");
+        assert_eq!(lease(br#"{"schema":1,"action":"take"}"#).unwrap(), LeaseCmd::Take);
+    }
+
+    #[test]
+    fn references_in_both_forms() {
+        let t = reference(b"t_s,angle_rad\n0,0.5\n1,0.6\n", 3.0).unwrap();
+        assert_eq!(t.len(), 2);
+        let e = reference(b"t_s,angle_rad\n0,0.5\n0,0.6\n", 3.0).unwrap_err();
+        assert_eq!((e.code.as_str(), e.field.as_deref()), ("trajectory.time_not_increasing", Some("line 3, column 1")));
+        assert_eq!(code(reference(br#"{"schema":1,"points":[{"t_s":0,"angle_rad":3.9}]}"#, 3.0)), "trajectory.angle_out_of_range");
+        assert_eq!(code(reference(b"\xfe\xff", 3.0)), "trajectory.not_utf8");
+    }
+}
