@@ -1,1 +1,27 @@
+//! `fingerlab-server`: the owner of one rig. A thin imperative shell around
+//! `fingerlab-control`:
+//!
+//! - [`rt_loop`]: the control loop on its own thread (absolute deadlines, no
+//!   locks, no allocation, no I/O), measure - decide - act - hand on;
+//! - [`backend`]: the plant behind a trait (the digital twin today);
+//! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop;
+//! - [`recorder`] and [`runs`]: every run to disk and back;
+//! - [`handler`]: the one command handler all adapters call (rights, lease,
+//!   validation, change);
+//! - [`zenoh_adapter`]: streams, queryables and liveliness over zenoh;
+//! - [`config`]: the typed configuration and its defaults; [`auth`]: tokens.
 
+#![warn(missing_docs)]
+
+pub mod auth;
+pub mod backend;
+pub mod config;
+pub mod handler;
+pub mod histogram;
+pub mod recorder;
+pub mod rt;
+pub mod rt_loop;
+pub mod runs;
+pub mod server;
+pub mod supervisor;
+pub mod zenoh_adapter;

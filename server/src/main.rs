@@ -1,1 +1,109 @@
-fn main(){}
+//! `fingerlab-server`: run one rig. With no arguments: the rig `twin` on the
+//! digital twin, zenoh peer on tcp/127.0.0.1:7447, loop at 10 Hz.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use fingerlab_server::config::ServerConfig;
+use fingerlab_server::server::Server;
+
+/// The fingerlab rig server.
+#[derive(Debug, Parser)]
+#[command(
+    name = "fingerlab-server",
+    version,
+    after_help = "Defaults are those of deploy/twin.toml; flags override the config file.\n\nExamples:\n  \
+        fingerlab-server\n  fingerlab-server --config deploy/twin.toml --rate-hz 100\n  \
+        fingerlab-server --rig bench-2 --listen tcp/127.0.0.1:7450 --data-dir /var/lib/fingerlab\n  \
+        fingerlab-server hash-token 'my secret token'"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Sub>,
+    /// TOML configuration (every field optional; see deploy/twin.toml).
+    #[arg(long, env = "FINGERLAB_CONFIG", value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// Rig id (the <rig> in fingerlab/<rig>/...).
+    #[arg(long, env = "FINGERLAB_RIG")]
+    rig: Option<String>,
+    /// zenoh endpoint to listen on (repeat for more); replaces the config's.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// zenoh endpoint to connect to (repeat for more); replaces the config's.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// zenoh mode: peer or client.
+    #[arg(long, value_name = "MODE")]
+    mode: Option<String>,
+    /// Loop rate (Hz), up to 1000.
+    #[arg(long, env = "FINGERLAB_RATE_HZ", value_name = "HZ")]
+    rate_hz: Option<f64>,
+    /// Where runs are recorded.
+    #[arg(long, env = "FINGERLAB_DATA_DIR", value_name = "DIR")]
+    data_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Sub {
+    /// Print the SHA-256 of a token, for the [[tokens]] table of the config.
+    HashToken {
+        /// The token.
+        token: String,
+    },
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    if let Some(Sub::HashToken { token }) = &cli.command {
+        println!("{}", fingerlab_server::auth::hash_token(token));
+        return;
+    }
+    if let Err(e) = run(cli) {
+        eprintln!("fingerlab-server: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let mut cfg = match &cli.config {
+        Some(path) => ServerConfig::load(path)?,
+        None => ServerConfig::default(),
+    };
+    if let Some(r) = cli.rig {
+        cfg.rig = r;
+    }
+    if !cli.listen.is_empty() {
+        cfg.zenoh.listen = cli.listen;
+    }
+    if !cli.connect.is_empty() {
+        cfg.zenoh.connect = cli.connect;
+    }
+    if let Some(m) = cli.mode {
+        cfg.zenoh.mode = m;
+    }
+    if let Some(r) = cli.rate_hz {
+        cfg.rate_hz = r;
+    }
+    if let Some(d) = cli.data_dir {
+        cfg.data_dir = d;
+    }
+    let signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])?;
+    let server = Server::start(cfg)?;
+    for line in &server.banner {
+        println!("{line}");
+    }
+    println!("ready");
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let mut signals = signals;
+    if let Some(sig) = signals.forever().next() {
+        println!("signal {sig}: venting to 0 kPa and closing the recording");
+    }
+    server.shutdown();
+    println!("stopped");
+    Ok(())
+}

@@ -1,0 +1,299 @@
+//! The server's one typed configuration, loaded from TOML. Every default sits
+//! in the `Default` impls of this file; `deploy/twin.toml` mirrors them (a
+//! test keeps the two equal).
+
+use std::path::{Path, PathBuf};
+
+use fingerlab_control::{GainUpdate, Gains, Method, TwinParams};
+use serde::{Deserialize, Serialize};
+
+/// Everything the server is configured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerConfig {
+    /// Rig id: the `<rig>` of every key expression.
+    pub rig: String,
+    /// Loop rate (Hz); also the controller's and the twin's `1/dt`.
+    pub rate_hz: f64,
+    /// Backend: `twin` (the digital twin of control.md section 7).
+    pub backend: String,
+    /// The method at start (control.md section 6).
+    pub method: Method,
+    /// The reference installed at start: a preset name or a trajectory file.
+    pub reference: String,
+    /// The gains at start (any subset of Table 1's, the rest default).
+    pub gains: GainUpdate,
+    /// Where runs are recorded.
+    pub data_dir: PathBuf,
+    /// zenoh session settings.
+    pub zenoh: ZenohConfig,
+    /// The twin backend.
+    pub twin: TwinConfig,
+    /// The safety supervisor.
+    pub safety: SafetyConfig,
+    /// Control lease.
+    pub lease: LeaseConfig,
+    /// Loop thread scheduling.
+    pub realtime: RealtimeConfig,
+    /// Recorder.
+    pub recorder: RecorderConfig,
+    /// Access tokens (hashes only). Without any, the server binds loopback only.
+    pub tokens: Vec<TokenConfig>,
+    /// Accept `cmd/fault` (fault injection, for tests only).
+    pub fault_injection: bool,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            rig: "twin".into(),
+            rate_hz: 10.0,
+            backend: "twin".into(),
+            method: Method::Proposed,
+            reference: "staircase".into(),
+            gains: GainUpdate::default(),
+            data_dir: PathBuf::from("data"),
+            zenoh: ZenohConfig::default(),
+            twin: TwinConfig::default(),
+            safety: SafetyConfig::default(),
+            lease: LeaseConfig::default(),
+            realtime: RealtimeConfig::default(),
+            recorder: RecorderConfig::default(),
+            tokens: Vec::new(),
+            fault_injection: false,
+        }
+    }
+}
+
+/// zenoh session settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohConfig {
+    /// `peer` or `client`.
+    pub mode: String,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (routers, other peers).
+    pub connect: Vec<String>,
+    /// Multicast scouting (off: peers are found through explicit endpoints).
+    pub multicast_scouting: bool,
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        Self { mode: "peer".into(), listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false }
+    }
+}
+
+/// The twin backend.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwinConfig {
+    /// The twin's parameters (control.md section 7), `[twin.plant]`.
+    pub plant: TwinParams,
+    /// Seed of a run that names none.
+    pub seed: u64,
+    /// Start every run from a fresh twin seeded with the run's seed, so a
+    /// server run reproduces `fingerlab sim` with the same seed.
+    pub reset_on_run: bool,
+}
+
+impl Default for TwinConfig {
+    fn default() -> Self {
+        Self { plant: TwinParams::default(), seed: 0, reset_on_run: true }
+    }
+}
+
+/// The safety supervisor (system.md, Safety).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Upper command limit (kPa); the regulator's range.
+    pub u_max_kpa: f64,
+    /// Largest command change per second (kPa/s).
+    pub slew_kpa_per_s: f64,
+    /// Consecutive silent backend periods that trip the safe state.
+    pub backend_silent_periods: u32,
+    /// Consecutive missed deadlines that trip the safe state.
+    pub deadline_miss_periods: u32,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self { u_max_kpa: 60.0, slew_kpa_per_s: 1000.0, backend_silent_periods: 3, deadline_miss_periods: 3 }
+    }
+}
+
+/// Control lease.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeaseConfig {
+    /// A lease expires after this long without a command from its holder (s).
+    pub timeout_s: f64,
+}
+
+impl Default for LeaseConfig {
+    fn default() -> Self {
+        Self { timeout_s: 30.0 }
+    }
+}
+
+/// Loop thread scheduling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority (1-99) for the loop thread; 0 leaves the default scheduler.
+    pub priority: i32,
+    /// Pin the loop thread to this CPU.
+    pub cpu: Option<usize>,
+    /// Sleep until this long before a deadline, then spin (us).
+    pub spin_us: u64,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self { priority: 0, cpu: None, spin_us: 200 }
+    }
+}
+
+/// Recorder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderConfig {
+    /// Flush to the OS at least this often (s); a SIGKILL loses at most this much.
+    pub flush_interval_s: f64,
+}
+
+impl Default for RecorderConfig {
+    fn default() -> Self {
+        Self { flush_interval_s: 0.5 }
+    }
+}
+
+/// One access token, stored as its SHA-256.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TokenConfig {
+    /// Who holds it (shown as the lease holder; never the token).
+    pub name: String,
+    /// `viewer`, `operator` or `admin`.
+    pub role: String,
+    /// Hex SHA-256 of the token (`fingerlab-server hash-token`).
+    pub sha256: String,
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this configuration.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// serde's message with line and column.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("config: {0}")]
+    Invalid(String),
+}
+
+impl ServerConfig {
+    /// Loads a TOML file; fields it leaves out take their defaults.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
+        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })
+    }
+
+    /// The admissible gains at start.
+    pub fn start_gains(&self) -> Result<Gains, ConfigError> {
+        self.gains.apply(&Gains::default()).map_err(|e| ConfigError::Invalid(format!("gains.{}: {e}", e.field())))
+    }
+
+    /// Checks values that serde cannot.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        fingerlab_proto::RigId::new(&self.rig).map_err(|e| ConfigError::Invalid(e.message))?;
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
+            return Err(ConfigError::Invalid(format!("rate_hz = {} must be in (0, 1000]", self.rate_hz)));
+        }
+        if self.backend != "twin" {
+            return Err(ConfigError::Invalid(format!("backend '{}' is not known; this build has: twin", self.backend)));
+        }
+        if !matches!(self.zenoh.mode.as_str(), "peer" | "client") {
+            return Err(ConfigError::Invalid(format!("zenoh.mode '{}' must be peer or client", self.zenoh.mode)));
+        }
+        let s = &self.safety;
+        if !(s.u_max_kpa > 0.0 && s.u_max_kpa <= 60.0) {
+            return Err(ConfigError::Invalid(format!("safety.u_max_kpa = {} must be in (0, 60]", s.u_max_kpa)));
+        }
+        if !(s.slew_kpa_per_s > 0.0 && s.slew_kpa_per_s.is_finite()) {
+            return Err(ConfigError::Invalid("safety.slew_kpa_per_s must be > 0".into()));
+        }
+        if s.backend_silent_periods == 0 || s.backend_silent_periods > 3 || s.deadline_miss_periods == 0 || s.deadline_miss_periods > 3 {
+            return Err(ConfigError::Invalid("safety watchdogs must trip within 1 to 3 periods".into()));
+        }
+        if !(self.lease.timeout_s > 0.0 && self.lease.timeout_s.is_finite()) {
+            return Err(ConfigError::Invalid("lease.timeout_s must be > 0".into()));
+        }
+        if !(self.recorder.flush_interval_s > 0.0 && self.recorder.flush_interval_s <= 1.0) {
+            return Err(ConfigError::Invalid("recorder.flush_interval_s must be in (0, 1] (R4: at most 1 s lost)".into()));
+        }
+        if !(0..=99).contains(&self.realtime.priority) {
+            return Err(ConfigError::Invalid("realtime.priority must be 0 (off) or 1-99".into()));
+        }
+        for t in &self.tokens {
+            crate::auth::Role::parse(&t.role).map_err(ConfigError::Invalid)?;
+            if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return Err(ConfigError::Invalid(format!("token '{}': sha256 must be 64 hex digits", t.name)));
+            }
+        }
+        if self.tokens.is_empty() {
+            for ep in &self.zenoh.listen {
+                if !crate::auth::is_loopback_endpoint(ep) {
+                    return Err(ConfigError::Invalid(format!(
+                        "no tokens are configured, so the server binds loopback only; '{ep}' is not a loopback endpoint \
+                         (configure [[tokens]] to listen beyond this machine)"
+                    )));
+                }
+            }
+        }
+        self.start_gains()?;
+        fingerlab_control::Twin::new(&self.twin.plant, 1.0 / self.rate_hz, 0).map_err(|e| ConfigError::Invalid(format!("twin: {e}")))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deploy_twin_toml_mirrors_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/twin.toml");
+        let loaded = ServerConfig::load(&path).unwrap();
+        assert_eq!(loaded, ServerConfig::default());
+        loaded.check().unwrap();
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let mut c = ServerConfig::default();
+        c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
+        assert!(c.check().unwrap_err().to_string().contains("loopback"));
+        let mut c = ServerConfig::default();
+        c.rate_hz = 0.0;
+        assert!(c.check().is_err());
+        let mut c = ServerConfig::default();
+        c.gains.kp = Some(2.0);
+        assert!(c.check().unwrap_err().to_string().contains("Kp"));
+        assert!(toml::from_str::<ServerConfig>("nonsense = 1").is_err());
+    }
+}

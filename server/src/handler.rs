@@ -1,0 +1,498 @@
+//! The one command handler every adapter calls (zenoh now, HTTP later): the
+//! caller's rights, the control lease, validation, then the change — or a
+//! rejection with a stable code that changes nothing.
+//!
+//! The handler's state lives behind a mutex that only I/O threads take; the
+//! loop is reached through its bounded command channel and reports back
+//! through [`Handler::on_loop_event`].
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Instant, SystemTime};
+
+use crossbeam_channel::Sender;
+use fingerlab_control::{Gains, Method, Trajectory};
+use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
+use fingerlab_proto::{
+    EventMsg, GainsMsg, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, RunState, SCHEMA, SafetyState, StateMsg,
+    StatusMsg,
+};
+
+use crate::auth::{Auth, Caller, Role};
+use crate::config::ServerConfig;
+use crate::recorder::{RecorderMsg, RunManifest};
+use crate::rt_loop::{LoopCmd, LoopEvent, LoopShared, StopReason};
+use crate::runs::Runs;
+
+/// The write commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    /// `cmd/reference`.
+    Reference,
+    /// `cmd/gains`.
+    Gains,
+    /// `cmd/method`.
+    Method,
+    /// `cmd/run`.
+    Run,
+    /// `cmd/estop`.
+    Estop,
+    /// `cmd/lease`.
+    Lease,
+    /// `cmd/fault` (tests).
+    Fault,
+}
+
+impl Command {
+    /// Every command.
+    pub const ALL: [Command; 7] =
+        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault];
+
+    /// The name (last key chunk).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Reference => "reference",
+            Self::Gains => "gains",
+            Self::Method => "method",
+            Self::Run => "run",
+            Self::Estop => "estop",
+            Self::Lease => "lease",
+            Self::Fault => "fault",
+        }
+    }
+}
+
+/// Where the handler's events and state go (each adapter registers one).
+pub trait Outlet: Send + Sync {
+    /// An event for the `events` stream.
+    fn event(&self, event: &EventMsg);
+    /// The state for the `state` stream.
+    fn state(&self, state: &StateMsg);
+}
+
+struct Lease {
+    holder: String,
+    role: Role,
+    last_seen: Instant,
+}
+
+struct CurrentRun {
+    number: u64,
+    id: String,
+    dropped_at_start: u64,
+}
+
+struct State {
+    gains: Gains,
+    method: Method,
+    reference: ReferenceInfo,
+    reference_max: f64,
+    run: RunState,
+    current: Option<CurrentRun>,
+    next_run: u64,
+    safety: SafetyState,
+    lease: Option<Lease>,
+    scheduling: Option<String>,
+}
+
+/// The command handler.
+pub struct Handler {
+    config: Arc<ServerConfig>,
+    auth: Auth,
+    backend: &'static str,
+    state: Mutex<State>,
+    loop_tx: Sender<LoopCmd>,
+    recorder: Sender<RecorderMsg>,
+    shared: Arc<LoopShared>,
+    runs: Runs,
+    outlets: Mutex<Vec<Arc<dyn Outlet>>>,
+    started: Instant,
+}
+
+fn info(t: &Trajectory) -> ReferenceInfo {
+    ReferenceInfo { points: t.len(), duration_s: t.duration(), max_angle_rad: t.max_angle() }
+}
+
+fn now_rfc3339() -> String {
+    humantime::format_rfc3339_millis(SystemTime::now()).to_string()
+}
+
+fn reject(code: &str, message: impl Into<String>) -> ProtoError {
+    ProtoError::new(code, message)
+}
+
+impl Handler {
+    /// A handler for a loop started with `gains`, `method` and `reference`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        config: Arc<ServerConfig>,
+        backend: &'static str,
+        gains: Gains,
+        reference: &Trajectory,
+        loop_tx: Sender<LoopCmd>,
+        recorder: Sender<RecorderMsg>,
+        shared: Arc<LoopShared>,
+    ) -> Self {
+        let state = State {
+            gains,
+            method: config.method,
+            reference: info(reference),
+            reference_max: reference.max_angle(),
+            run: RunState { active: false, run_id: None, label: None, duration_s: None },
+            current: None,
+            next_run: 1,
+            safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
+            lease: None,
+            scheduling: None,
+        };
+        Self {
+            auth: Auth::new(&config.tokens),
+            runs: Runs::new(&config.data_dir),
+            config,
+            backend,
+            state: Mutex::new(state),
+            loop_tx,
+            recorder,
+            shared,
+            outlets: Mutex::new(vec![]),
+            started: Instant::now(),
+        }
+    }
+
+    /// Registers an adapter's outlet.
+    pub fn add_outlet(&self, outlet: Arc<dyn Outlet>) {
+        self.outlets.lock().unwrap_or_else(|p| p.into_inner()).push(outlet);
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Whether writes need tokens.
+    pub fn tokens_required(&self) -> bool {
+        self.auth.enabled()
+    }
+
+    fn t_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    fn emit(&self, kind: &str, code: Option<&str>, message: String, seq: Option<u64>, state: &State) {
+        let event =
+            EventMsg { schema: SCHEMA, t_s: self.t_s(), time: now_rfc3339(), kind: kind.into(), code: code.map(str::to_string), message, seq };
+        if let Some(c) = &state.current {
+            let _ = self.recorder.send(RecorderMsg::Event { run: c.number, event: event.clone() });
+        }
+        for o in self.outlets.lock().unwrap_or_else(|p| p.into_inner()).iter() {
+            o.event(&event);
+        }
+    }
+
+    fn publish_state(&self, state: &State) {
+        let msg = self.state_msg(state);
+        for o in self.outlets.lock().unwrap_or_else(|p| p.into_inner()).iter() {
+            o.state(&msg);
+        }
+    }
+
+    /// Publishes the state now (the 1 Hz tick).
+    pub fn tick(&self) {
+        let state = self.lock();
+        self.publish_state(&state);
+    }
+
+    fn state_msg(&self, s: &State) -> StateMsg {
+        let h = &self.shared.lateness;
+        let timeout = self.config.lease.timeout_s;
+        StateMsg {
+            schema: SCHEMA,
+            rig: self.config.rig.clone(),
+            backend: self.backend.into(),
+            run: s.run.clone(),
+            method: s.method,
+            gains: GainsMsg::from(s.gains),
+            reference: s.reference.clone(),
+            safety: s.safety.clone(),
+            lease: s.lease.as_ref().filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout).map(|l| LeaseState {
+                holder: l.holder.clone(),
+                role: l.role.as_str().into(),
+                expires_in_s: (timeout - l.last_seen.elapsed().as_secs_f64()).max(0.0),
+            }),
+            timing: LoopStats {
+                rate_hz: self.config.rate_hz,
+                steps: self.shared.steps.load(Ordering::Relaxed),
+                deadline_misses: self.shared.deadline_misses.load(Ordering::Relaxed),
+                lateness_p50_us: h.quantile(0.5) as f64,
+                lateness_p99_us: h.quantile(0.99) as f64,
+                lateness_max_us: h.max() as f64,
+                telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
+                recorder_dropped: self.shared.recorder_dropped.load(Ordering::Relaxed),
+            },
+        }
+    }
+
+    /// `status`: the state plus version and uptime.
+    pub fn status(&self) -> StatusMsg {
+        let state = self.lock();
+        StatusMsg { state: self.state_msg(&state), version: env!("CARGO_PKG_VERSION").into(), uptime_s: self.t_s() }
+    }
+
+    /// The real-time scheduling note of the loop.
+    pub fn scheduling(&self) -> Option<String> {
+        self.lock().scheduling.clone()
+    }
+
+    /// `runs/**`: `rest` is what follows `runs` in the key (`""`, `<id>`, `<id>/samples`).
+    pub fn runs_query(&self, rest: &str) -> Result<(serde_json::Value, Option<String>), ProtoError> {
+        let parts: Vec<&str> = rest.split('/').filter(|p| !p.is_empty()).collect();
+        match parts.as_slice() {
+            [] | ["list"] => Ok((serde_json::to_value(self.runs.list()).unwrap_or_default(), None)),
+            [id] => Ok((serde_json::to_value(self.runs.manifest(id)?).unwrap_or_default(), None)),
+            [id, "samples"] => Ok((serde_json::Value::Null, Some(self.runs.samples(id)?))),
+            _ => Err(reject("runs.bad_query", format!("'runs/{rest}' is not runs, runs/<id> or runs/<id>/samples"))),
+        }
+    }
+
+    /// Runs a write command from a caller identified by `attachment`.
+    pub fn command(&self, cmd: Command, payload: &[u8], attachment: Option<&[u8]>) -> Reply {
+        let caller = self.auth.caller(attachment);
+        let mut state = self.lock();
+        match self.apply(cmd, payload, &caller, &mut state) {
+            Ok(data) => {
+                self.publish_state(&state);
+                Reply::accepted(data)
+            }
+            Err(e) => {
+                self.emit("rejected", Some(&e.code), format!("cmd/{} from {}: {}", cmd.name(), caller.client, e.message), None, &state);
+                Reply::rejected(&e)
+            }
+        }
+    }
+
+    fn send(&self, cmd: LoopCmd) -> Result<(), ProtoError> {
+        self.loop_tx.try_send(cmd).map_err(|_| reject("server.busy", "the control loop is not taking commands right now; try again"))
+    }
+
+    fn apply(&self, cmd: Command, payload: &[u8], caller: &Caller, state: &mut State) -> Result<Option<serde_json::Value>, ProtoError> {
+        // 1. rights
+        let role = match (caller.role, caller.refusal) {
+            (Some(r), _) => r,
+            (None, Some("auth.bad_token")) => return Err(reject("auth.bad_token", "the token is not valid for this rig")),
+            (None, _) => return Err(reject("auth.missing_token", "this rig needs a token in the query attachment for writes")),
+        };
+        if role < Role::Operator {
+            return Err(reject("auth.forbidden", format!("a {} token cannot change the rig; writes need operator", role.as_str())));
+        }
+        if cmd == Command::Fault && !self.config.fault_injection {
+            return Err(reject("fault.disabled", "fault injection is off on this server (fault_injection = false)"));
+        }
+        // 2. the lease (checked now, taken only once the command is valid)
+        let timeout = self.config.lease.timeout_s;
+        let held_by_other = state
+            .lease
+            .as_ref()
+            .filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout && l.holder != caller.client)
+            .map(|l| (l.holder.clone(), timeout - l.last_seen.elapsed().as_secs_f64()));
+        let lease_cmd = if cmd == Command::Lease { Some(validate::lease(payload)?) } else { None };
+        let admin_take = lease_cmd == Some(LeaseCmd::Take) && role == Role::Admin;
+        if let Some((holder, left)) = &held_by_other {
+            // an emergency stop is always honoured; an admin may take over
+            if cmd != Command::Estop && !admin_take {
+                if lease_cmd == Some(LeaseCmd::Take) {
+                    return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
+                }
+                return Err(reject("lease.held", format!("{holder} holds the control lease (expires in {left:.0} s without news)")));
+            }
+        }
+        // 3. validate and apply
+        let seq = Some(self.shared.steps.load(Ordering::Relaxed));
+        let data = match cmd {
+            Command::Reference => {
+                let t = validate::reference(payload, state.gains.reference_limit())?;
+                let i = info(&t);
+                self.send(LoopCmd::SetReference(Box::new(t)))?;
+                state.reference_max = i.max_angle_rad;
+                state.reference = i.clone();
+                self.emit("reference_installed", None, format!("{} points, {} s, from {}", i.points, i.duration_s, caller.client), seq, state);
+                Some(serde_json::to_value(i).unwrap_or_default())
+            }
+            Command::Gains => {
+                let g = validate::gains(payload, &state.gains, state.reference_max)?;
+                self.send(LoopCmd::SetGains(g))?;
+                state.gains = g;
+                self.emit("gains_changed", None, format!("gains set by {}", caller.client), seq, state);
+                Some(serde_json::to_value(GainsMsg::from(g)).unwrap_or_default())
+            }
+            Command::Method => {
+                let m = validate::method(payload)?;
+                self.send(LoopCmd::SetMethod(m))?;
+                state.method = m;
+                None
+            }
+            Command::Run => match validate::run(payload)? {
+                RunCmd::Start { label, seed, duration_s } => Some(self.start_run(state, caller, label, seed, duration_s)?),
+                RunCmd::Stop => {
+                    if !state.run.active {
+                        return Err(reject("run.not_active", "no run is active"));
+                    }
+                    self.send(LoopCmd::Stop)?;
+                    None
+                }
+            },
+            Command::Estop => {
+                validate::estop(payload)?;
+                // blocking send: an emergency stop must never be dropped
+                self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject("server.stopped", "the control loop has ended"))?;
+                self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.client), seq, state);
+                None
+            }
+            Command::Lease => {
+                match lease_cmd.unwrap_or(LeaseCmd::Acquire) {
+                    LeaseCmd::Release => {
+                        if state.lease.as_ref().is_some_and(|l| l.holder == caller.client) {
+                            state.lease = None;
+                        }
+                        self.emit("lease", None, format!("{} released the lease", caller.client), seq, state);
+                        return Ok(None);
+                    }
+                    LeaseCmd::Take if role != Role::Admin => {
+                        return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
+                    }
+                    LeaseCmd::Renew if state.lease.as_ref().is_none_or(|l| l.holder != caller.client) => {
+                        return Err(reject("lease.not_held", "you do not hold the lease; acquire it first"));
+                    }
+                    _ => {}
+                }
+                if held_by_other.is_some() {
+                    self.emit("lease", None, format!("{} took the lease over", caller.client), seq, state);
+                }
+                None
+            }
+            Command::Fault => {
+                let f = validate::fault(payload)?;
+                self.send(LoopCmd::Fault(f))?;
+                self.emit("fault_injected", None, format!("{f:?}"), seq, state);
+                None
+            }
+        };
+        // 4. the caller now holds (or renews) the lease
+        if cmd != Command::Estop {
+            state.lease = Some(Lease { holder: caller.client.clone(), role, last_seen: Instant::now() });
+        }
+        Ok(data)
+    }
+
+    fn start_run(
+        &self,
+        state: &mut State,
+        caller: &Caller,
+        label: Option<String>,
+        seed: Option<u64>,
+        duration_s: Option<f64>,
+    ) -> Result<serde_json::Value, ProtoError> {
+        if state.run.active {
+            return Err(reject("run.already_active", format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
+        }
+        let dt = 1.0 / self.config.rate_hz;
+        let duration = duration_s.unwrap_or(state.reference.duration_s);
+        let samples = fingerlab_control::sim::sample_count(duration, dt);
+        if samples == 0 {
+            return Err(reject("run.duration_out_of_range", "the run would have no samples; give duration_s or a longer reference"));
+        }
+        let number = state.next_run;
+        let stamp: String = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().chars().filter(|c| c.is_ascii_alphanumeric()).collect();
+        let id = format!("{stamp}-{number}");
+        let seed = seed.unwrap_or(self.config.twin.seed);
+        let manifest = RunManifest {
+            schema: SCHEMA,
+            run_id: id.clone(),
+            run_number: number,
+            rig: self.config.rig.clone(),
+            label: label.clone(),
+            started_by: caller.client.clone(),
+            method: state.method,
+            gains: GainsMsg::from(state.gains),
+            reference: state.reference.clone(),
+            dt_s: dt,
+            seed,
+            backend: self.backend.into(),
+            twin: (self.backend == "twin").then(|| self.config.twin.plant.clone()),
+            version: env!("CARGO_PKG_VERSION").into(),
+            started_at: now_rfc3339(),
+            stopped_at: None,
+            status: "running".into(),
+            stop_code: None,
+            samples: 0,
+            planned_samples: samples as u64,
+            dropped_samples: 0,
+            columns: fingerlab_proto::run_csv::COLUMNS.iter().map(|c| c.to_string()).collect(),
+        };
+        // the recorder hears of the run before the loop produces its first sample
+        self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject("server.stopped", "the recorder has ended"))?;
+        self.send(LoopCmd::Start { run: number, seed, samples: samples as u64 })?;
+        state.next_run += 1;
+        state.run = RunState { active: true, run_id: Some(id.clone()), label, duration_s: Some(duration) };
+        state.current = Some(CurrentRun { number, id: id.clone(), dropped_at_start: self.shared.recorder_dropped.load(Ordering::Relaxed) });
+        state.safety.state = "ok".into();
+        state.safety.reason = None;
+        state.safety.code = None;
+        Ok(serde_json::json!({"run_id": id, "run": number, "planned_samples": samples, "seed": seed}))
+    }
+
+    /// What the loop reported.
+    pub fn on_loop_event(&self, ev: LoopEvent) {
+        let mut state = self.lock();
+        match ev {
+            LoopEvent::RunStarted { run, seq } => {
+                let id = state.current.as_ref().filter(|c| c.number == run).map(|c| c.id.clone()).unwrap_or_default();
+                self.emit("run_start", None, format!("run {id} started"), Some(seq), &state);
+            }
+            LoopEvent::RunStopped { run, seq, samples, reason } => {
+                let status = match reason {
+                    StopReason::Completed => "completed",
+                    StopReason::Stopped => "stopped",
+                    StopReason::Tripped(_) => "tripped",
+                    StopReason::Shutdown => "shutdown",
+                };
+                let id = state.current.as_ref().filter(|c| c.number == run).map(|c| c.id.clone()).unwrap_or_default();
+                self.emit("run_stop", Some(reason.code()), format!("run {id} {status} after {samples} samples"), Some(seq), &state);
+                let dropped = state
+                    .current
+                    .as_ref()
+                    .map(|c| self.shared.recorder_dropped.load(Ordering::Relaxed) - c.dropped_at_start)
+                    .unwrap_or(0);
+                let _ = self.recorder.send(RecorderMsg::Stop { run, status, code: reason.code(), dropped });
+                if state.current.as_ref().is_some_and(|c| c.number == run) {
+                    state.current = None;
+                    state.run.active = false;
+                }
+            }
+            LoopEvent::Tripped { trip, seq } => {
+                state.safety = SafetyState {
+                    state: "tripped".into(),
+                    reason: Some(trip.message().into()),
+                    code: Some(trip.code().into()),
+                    trips: state.safety.trips + 1,
+                };
+                self.emit("safety_trip", Some(trip.code()), trip.message().into(), Some(seq), &state);
+            }
+            LoopEvent::MethodSwitched { method, seq } => {
+                self.emit("method_switch", None, format!("method is now {method}"), Some(seq), &state);
+            }
+            LoopEvent::GainsChanged { .. } => {}
+            LoopEvent::ReferenceInstalled { old, .. } => drop(old),
+            LoopEvent::Scheduling { message } => {
+                state.scheduling = Some(message);
+            }
+            LoopEvent::Ended { seq } => {
+                self.emit("shutdown", Some("server.shutdown"), "the loop vented to 0 kPa and ended".into(), Some(seq), &state);
+            }
+        }
+        self.publish_state(&state);
+    }
+
+    /// Asks the loop to vent and end.
+    pub fn shutdown(&self) {
+        let _ = self.loop_tx.send(LoopCmd::Shutdown);
+    }
+}

@@ -1,0 +1,264 @@
+//! The recorder (system.md, Recording): every run becomes a folder
+//! `<data_dir>/runs/<run_id>/` with
+//!
+//! - `samples.csv`: every sample in the run CSV format of `fingerlab_proto::run_csv`
+//!   (the same file `fingerlab sim` writes, so runs are scored and plotted alike);
+//! - `events.jsonl`: every event during the run, one JSON object a line;
+//! - `manifest.json`: rig, method, gains, reference, seed, twin, version,
+//!   start and stop, status, sample count and dropped samples.
+//!
+//! Why CSV plus a manifest rather than MCAP: the CSV is the project's one run
+//! format (the CLI reads and writes it), a crash leaves every complete line
+//! readable with any tool, and appending needs no index. MCAP export can be
+//! added beside it.
+//!
+//! Writing happens on this thread, never on the loop's. Files are flushed to
+//! the OS at least every `flush_interval` (0.5 s by default), so a SIGKILL
+//! loses at most that much.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError, select};
+use fingerlab_control::sim::Sample;
+use fingerlab_proto::EventMsg;
+use fingerlab_proto::run_csv;
+use serde::{Deserialize, Serialize};
+
+/// Everything a run's manifest holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunManifest {
+    /// Always 1.
+    pub schema: u32,
+    /// Run id (folder name).
+    pub run_id: String,
+    /// Run number since the server started.
+    pub run_number: u64,
+    /// Rig id.
+    pub rig: String,
+    /// Operator's label.
+    pub label: Option<String>,
+    /// Who started it.
+    pub started_by: String,
+    /// Method at start.
+    pub method: fingerlab_control::Method,
+    /// Gains at start.
+    pub gains: fingerlab_proto::GainsMsg,
+    /// The reference.
+    pub reference: fingerlab_proto::ReferenceInfo,
+    /// Sample period (s).
+    pub dt_s: f64,
+    /// Twin seed.
+    pub seed: u64,
+    /// Backend name.
+    pub backend: String,
+    /// Twin parameters, when the backend is the twin.
+    pub twin: Option<fingerlab_control::TwinParams>,
+    /// Server version.
+    pub version: String,
+    /// Wall-clock start (RFC 3339).
+    pub started_at: String,
+    /// Wall-clock stop.
+    pub stopped_at: Option<String>,
+    /// `running`, `completed`, `stopped`, `tripped`, `shutdown` or `interrupted`.
+    pub status: String,
+    /// Stable code of why it stopped.
+    pub stop_code: Option<String>,
+    /// Samples written.
+    pub samples: u64,
+    /// Samples planned.
+    pub planned_samples: u64,
+    /// Samples the loop produced but the recorder queue could not take.
+    pub dropped_samples: u64,
+    /// Column names of samples.csv.
+    pub columns: Vec<String>,
+}
+
+/// Control messages to the recorder (samples come on their own channel).
+#[derive(Debug)]
+pub enum RecorderMsg {
+    /// Open a run's files.
+    Start(Box<RunManifest>),
+    /// An event during run `run`.
+    Event {
+        /// Run number.
+        run: u64,
+        /// The event.
+        event: EventMsg,
+    },
+    /// Close run `run`.
+    Stop {
+        /// Run number.
+        run: u64,
+        /// Final status word.
+        status: &'static str,
+        /// Stop code.
+        code: &'static str,
+        /// Samples dropped on the way (loop counter delta).
+        dropped: u64,
+    },
+    /// Close whatever is open and end the recorder thread.
+    Close,
+}
+
+struct OpenRun {
+    dir: PathBuf,
+    manifest: RunManifest,
+    samples: BufWriter<File>,
+    events: BufWriter<File>,
+}
+
+/// Writes `value` to `path` atomically (temporary file, then rename).
+pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> std::io::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// The recorder thread's state.
+pub struct Recorder {
+    runs_dir: PathBuf,
+    flush_every: Duration,
+    open: HashMap<u64, OpenRun>,
+    line: String,
+    last_flush: Instant,
+    /// Samples that arrived for no open run.
+    pub orphans: u64,
+}
+
+impl Recorder {
+    /// A recorder writing under `<data_dir>/runs`.
+    pub fn new(data_dir: &Path, flush_every: Duration) -> std::io::Result<Self> {
+        let runs_dir = data_dir.join("runs");
+        std::fs::create_dir_all(&runs_dir)?;
+        Ok(Self { runs_dir, flush_every, open: HashMap::new(), line: String::with_capacity(256), last_flush: Instant::now(), orphans: 0 })
+    }
+
+    /// Runs until both channels are closed.
+    pub fn run(mut self, samples: Receiver<(u64, Sample)>, control: Receiver<RecorderMsg>) {
+        let tick = self.flush_every / 2;
+        loop {
+            select! {
+                recv(samples) -> msg => match msg {
+                    Ok((run, s)) => self.sample(run, s, &control),
+                    Err(_) => { self.drain_control(&control); break; }
+                },
+                recv(control) -> msg => match msg {
+                    Ok(RecorderMsg::Close) => {
+                        while let Ok((run, s)) = samples.try_recv() { self.sample(run, s, &control); }
+                        break;
+                    }
+                    Ok(m) => self.control(m, &samples, &control),
+                    Err(_) => { while let Ok((run, s)) = samples.try_recv() { self.sample(run, s, &control); } break; }
+                },
+                default(tick) => {},
+            }
+            if self.last_flush.elapsed() >= self.flush_every {
+                self.flush();
+            }
+        }
+        // whatever is still open was cut short by shutdown
+        let open: Vec<u64> = self.open.keys().copied().collect();
+        for run in open {
+            self.close(run, "interrupted", "run.interrupted", 0);
+        }
+    }
+
+    fn drain_control(&mut self, control: &Receiver<RecorderMsg>) {
+        loop {
+            match control.recv_timeout(Duration::from_millis(10)) {
+                Ok(m) => {
+                    let (_, dead) = crossbeam_channel::bounded(0);
+                    self.control(m, &dead, control)
+                }
+                Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => return,
+            }
+        }
+    }
+
+    fn sample(&mut self, run: u64, s: Sample, control: &Receiver<RecorderMsg>) {
+        if !self.open.contains_key(&run) {
+            // its Start may still be queued behind: take control messages up to it
+            while let Ok(m) = control.try_recv() {
+                let (_, dead) = crossbeam_channel::bounded(0);
+                self.control(m, &dead, control);
+                if self.open.contains_key(&run) {
+                    break;
+                }
+            }
+        }
+        let Some(open) = self.open.get_mut(&run) else {
+            self.orphans += 1;
+            return;
+        };
+        self.line.clear();
+        run_csv::push_row(&mut self.line, &s);
+        if let Err(e) = open.samples.write_all(self.line.as_bytes()) {
+            tracing::error!("recorder: cannot write {}: {e}", open.dir.display());
+            return;
+        }
+        open.manifest.samples += 1;
+    }
+
+    fn control(&mut self, msg: RecorderMsg, samples: &Receiver<(u64, Sample)>, control: &Receiver<RecorderMsg>) {
+        match msg {
+            RecorderMsg::Start(manifest) => {
+                if let Err(e) = self.start(*manifest) {
+                    tracing::error!("recorder: cannot open run: {e}");
+                }
+            }
+            RecorderMsg::Event { run, event } => {
+                if let Some(open) = self.open.get_mut(&run) {
+                    let mut line = serde_json::to_string(&event).unwrap_or_default();
+                    line.push('\n');
+                    let _ = open.events.write_all(line.as_bytes());
+                }
+            }
+            RecorderMsg::Stop { run, status, code, dropped } => {
+                // every sample of the run was queued before the stop was sent
+                while let Ok((r, s)) = samples.try_recv() {
+                    self.sample(r, s, control);
+                }
+                self.close(run, status, code, dropped);
+            }
+            RecorderMsg::Close => {}
+        }
+    }
+
+    fn start(&mut self, manifest: RunManifest) -> std::io::Result<()> {
+        let dir = self.runs_dir.join(&manifest.run_id);
+        std::fs::create_dir_all(&dir)?;
+        let mut samples = BufWriter::with_capacity(1 << 16, File::create(dir.join("samples.csv"))?);
+        samples.write_all(run_csv::header().as_bytes())?;
+        samples.flush()?;
+        let events = BufWriter::new(File::create(dir.join("events.jsonl"))?);
+        write_json_atomic(&dir.join("manifest.json"), &manifest)?;
+        self.open.insert(manifest.run_number, OpenRun { dir, manifest, samples, events });
+        Ok(())
+    }
+
+    fn close(&mut self, run: u64, status: &str, code: &str, dropped: u64) {
+        let Some(mut open) = self.open.remove(&run) else { return };
+        let _ = open.samples.flush();
+        let _ = open.events.flush();
+        let _ = open.samples.get_ref().sync_all();
+        open.manifest.status = status.to_string();
+        open.manifest.stop_code = Some(code.to_string());
+        open.manifest.stopped_at = Some(humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string());
+        open.manifest.dropped_samples = dropped;
+        if let Err(e) = write_json_atomic(&open.dir.join("manifest.json"), &open.manifest) {
+            tracing::error!("recorder: cannot write manifest of {}: {e}", open.manifest.run_id);
+        }
+    }
+
+    fn flush(&mut self) {
+        for open in self.open.values_mut() {
+            let _ = open.samples.flush();
+            let _ = open.events.flush();
+        }
+        self.last_flush = Instant::now();
+    }
+}

@@ -1,0 +1,171 @@
+//! Wiring: builds the loop, the recorder, the handler and the zenoh adapter
+//! from a configuration, and takes them down in order (vent first).
+
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use crossbeam_channel::RecvTimeoutError;
+use fingerlab_control::{ControllerConfig, Finger, PiParams, Trajectory};
+use fingerlab_proto::{Keys, RigId};
+
+use crate::backend::{BackendAngle, TwinBackend};
+use crate::config::ServerConfig;
+use crate::handler::Handler;
+use crate::recorder::{Recorder, RecorderMsg};
+use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
+use crate::runs::Runs;
+use crate::supervisor::Supervisor;
+use crate::zenoh_adapter::ZenohAdapter;
+
+/// A running server.
+pub struct Server {
+    /// The command handler (for adapters and tests in-process).
+    pub handler: Arc<Handler>,
+    /// Counters shared with the loop.
+    pub shared: Arc<LoopShared>,
+    loop_thread: Option<JoinHandle<()>>,
+    events_thread: Option<JoinHandle<()>>,
+    recorder_thread: Option<JoinHandle<()>>,
+    recorder: crossbeam_channel::Sender<RecorderMsg>,
+    zenoh: Option<ZenohAdapter>,
+    /// What the server printed at start.
+    pub banner: Vec<String>,
+}
+
+/// The reference installed at start: a preset or a file.
+fn start_reference(cfg: &ServerConfig, limit: f64) -> anyhow::Result<Trajectory> {
+    if let Some(t) = Trajectory::preset(&cfg.reference) {
+        return Ok(t);
+    }
+    let text = std::fs::read_to_string(&cfg.reference).with_context(|| format!("reference '{}' is neither a preset nor a readable file", cfg.reference))?;
+    Trajectory::parse(&text, limit).map_err(|e| anyhow::anyhow!("{}: {e}", cfg.reference))
+}
+
+impl Server {
+    /// Starts everything.
+    pub fn start(cfg: ServerConfig) -> anyhow::Result<Self> {
+        cfg.check()?;
+        let cfg = Arc::new(cfg);
+        let rig = RigId::new(&cfg.rig).map_err(|e| anyhow::anyhow!(e.message))?;
+        let keys = Keys::new(&rig);
+        let gains = cfg.start_gains()?;
+        let reference = start_reference(&cfg, gains.reference_limit())?;
+        let dt = 1.0 / cfg.rate_hz;
+        std::fs::create_dir_all(&cfg.data_dir).with_context(|| format!("cannot create data dir {}", cfg.data_dir.display()))?;
+        let mut banner = vec![];
+        let recovered = Runs::new(&cfg.data_dir).recover_interrupted();
+        if !recovered.is_empty() {
+            banner.push(format!("marked {} run(s) cut short by a crash as interrupted: {}", recovered.len(), recovered.join(", ")));
+        }
+
+        let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
+        let (tel_tx, tel_rx) = crossbeam_channel::bounded(16_384);
+        let (rec_tx, rec_rx) = crossbeam_channel::bounded(1 << 17);
+        let (ev_tx, ev_rx) = crossbeam_channel::bounded(4096);
+        let (recctl_tx, recctl_rx) = crossbeam_channel::bounded(4096);
+        let shared = Arc::new(LoopShared::default());
+
+        let backend = TwinBackend::new(&cfg.twin.plant, dt, cfg.twin.seed, cfg.twin.reset_on_run).map_err(|e| anyhow::anyhow!("twin: {e}"))?;
+        let controller = fingerlab_control::Controller::new(&ControllerConfig {
+            finger: Finger::default(),
+            gains,
+            method: cfg.method,
+            dt_s: dt,
+            u_max_pa: cfg.safety.u_max_kpa * 1e3,
+            model: PiParams::paper(gains.k_s(), 64),
+        })
+        .map_err(|e| anyhow::anyhow!("controller: {e}"))?;
+        let s = &cfg.safety;
+        let supervisor = Supervisor::new(s.u_max_kpa * 1e3, s.slew_kpa_per_s * 1e3, dt, s.backend_silent_periods, s.deadline_miss_periods);
+
+        let handler = Arc::new(Handler::new(cfg.clone(), "twin", gains, &reference, cmd_tx, recctl_tx.clone(), shared.clone()));
+
+        let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s))
+            .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
+        let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(rec_rx, recctl_rx))?;
+
+        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), tel_rx)?;
+
+        let h = handler.clone();
+        let events_thread = std::thread::Builder::new().name("events".into()).spawn(move || {
+            let mut last_tick = Instant::now();
+            loop {
+                match ev_rx.recv_timeout(Duration::from_millis(250)) {
+                    Ok(ev) => h.on_loop_event(ev),
+                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
+                if last_tick.elapsed() >= Duration::from_secs(1) {
+                    h.tick();
+                    last_tick = Instant::now();
+                }
+            }
+        })?;
+
+        let parts = LoopParts {
+            backend: Box::new(backend),
+            source: Box::new(BackendAngle),
+            controller,
+            trajectory: Box::new(reference),
+            supervisor,
+            period: Duration::from_secs_f64(dt),
+            spin: Duration::from_micros(cfg.realtime.spin_us),
+            commands: cmd_rx,
+            outputs: LoopOutputs { telemetry: tel_tx, record: rec_tx, events: ev_tx },
+            shared: shared.clone(),
+        };
+        let loop_thread = rt_loop::spawn(parts, cfg.realtime.priority, cfg.realtime.cpu)?;
+
+        banner.push(format!("fingerlab-server {}: rig '{}' on the {} backend, loop at {} Hz", env!("CARGO_PKG_VERSION"), cfg.rig, cfg.backend, cfg.rate_hz));
+        banner.push(format!(
+            "zenoh {} listening on {}{}",
+            cfg.zenoh.mode,
+            if cfg.zenoh.listen.is_empty() { "(nothing)".to_string() } else { cfg.zenoh.listen.join(", ") },
+            if cfg.zenoh.connect.is_empty() { String::new() } else { format!(", connecting to {}", cfg.zenoh.connect.join(", ")) }
+        ));
+        banner.push(format!("keys under fingerlab/{}/ ; recording runs in {}", cfg.rig, cfg.data_dir.join("runs").display()));
+        if handler.tokens_required() {
+            banner.push(format!("{} access token(s) configured: writes need an operator token in the query attachment", cfg.tokens.len()));
+        } else {
+            banner.push("no tokens configured: bound to loopback only, local writes accepted".into());
+        }
+        // the loop reports its scheduling at once
+        let wait = Instant::now();
+        while handler.scheduling().is_none() && wait.elapsed() < Duration::from_millis(500) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if let Some(s) = handler.scheduling() {
+            banner.push(s);
+        }
+        Ok(Self {
+            handler,
+            shared,
+            loop_thread: Some(loop_thread),
+            events_thread: Some(events_thread),
+            recorder_thread: Some(recorder_thread),
+            recorder: recctl_tx,
+            zenoh: Some(zenoh),
+            banner,
+        })
+    }
+
+    /// Vents to 0 kPa, stops the run, closes the recording and the session.
+    pub fn shutdown(mut self) {
+        self.handler.shutdown();
+        if let Some(t) = self.loop_thread.take() {
+            let _ = t.join();
+        }
+        if let Some(t) = self.events_thread.take() {
+            let _ = t.join();
+        }
+        let _ = self.recorder.send(RecorderMsg::Close);
+        if let Some(t) = self.recorder_thread.take() {
+            let _ = t.join();
+        }
+        if let Some(z) = self.zenoh.take() {
+            z.close();
+        }
+    }
+}

@@ -1,0 +1,223 @@
+//! The zenoh adapter (system.md, zenoh interface): publishers for `angle`,
+//! `pressure`, `state`, `events`; queryables for the commands, `status` and
+//! `runs/**`; the liveliness token. A thin shell around [`Handler`].
+//!
+//! Queries are handed from zenoh's callback to a worker thread, so a slow
+//! command (a million-point reference) never holds up zenoh's own threads.
+
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use crossbeam_channel::Receiver;
+use fingerlab_proto::{AngleMsg, EventMsg, Keys, PressureMsg, ProtoError, Reply, SCHEMA, StateMsg};
+use zenoh::Wait;
+use zenoh::bytes::Encoding;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
+use zenoh::query::{Query, Queryable};
+
+use crate::config::ZenohConfig;
+use crate::handler::{Command, Handler, Outlet};
+use crate::rt_loop::Telemetry;
+
+/// A zenoh config for our settings: mode, explicit endpoints, multicast scouting as configured.
+pub fn zenoh_config(cfg: &ZenohConfig) -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", &json(&cfg.mode)).map_err(|e| anyhow::anyhow!("zenoh mode: {e}"))?;
+    c.insert_json5("listen/endpoints", &json(&cfg.listen)).map_err(|e| anyhow::anyhow!("zenoh listen: {e}"))?;
+    c.insert_json5("connect/endpoints", &json(&cfg.connect)).map_err(|e| anyhow::anyhow!("zenoh connect: {e}"))?;
+    c.insert_json5("scouting/multicast/enabled", &json(&cfg.multicast_scouting)).map_err(|e| anyhow::anyhow!("zenoh scouting: {e}"))?;
+    Ok(c)
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+struct ZenohOutlet {
+    state: Publisher<'static>,
+    events: Publisher<'static>,
+}
+
+impl Outlet for ZenohOutlet {
+    fn event(&self, event: &EventMsg) {
+        if let Ok(b) = serde_json::to_vec(event) {
+            let _ = self.events.put(b).wait();
+        }
+    }
+    fn state(&self, state: &StateMsg) {
+        if let Ok(b) = serde_json::to_vec(state) {
+            let _ = self.state.put(b).wait();
+        }
+    }
+}
+
+/// What keeps the adapter alive; dropping it undeclares everything.
+pub struct ZenohAdapter {
+    /// The session.
+    pub session: zenoh::Session,
+    _queryables: Vec<Queryable<()>>,
+    _token: LivelinessToken,
+    publisher: Option<JoinHandle<()>>,
+    worker: Option<JoinHandle<()>>,
+}
+
+enum Job {
+    Command(Command, Query),
+    Status(Query),
+    Runs(Query),
+}
+
+fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .encoding(Encoding::APPLICATION_JSON)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh publisher: {e}"))
+}
+
+impl ZenohAdapter {
+    /// Opens the session and declares every key of the rig.
+    pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>) -> anyhow::Result<Self> {
+        let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
+        let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
+        handler.add_outlet(Arc::new(outlet));
+
+        let (job_tx, job_rx) = crossbeam_channel::bounded::<Job>(256);
+        let mut queryables = Vec::new();
+        for cmd in Command::ALL {
+            let key = match cmd {
+                Command::Reference => keys.cmd_reference(),
+                Command::Gains => keys.cmd_gains(),
+                Command::Method => keys.cmd_method(),
+                Command::Run => keys.cmd_run(),
+                Command::Estop => keys.cmd_estop(),
+                Command::Lease => keys.cmd_lease(),
+                Command::Fault => keys.cmd_fault(),
+            };
+            let tx = job_tx.clone();
+            let q = session
+                .declare_queryable(key)
+                .callback(move |query| {
+                    if let Err(e) = tx.try_send(Job::Command(cmd, query)) {
+                        let (Job::Command(_, query) | Job::Status(query) | Job::Runs(query)) = e.into_inner();
+                        reply_busy(&query);
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("zenoh queryable: {e}"))?;
+            queryables.push(q);
+        }
+        for (key, status) in [(keys.status(), true), (keys.runs_all(), false)] {
+            let tx = job_tx.clone();
+            let q = session
+                .declare_queryable(key)
+                .callback(move |query| {
+                    let job = if status { Job::Status(query) } else { Job::Runs(query) };
+                    if let Err(e) = tx.try_send(job) {
+                        let (Job::Command(_, query) | Job::Status(query) | Job::Runs(query)) = e.into_inner();
+                        reply_busy(&query);
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("zenoh queryable: {e}"))?;
+            queryables.push(q);
+        }
+        drop(job_tx);
+        let token = session.liveliness().declare_token(keys.alive()).wait().map_err(|e| anyhow::anyhow!("zenoh liveliness: {e}"))?;
+
+        let runs_prefix = keys.runs();
+        let h = handler.clone();
+        let worker = std::thread::Builder::new().name("zenoh-commands".into()).spawn(move || {
+            for job in job_rx {
+                match job {
+                    Job::Command(cmd, query) => {
+                        let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                        let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
+                        let reply = h.command(cmd, &payload, attachment.as_deref());
+                        send_reply(&query, &reply);
+                    }
+                    Job::Status(query) => {
+                        let reply = Reply::accepted(serde_json::to_value(h.status()).ok());
+                        send_reply(&query, &reply);
+                    }
+                    Job::Runs(query) => {
+                        let key = query.key_expr().as_str().to_string();
+                        let rest = key.strip_prefix(&runs_prefix).unwrap_or("").trim_start_matches('/').to_string();
+                        match h.runs_query(&rest) {
+                            Ok((_, Some(csv))) => {
+                                let _ = query.reply(query.key_expr().clone(), csv).encoding(Encoding::TEXT_CSV).wait();
+                            }
+                            Ok((data, None)) => send_reply(&query, &Reply::accepted(Some(data))),
+                            Err(e) => send_reply(&query, &Reply::rejected(&e)),
+                        }
+                    }
+                }
+            }
+        })?;
+
+        let angle = publisher(&session, keys.angle())?;
+        let pressure = publisher(&session, keys.pressure())?;
+        let publisher = std::thread::Builder::new().name("zenoh-telemetry".into()).spawn(move || {
+            for t in telemetry {
+                let (a, p) = messages(&t);
+                if let Ok(b) = serde_json::to_vec(&a) {
+                    let _ = angle.put(b).wait();
+                }
+                if let Ok(b) = serde_json::to_vec(&p) {
+                    let _ = pressure.put(b).wait();
+                }
+            }
+        })?;
+        Ok(Self { session, _queryables: queryables, _token: token, publisher: Some(publisher), worker: Some(worker) })
+    }
+
+    /// Waits for the publisher to send what the loop produced, then closes the session.
+    pub fn close(mut self) {
+        if let Some(p) = self.publisher.take() {
+            let _ = p.join();
+        }
+        self._queryables.clear();
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+        let _ = self.session.close().wait();
+    }
+}
+
+/// The `angle` and `pressure` messages of one loop step.
+pub fn messages(t: &Telemetry) -> (AngleMsg, PressureMsg) {
+    let s = &t.sample;
+    let in_run = t.run.is_some();
+    let opt = |v: f64| in_run.then_some(v);
+    let angle = AngleMsg {
+        schema: SCHEMA,
+        t_s: t.t_s,
+        seq: t.seq,
+        run: t.run,
+        run_t_s: opt(s.t_s),
+        reference_rad: opt(s.reference_rad),
+        angle_rad: s.angle_rad,
+        nominal_rad: opt(s.nominal_rad),
+        error_rad: opt(s.error_rad),
+        true_angle_rad: t.has_truth.then_some(s.true_angle_rad),
+    };
+    let pressure = PressureMsg {
+        schema: SCHEMA,
+        t_s: t.t_s,
+        seq: t.seq,
+        command_kpa: s.command_pa / 1e3,
+        pressure_kpa: t.has_pressure.then_some(s.pressure_pa / 1e3),
+    };
+    (angle, pressure)
+}
+
+fn send_reply(query: &Query, reply: &Reply) {
+    let _ = query.reply(query.key_expr().clone(), reply.to_json()).encoding(Encoding::APPLICATION_JSON).wait();
+}
+
+fn reply_busy(query: &Query) {
+    send_reply(query, &Reply::rejected(&ProtoError::new("server.busy", "too many queries waiting; try again")));
+}
