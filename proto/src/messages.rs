@@ -82,6 +82,8 @@ pub struct AngleMsg {
     pub error_rad: Option<f64>,
     /// The twin's true angle (rad), when the backend is the twin.
     pub true_angle_rad: Option<f64>,
+    /// Wall-clock time the server published this message (us since the Unix epoch), for latency.
+    pub published_unix_us: u64,
 }
 
 /// `fingerlab/<rig>/pressure`: one per loop step.

@@ -388,7 +388,7 @@ fn run(mut parts: LoopParts) {
         }
         if overrun > 0 {
             overrun -= 1;
-            let until = Instant::now() + parts.period + parts.period / 2;
+            let until = Instant::now() + parts.period * 2 + parts.period / 2;
             while Instant::now() < until {
                 std::hint::spin_loop();
             }

@@ -203,6 +203,7 @@ pub fn messages(t: &Telemetry) -> (AngleMsg, PressureMsg) {
         nominal_rad: opt(s.nominal_rad),
         error_rad: opt(s.error_rad),
         true_angle_rad: t.has_truth.then_some(s.true_angle_rad),
+        published_unix_us: unix_us(),
     };
     let pressure = PressureMsg {
         schema: SCHEMA,
@@ -212,6 +213,11 @@ pub fn messages(t: &Telemetry) -> (AngleMsg, PressureMsg) {
         pressure_kpa: t.has_pressure.then_some(s.pressure_pa / 1e3),
     };
     (angle, pressure)
+}
+
+/// Microseconds since the Unix epoch.
+pub fn unix_us() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
 }
 
 fn send_reply(query: &Query, reply: &Reply) {

@@ -1,1 +1,188 @@
+//! Helpers for the end-to-end tests: start the real `fingerlab-server`
+//! binary on a free loopback port with its own data folder, open zenoh
+//! client sessions to it (explicit endpoint, no multicast), send commands.
+//! Every process a test starts is killed when its handle drops.
 
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use zenoh::Wait;
+
+/// A binary of this workspace (built by `cargo build --workspace --bins`, which the test script runs).
+pub fn binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("target dir");
+    let path = dir.join(name);
+    assert!(path.exists(), "{} is not built; run `cargo build --workspace --bins` (scripts/test.sh does)", path.display());
+    path
+}
+
+/// A free TCP port on 127.0.0.1 (bound, then released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
+}
+
+/// A running server process.
+pub struct ServerProc {
+    /// The child.
+    pub child: Child,
+    /// Its zenoh port.
+    pub port: u16,
+    /// Its data folder.
+    pub data_dir: PathBuf,
+    /// Its config file.
+    pub config: PathBuf,
+    /// Its stderr log file.
+    pub log: PathBuf,
+    /// stdout lines after "ready".
+    pub stdout: mpsc::Receiver<String>,
+    /// What it printed up to "ready".
+    pub banner: Vec<String>,
+    _tmp: Option<tempfile::TempDir>,
+}
+
+impl ServerProc {
+    /// Starts a server with `extra` TOML appended to a config that sets the
+    /// port, a fresh data folder and the given rate.
+    pub fn start(rate_hz: f64, extra: &str) -> Self {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let data = tmp.path().join("data");
+        let mut s = Self::start_in(&data, tmp.path(), rate_hz, extra, free_port());
+        s._tmp = Some(tmp);
+        s
+    }
+
+    /// Starts a server on `port` with data in `data` (to restart on the same folder).
+    pub fn start_in(data: &Path, dir: &Path, rate_hz: f64, extra: &str, port: u16) -> Self {
+        let config = dir.join(format!("server-{port}.toml"));
+        let top = format!(
+            "rig = \"twin\"\nrate_hz = {rate_hz:?}\ndata_dir = {:?}\nfault_injection = true\n{extra}\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n",
+            data.display().to_string()
+        );
+        std::fs::write(&config, top).expect("write config");
+        let log = dir.join(format!("server-{port}.log"));
+        let mut child = Command::new(binary("fingerlab-server"))
+            .arg("--config")
+            .arg(&config)
+            .env("RUST_LOG", std::env::var("FINGERLAB_TEST_LOG").unwrap_or_else(|_| "info".into()))
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).expect("log file"))
+            .spawn()
+            .expect("start fingerlab-server");
+        let stdout = child.stdout.take().expect("stdout");
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut banner = vec![];
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(line) if line == "ready" => break,
+                Ok(line) => banner.push(line),
+                Err(_) => {
+                    let _ = child.kill();
+                    panic!("server did not become ready; it printed: {banner:?}");
+                }
+            }
+        }
+        Self { child, port, data_dir: data.to_path_buf(), config, log, stdout: rx, banner, _tmp: None }
+    }
+
+    /// Everything the server wrote to stderr (its log) so far.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// The zenoh endpoint.
+    pub fn endpoint(&self) -> String {
+        format!("tcp/127.0.0.1:{}", self.port)
+    }
+
+    /// Sends a signal (libc-free: through `kill`).
+    pub fn signal(&self, sig: &str) {
+        let status = Command::new("kill").arg(format!("-{sig}")).arg(self.child.id().to_string()).status().expect("kill");
+        assert!(status.success());
+    }
+
+    /// Waits for the process to exit.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for ServerProc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A zenoh session in client mode to `endpoint`, multicast scouting off.
+pub fn session(endpoint: &str) -> zenoh::Session {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"client\"").unwrap();
+    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    zenoh::open(c).wait().expect("open zenoh session")
+}
+
+/// Sends a query and returns the reply payload as JSON (or `{"_text": ..}` for text).
+pub fn query(s: &zenoh::Session, key: &str, payload: Option<&[u8]>, attachment: Option<&str>) -> Value {
+    let mut get = s.get(key).timeout(Duration::from_secs(20));
+    if let Some(p) = payload {
+        get = get.payload(p.to_vec());
+    }
+    if let Some(a) = attachment {
+        get = get.attachment(a.as_bytes().to_vec());
+    }
+    let replies = get.wait().expect("get");
+    let reply = replies.recv_timeout(Duration::from_secs(20)).expect("recv").unwrap_or_else(|| panic!("no reply to {key}"));
+    let sample = reply.into_result().unwrap_or_else(|e| panic!("error reply to {key}: {e:?}"));
+    let bytes = sample.payload().to_bytes().into_owned();
+    serde_json::from_slice(&bytes).unwrap_or_else(|_| serde_json::json!({"_text": String::from_utf8_lossy(&bytes)}))
+}
+
+/// The status data (panics if the query is refused).
+pub fn status(s: &zenoh::Session) -> Value {
+    let r = query(s, "fingerlab/twin/status", None, None);
+    assert_eq!(r["ok"], true, "{r}");
+    r["data"].clone()
+}
+
+/// What of the status a rejected command must leave unchanged.
+pub fn settable(status: &Value) -> Value {
+    serde_json::json!({
+        "method": status["method"], "gains": status["gains"], "reference": status["reference"],
+        "run": status["run"], "lease": status["lease"].get("holder"), "safety": status["safety"],
+    })
+}
+
+/// Waits until `f` holds or `timeout` passes.
+pub fn wait_for(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}

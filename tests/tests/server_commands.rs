@@ -1,0 +1,283 @@
+//! Commands on the real server: the hostile corpus, tokens and roles, the
+//! control lease, emergency stop and the watchdogs.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use fingerlab_tests::{ServerProc, query, session, settable, status, wait_for};
+use serde_json::Value;
+use zenoh::Wait;
+
+fn cmd(s: &zenoh::Session, name: &str, payload: &[u8], attachment: Option<&str>) -> Value {
+    query(s, &format!("fingerlab/twin/cmd/{name}"), Some(payload), attachment)
+}
+
+/// (command, payload, expected code): each must be refused and change nothing.
+fn hostile() -> Vec<(&'static str, Vec<u8>, &'static str)> {
+    let mut v: Vec<(&'static str, Vec<u8>, &'static str)> = vec![
+        ("gains", br#"{"schema":1,"kp":NaN}"#.to_vec(), "gains.syntax"),
+        ("gains", br#"{"schema":1,"kp":Infinity}"#.to_vec(), "gains.syntax"),
+        ("gains", br#"{"schema":1,"kd":-Infinity}"#.to_vec(), "gains.syntax"),
+        ("gains", br#"{"schema":1,"lambda":1e999}"#.to_vec(), "gains.syntax"),
+        ("gains", br#"{"schema":1,"kp":-1.5}"#.to_vec(), "gain.kp_out_of_range"),
+        ("gains", br#"{"schema":1,"kp":0.2}"#.to_vec(), "gain.kp_out_of_range"),
+        ("gains", br#"{"schema":1,"kd":-0.1}"#.to_vec(), "gain.kd_out_of_range"),
+        ("gains", br#"{"schema":1,"lambda":0}"#.to_vec(), "gain.lambda_out_of_range"),
+        ("gains", br#"{"schema":1,"k":-1}"#.to_vec(), "gain.k_out_of_range"),
+        ("gains", br#"{"schema":1,"k_s":0}"#.to_vec(), "gain.k_s_out_of_range"),
+        ("gains", br#"{"schema":1,"kd":0.5,"kp":-3}"#.to_vec(), "gain.kp_out_of_range"),
+        ("gains", br#"{"schema":1,"lambda":1.0}"#.to_vec(), "gain.breaks_reference_bound"),
+        ("gains", br#"{"schema":1,"kp":"-0.5"}"#.to_vec(), "gains.wrong_type"),
+        ("gains", br#"{"schema":1,"kp":[1]}"#.to_vec(), "gains.wrong_type"),
+        ("gains", br#"{"schema":1,"gain":1}"#.to_vec(), "gains.unknown_field"),
+        ("gains", br#"{"schema":1}"#.to_vec(), "gains.empty"),
+        ("gains", br#"{"kp":-0.5}"#.to_vec(), "schema.missing"),
+        ("gains", br#"{"schema":2,"kp":-0.5}"#.to_vec(), "schema.unsupported"),
+        ("gains", br#"{"schema":"1","kp":-0.5}"#.to_vec(), "schema.unsupported"),
+        ("gains", b"[1,2]".to_vec(), "gains.not_object"),
+        ("gains", b"\xff\xfe{}".to_vec(), "gains.not_utf8"),
+        ("gains", b"".to_vec(), "gains.syntax"),
+        ("gains", vec![b' '; 70_000], "gains.too_large"),
+        ("method", br#"{"schema":1,"method":"pid"}"#.to_vec(), "method.unknown"),
+        ("method", br#"{"schema":1,"method":7}"#.to_vec(), "method.wrong_type"),
+        ("method", br#"{"schema":1}"#.to_vec(), "method.missing"),
+        ("reference", b"t_s,angle_rad\n0,0.5\n1,NaN\n".to_vec(), "trajectory.not_finite"),
+        ("reference", b"t_s,angle_rad\n0,0.5\n1,inf\n".to_vec(), "trajectory.not_finite"),
+        ("reference", b"t_s,angle_rad\n0,0.5\n0,0.6\n".to_vec(), "trajectory.time_not_increasing"),
+        ("reference", b"t_s,angle_rad\n0,0.5\n2,0.6\n1,0.7\n".to_vec(), "trajectory.time_not_increasing"),
+        ("reference", b"t_s,angle_rad\n0,3.9\n".to_vec(), "trajectory.angle_out_of_range"),
+        ("reference", b"t_s,angle_rad\n0,-0.1\n".to_vec(), "trajectory.angle_out_of_range"),
+        ("reference", b"".to_vec(), "trajectory.empty"),
+        ("reference", b"t_s,angle_rad\n".to_vec(), "trajectory.empty"),
+        ("reference", b"time,angle\n0,1\n".to_vec(), "trajectory.bad_header"),
+        ("reference", b"t_s,angle_rad\n0,abc\n".to_vec(), "trajectory.bad_number"),
+        ("reference", b"t_s,angle_rad\n-1,0.5\n".to_vec(), "trajectory.time_negative"),
+        ("reference", br#"{"schema":1,"points":[]}"#.to_vec(), "trajectory.empty"),
+        ("reference", br#"{"schema":3,"points":[{"t_s":0,"angle_rad":0.1}]}"#.to_vec(), "trajectory.wrong_schema"),
+        ("reference", br#"{"schema":1,"points":[{"t_s":"0","angle_rad":0.1}]}"#.to_vec(), "trajectory.syntax"),
+        ("reference", br#"{"schema":1,"points":[{"t_s":0}]}"#.to_vec(), "trajectory.syntax"),
+        ("reference", b"\xc3\x28".to_vec(), "trajectory.not_utf8"),
+        ("run", br#"{"schema":1,"action":"launch"}"#.to_vec(), "run.unknown_action"),
+        ("run", br#"{"schema":1}"#.to_vec(), "run.missing_action"),
+        ("run", br#"{"schema":1,"action":"stop"}"#.to_vec(), "run.not_active"),
+        ("run", br#"{"schema":1,"action":"start","seed":-4}"#.to_vec(), "run.wrong_type"),
+        ("run", br#"{"schema":1,"action":"start","duration_s":-1}"#.to_vec(), "run.duration_out_of_range"),
+        ("run", br#"{"schema":1,"action":"start","label":"a\nb"}"#.to_vec(), "run.bad_label"),
+        ("estop", br#"{"schema":1,"when":"now"}"#.to_vec(), "estop.unknown_field"),
+        ("lease", br#"{"schema":1,"action":"borrow"}"#.to_vec(), "lease.unknown_action"),
+        ("fault", br#"{"schema":1,"fault":"meteor"}"#.to_vec(), "fault.unknown"),
+    ];
+    // a huge reference: over the 64 MiB limit
+    v.push(("reference", vec![b'0'; 64 * 1024 * 1024 + 1], "trajectory.too_large"));
+    v
+}
+
+#[test]
+fn every_hostile_input_is_refused_with_its_code_and_changes_nothing() {
+    let server = ServerProc::start(20.0, "");
+    let s = session(&server.endpoint());
+    let events: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let sink = events.clone();
+    let _sub = s
+        .declare_subscriber("fingerlab/twin/events")
+        .callback(move |sample| sink.lock().unwrap().push(serde_json::from_slice(&sample.payload().to_bytes()).unwrap()))
+        .wait()
+        .unwrap();
+    let before = settable(&status(&s));
+    let corpus = hostile();
+    assert!(corpus.len() >= 50, "{} inputs", corpus.len());
+    for (name, payload, code) in &corpus {
+        let r = cmd(&s, name, payload, None);
+        assert_eq!(r["ok"], false, "cmd/{name} {:?} was accepted", String::from_utf8_lossy(&payload[..payload.len().min(60)]));
+        assert_eq!(r["code"], *code, "cmd/{name}: {r}");
+        assert!(r["message"].as_str().is_some_and(|m| m.len() > 10), "a sentence: {r}");
+        assert_eq!(settable(&status(&s)), before, "cmd/{name} {code} changed the state");
+    }
+    // rejections are published as events
+    assert!(wait_for(Duration::from_secs(5), || events.lock().unwrap().iter().filter(|e| e["kind"] == "rejected").count() >= corpus.len()));
+    // and a good command still works
+    let r = cmd(&s, "gains", br#"{"schema":1,"kp":-0.5}"#, None);
+    assert_eq!(r["ok"], true, "{r}");
+    assert_eq!(status(&s)["gains"]["kp"], -0.5);
+}
+
+fn hash(token: &str) -> String {
+    let out = std::process::Command::new(fingerlab_tests::binary("fingerlab-server")).args(["hash-token", token]).output().unwrap();
+    String::from_utf8(out.stdout).unwrap().trim().to_string()
+}
+
+#[test]
+fn writes_need_an_operator_token_and_the_lease() {
+    let tokens = format!(
+        "[[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"bob\"\nrole = \"operator\"\nsha256 = \"{}\"\n\
+         [[tokens]]\nname = \"vic\"\nrole = \"viewer\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"root\"\nrole = \"admin\"\nsha256 = \"{}\"\n",
+        hash("ada-token"), hash("bob-token"), hash("vic-token"), hash("root-token")
+    );
+    let server = ServerProc::start(20.0, &tokens);
+    assert!(server.banner.iter().any(|l| l.contains("4 access token(s)")), "{:?}", server.banner);
+    let s = session(&server.endpoint());
+    let before = settable(&status(&s));
+    let gains = br#"{"schema":1,"kp":-0.5}"#;
+    for (att, code) in [(None, "auth.missing_token"), (Some("wrong"), "auth.bad_token"), (Some("vic-token"), "auth.forbidden")] {
+        for name in ["gains", "method", "reference", "run", "estop", "lease"] {
+            let payload: &[u8] = match name {
+                "method" => br#"{"schema":1,"method":"rcf"}"#,
+                "reference" => b"t_s,angle_rad\n0,0.1\n",
+                "run" => br#"{"schema":1,"action":"start"}"#,
+                "lease" => br#"{"schema":1,"action":"acquire"}"#,
+                "estop" => b"",
+                _ => gains,
+            };
+            let r = cmd(&s, name, payload, att);
+            assert_eq!(r["code"], code, "cmd/{name} with {att:?}: {r}");
+        }
+        assert_eq!(settable(&status(&s)), before);
+    }
+    // ada writes and so holds the lease; bob is refused, except for an emergency stop
+    let ada = r#"{"token":"ada-token","client":"ada-laptop"}"#;
+    assert_eq!(cmd(&s, "gains", gains, Some(ada))["ok"], true);
+    assert_eq!(status(&s)["lease"]["holder"], "ada-laptop");
+    let r = cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some("bob-token"));
+    assert_eq!(r["code"], "lease.held", "{r}");
+    assert!(r["message"].as_str().unwrap().contains("ada-laptop"));
+    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("bob-token"))["code"], "auth.forbidden");
+    assert_eq!(cmd(&s, "estop", b"", Some("bob-token"))["ok"], true, "estop is always honoured");
+    assert_eq!(status(&s)["lease"]["holder"], "ada-laptop", "estop does not take the lease");
+    // an admin takes over
+    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("root-token"))["ok"], true);
+    assert_eq!(status(&s)["lease"]["holder"], "root");
+    assert_eq!(cmd(&s, "gains", gains, Some(ada))["code"], "lease.held");
+    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"release"}"#, Some("root-token"))["ok"], true);
+    assert_eq!(cmd(&s, "gains", gains, Some(ada))["ok"], true);
+    // R5: no token text in anything the server printed
+    drop(s);
+    let mut printed = server.banner.join("\n") + &server.log();
+    while let Ok(line) = server.stdout.try_recv() {
+        printed.push_str(&line);
+    }
+    assert!(!printed.is_empty());
+    for t in ["ada-token", "bob-token", "vic-token", "root-token", "wrong"] {
+        assert!(!printed.contains(t), "token {t} appears in the server's output");
+    }
+}
+
+#[test]
+fn lease_expires_when_its_holder_goes_silent() {
+    let server = ServerProc::start(20.0, "[lease]\ntimeout_s = 1.0\n");
+    let s = session(&server.endpoint());
+    let a = r#"{"client":"alice"}"#;
+    let b = r#"{"client":"bruno"}"#;
+    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"acquire"}"#, Some(a))["ok"], true);
+    assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some(b))["code"], "lease.held");
+    std::thread::sleep(Duration::from_millis(1300));
+    assert!(status(&s)["lease"].is_null(), "expired lease not shown");
+    assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some(b))["ok"], true);
+    assert_eq!(status(&s)["lease"]["holder"], "bruno");
+}
+
+/// Collects `pressure` and `events` messages.
+struct Watch {
+    pressure: Arc<Mutex<Vec<Value>>>,
+    events: Arc<Mutex<Vec<Value>>>,
+    _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+fn watch(s: &zenoh::Session) -> Watch {
+    let pressure: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let events: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let mut subs = vec![];
+    for (key, sink) in [("fingerlab/twin/pressure", pressure.clone()), ("fingerlab/twin/events", events.clone())] {
+        subs.push(
+            s.declare_subscriber(key)
+                .callback(move |sample| sink.lock().unwrap().push(serde_json::from_slice(&sample.payload().to_bytes()).unwrap()))
+                .wait()
+                .unwrap(),
+        );
+    }
+    Watch { pressure, events, _subs: subs }
+}
+
+fn event(w: &Watch, kind: &str, code: Option<&str>) -> Option<Value> {
+    w.events.lock().unwrap().iter().find(|e| e["kind"] == kind && code.is_none_or(|c| e["code"] == c)).cloned()
+}
+
+fn start_long_run(s: &zenoh::Session) {
+    let r = cmd(s, "run", br#"{"schema":1,"action":"start","duration_s":60}"#, None);
+    assert_eq!(r["ok"], true, "{r}");
+}
+
+#[test]
+fn emergency_stop_zeroes_the_next_command() {
+    let server = ServerProc::start(20.0, "");
+    let s = session(&server.endpoint());
+    let w = watch(&s);
+    start_long_run(&s);
+    // wait until the finger is pressurised
+    assert!(wait_for(Duration::from_secs(10), || w.pressure.lock().unwrap().last().is_some_and(|p| p["command_kpa"].as_f64().unwrap() > 1.0)));
+    let seq_before = w.pressure.lock().unwrap().last().unwrap()["seq"].as_u64().unwrap();
+    assert_eq!(cmd(&s, "estop", b"", None)["ok"], true);
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "safety_trip", Some("safety.estop")).is_some()));
+    let trip_seq = event(&w, "safety_trip", Some("safety.estop")).unwrap()["seq"].as_u64().unwrap();
+    // honoured within one sample period of its arrival (the loop took it at the next step)
+    assert!(trip_seq <= seq_before + 2, "estop at step {trip_seq}, request after step {seq_before}");
+    assert!(wait_for(Duration::from_secs(5), || w.pressure.lock().unwrap().iter().any(|p| p["seq"].as_u64().unwrap() > trip_seq + 2)));
+    let p = w.pressure.lock().unwrap();
+    let at_trip = p.iter().find(|m| m["seq"] == trip_seq).expect("the trip step was published");
+    assert_eq!(at_trip["command_kpa"], 0.0, "the command of the step that took the estop is 0 kPa");
+    assert!(p.iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).all(|m| m["command_kpa"] == 0.0));
+    drop(p);
+    let st = status(&s);
+    assert_eq!(st["safety"]["state"], "tripped");
+    assert_eq!(st["safety"]["code"], "safety.estop");
+    assert_eq!(st["run"]["active"], false);
+    assert!(event(&w, "run_stop", Some("safety.estop")).is_some());
+    // a new run clears the safe state
+    start_long_run(&s);
+    assert_eq!(status(&s)["safety"]["state"], "ok");
+}
+
+#[test]
+fn watchdogs_trip_within_three_periods_and_the_server_serves_on() {
+    let server = ServerProc::start(20.0, "");
+    let s = session(&server.endpoint());
+    let w = watch(&s);
+    // backend goes silent
+    start_long_run(&s);
+    std::thread::sleep(Duration::from_millis(300));
+    let r = cmd(&s, "fault", br#"{"schema":1,"fault":"stall_backend"}"#, None);
+    assert_eq!(r["ok"], true, "{r}");
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "safety_trip", Some("safety.backend_silent")).is_some()));
+    let injected = event(&w, "fault_injected", None).unwrap()["seq"].as_u64().unwrap();
+    let tripped = event(&w, "safety_trip", Some("safety.backend_silent")).unwrap()["seq"].as_u64().unwrap();
+    assert!(tripped - injected <= 4, "fault queued after step {injected}, trip at step {tripped}");
+    assert_eq!(status(&s)["run"]["active"], false);
+    assert!(w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= tripped).all(|m| m["command_kpa"] == 0.0));
+    // the backend comes back: a new run starts without restarting the server
+    assert_eq!(cmd(&s, "fault", br#"{"schema":1,"fault":"resume_backend"}"#, None)["ok"], true);
+    start_long_run(&s);
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(status(&s)["run"]["active"], true);
+    // the loop overruns its deadlines
+    assert_eq!(cmd(&s, "fault", br#"{"schema":1,"fault":"overrun","samples":6}"#, None)["ok"], true);
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "safety_trip", Some("safety.deadline_missed")).is_some()));
+    let st = status(&s);
+    assert_eq!(st["run"]["active"], false);
+    assert!(st["timing"]["deadline_misses"].as_u64().unwrap() >= 3);
+}
+
+#[test]
+fn method_switch_and_gain_change_mid_run_are_events() {
+    let server = ServerProc::start(20.0, "");
+    let s = session(&server.endpoint());
+    let w = watch(&s);
+    start_long_run(&s);
+    assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"c-rcf"}"#, None)["ok"], true);
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "method_switch", None).is_some()));
+    assert_eq!(status(&s)["method"], "c-rcf");
+    assert_eq!(cmd(&s, "run", br#"{"schema":1,"action":"stop"}"#, None)["ok"], true);
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "run_stop", Some("run.stopped")).is_some()));
+    // liveliness: the rig is discoverable
+    let replies = s.liveliness().get("fingerlab/*/alive").timeout(Duration::from_secs(5)).wait().unwrap();
+    let reply = replies.recv_timeout(Duration::from_secs(5)).unwrap().expect("a live rig");
+    assert_eq!(reply.result().unwrap().key_expr().as_str(), "fingerlab/twin/alive");
+}
