@@ -217,7 +217,7 @@ pub fn spawn(parts: LoopParts, priority: i32, cpu: Option<usize>) -> std::io::Re
     std::thread::Builder::new().name("fingerlab-loop".into()).spawn(move || {
         let message = crate::rt::apply(priority, cpu);
         let _ = parts.outputs.events.try_send(LoopEvent::Scheduling { message });
-        run(parts)
+        drop(run(parts));
     })
 }
 
@@ -227,7 +227,9 @@ fn send_event(parts: &LoopParts, ev: LoopEvent) {
     }
 }
 
-fn run(mut parts: LoopParts) {
+/// The loop itself, on the calling thread, until [`LoopCmd::Shutdown`]. It
+/// hands its parts back, so that even their teardown happens outside it.
+pub fn run(mut parts: LoopParts) -> LoopParts {
     let dt = parts.period.as_secs_f64();
     let period_ns = parts.period.as_nanos() as u64;
     let start = Instant::now();
@@ -384,7 +386,7 @@ fn run(mut parts: LoopParts) {
             let _ = parts.backend.apply(0.0);
             send_event(&parts, LoopEvent::Ended { seq });
             parts.shared.running.store(false, Ordering::Release);
-            return;
+            return parts;
         }
         if overrun > 0 {
             overrun -= 1;
