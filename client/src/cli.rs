@@ -6,8 +6,9 @@ use clap::{Args, Parser, Subcommand};
 
 const EXIT_CODES: &str = "\
 Exit codes: 0 ok; 1 I/O or internal error; 2 bad command line; \
-3 bad input file (trajectory, disturbance, model, run CSV); \
-4 refused value (a gain or parameter outside its bound).";
+3 bad input file (trajectory, disturbance, model, run CSV, plan); \
+4 refused value or command; 5 authentication failure (token, lease); \
+6 rig unreachable; 7 run ended by a safety trip.";
 
 /// fingerlab: the paper's soft-finger control method (An, Deng, Morohoshi,
 /// Electronics 2024) on a digital twin: simulate, compare methods, identify hysteresis.
@@ -37,6 +38,47 @@ pub enum Command {
     #[command(after_help = "Example:\n  fingerlab identify --run sweep.csv --out model.json\n  \
         fingerlab sim --method proposed-inverse --model model.json --out identified.csv")]
     Identify(IdentifyArgs),
+    /// List the rigs alive on the network, with their status.
+    #[command(after_help = "Example:\n  fingerlab rigs --connect tcp/127.0.0.1:7447")]
+    Rigs(RigsArgs),
+    /// Show a rig's status: run, method, gains, safety, lease, loop timing.
+    #[command(after_help = "Example:\n  fingerlab status twin\n  fingerlab status twin --json")]
+    Status(RigArgs),
+    /// Live angle, pressure and error of a rig (one line per sample when not on a terminal).
+    #[command(after_help = "Example:\n  fingerlab watch twin\n  fingerlab watch twin --json --duration 10 > samples.jsonl")]
+    Watch(WatchArgs),
+    /// Install a reference trajectory on a rig (checked here first, with line and column).
+    #[command(after_help = "Example:\n  fingerlab upload twin staircase\n  fingerlab upload twin my_reference.csv")]
+    Upload(UploadArgs),
+    /// Change any of a rig's gains, all or none.
+    #[command(after_help = "Example:\n  fingerlab gains twin --kp -0.5 --lambda 3.5")]
+    Gains(GainsArgs),
+    /// Switch a rig's method (bumpless, also during a run).
+    #[command(after_help = "Example:\n  fingerlab method twin proposed-inverse")]
+    Method(MethodArgs),
+    /// Start or stop a run.
+    #[command(after_help = "Example:\n  fingerlab run twin start --label trial-1 --wait\n  fingerlab run twin stop")]
+    Run(RunArgs),
+    /// Emergency stop: command 0 kPa and the run stopped, now.
+    #[command(after_help = "Example:\n  fingerlab estop twin")]
+    Estop(RigArgs),
+    /// List a rig's recorded runs.
+    #[command(after_help = "Example:\n  fingerlab runs twin --json")]
+    Runs(RigArgs),
+    /// Download one recorded run (samples.csv and manifest.json).
+    #[command(after_help = "Example:\n  fingerlab fetch twin 20261212T110000Z-1 --out runs/\n  \
+        fingerlab compare --methods none --runs runs/20261212T110000Z-1 --out cmp")]
+    Fetch(FetchArgs),
+    /// Run a plan (each reference x each method: set, run, wait, fetch) and write the comparison.
+    #[command(after_help = "Example plan (plan.toml):\n  methods = [\"proposed\", \"c-rcf\"]\n  references = [\"staircase\"]\n  seed = 1\n\n\
+        Example:\n  fingerlab experiment twin plan.toml --out out/experiment")]
+    Experiment(ExperimentArgs),
+    /// Print a shell completion script.
+    #[command(after_help = "Example:\n  fingerlab completions bash > /etc/bash_completion.d/fingerlab")]
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
 }
 
 /// The reference and how long to run.
@@ -130,9 +172,13 @@ pub struct SimArgs {
 /// `fingerlab compare`.
 #[derive(Debug, Clone, Args)]
 pub struct CompareArgs {
-    /// `all` or a comma-separated list of method ids.
-    #[arg(long, value_name = "all|ID,ID..", default_value = "all")]
+    /// `all`, `none`, or a comma-separated list of method ids to simulate.
+    #[arg(long, value_name = "all|none|ID,ID..", default_value = "all")]
     pub methods: String,
+    /// Recorded runs to score and plot beside the simulated ones: folders from
+    /// `fingerlab fetch` (samples.csv + manifest.json) or run CSV files.
+    #[arg(long, value_name = "RUN", num_args = 1..)]
+    pub runs: Vec<PathBuf>,
     /// Number of seeds (0..N) every method runs on.
     #[arg(long, value_name = "N", default_value_t = 5)]
     pub seeds: u64,
@@ -194,4 +240,155 @@ pub struct IdentifyArgs {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `fingerlab rigs`.
+#[derive(Debug, Clone, Args)]
+pub struct RigsArgs {
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab status` and other commands that take only a rig.
+#[derive(Debug, Clone, Args)]
+pub struct RigArgs {
+    /// Rig id.
+    #[arg(default_value = "twin")]
+    pub rig: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab watch`.
+#[derive(Debug, Clone, Args)]
+pub struct WatchArgs {
+    /// Rig id.
+    #[arg(default_value = "twin")]
+    pub rig: String,
+    /// Stop after this many seconds [default: until interrupted].
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// One JSON object per sample.
+    #[arg(long)]
+    pub json: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab upload`.
+#[derive(Debug, Clone, Args)]
+pub struct UploadArgs {
+    /// Rig id.
+    pub rig: String,
+    /// A preset (staircase, sine, ramp) or a trajectory file (CSV `t_s,angle_rad` or JSON).
+    #[arg(value_name = "FILE|PRESET")]
+    pub reference: String,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab gains`.
+#[derive(Debug, Clone, Args)]
+pub struct GainsArgs {
+    /// Rig id.
+    pub rig: String,
+    /// K (eq. 30); K > 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub k: Option<f64>,
+    /// lambda (eq. 15); lambda > 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub lambda: Option<f64>,
+    /// Kp (eq. 15); -1 < Kp < 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kp: Option<f64>,
+    /// Kd (eq. 15); Kd >= 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kd: Option<f64>,
+    /// K_s (eqs. 29, 31); K_s > 0.
+    #[arg(long, allow_negative_numbers = true)]
+    pub ks: Option<f64>,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab method`.
+#[derive(Debug, Clone, Args)]
+pub struct MethodArgs {
+    /// Rig id.
+    pub rig: String,
+    /// Method id: rcf, c-rcf, c-pd-rcf, hs-c-pd-rcf, proposed, proposed-inverse.
+    pub method: String,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Rig id.
+    pub rig: String,
+    /// `start` or `stop`.
+    #[arg(value_parser = ["start", "stop"])]
+    pub action: String,
+    /// Run label.
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Twin seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run length (s) [default: the reference's].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// Wait until the run ends and report how.
+    #[arg(long)]
+    pub wait: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab fetch`.
+#[derive(Debug, Clone, Args)]
+pub struct FetchArgs {
+    /// Rig id.
+    pub rig: String,
+    /// Run id (from `fingerlab runs`).
+    pub run: String,
+    /// Folder to write `<run>/samples.csv` and `<run>/manifest.json` into.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab experiment`.
+#[derive(Debug, Clone, Args)]
+pub struct ExperimentArgs {
+    /// Rig id.
+    pub rig: String,
+    /// The plan: `methods = [..]`, `references = [..]`, optional `seed`, `label`, `duration_s`.
+    #[arg(value_name = "PLAN.toml")]
+    pub plan: PathBuf,
+    /// Output folder (runs/, summary.md, summary.json, figures/).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
 }

@@ -6,7 +6,10 @@
 //! | 1 | an I/O or internal error (a file could not be written, ...) |
 //! | 2 | bad command line (unknown flag, missing argument; from clap) |
 //! | 3 | a bad input file (trajectory, disturbance, model, run CSV) |
-//! | 4 | a refused value (a gain or parameter outside its bound) |
+//! | 4 | a refused value or command (a gain outside its bound, a command the rig refused) |
+//! | 5 | an authentication failure (missing, wrong or viewer token; lease held by another) |
+//! | 6 | the rig is unreachable (no zenoh connection, no reply) |
+//! | 7 | a run ended by a safety trip (with `run start --wait`) |
 
 use std::fmt;
 use std::path::Path;
@@ -18,8 +21,14 @@ pub enum Exit {
     Internal = 1,
     /// 3: a bad input file.
     BadFile = 3,
-    /// 4: a refused value.
+    /// 4: a refused value or command.
     Refused = 4,
+    /// 5: authentication failure.
+    Auth = 5,
+    /// 6: unreachable rig.
+    Unreachable = 6,
+    /// 7: a run ended by a safety trip.
+    Tripped = 7,
 }
 
 /// A failed command: exit category, stable code, and a sentence for people.
@@ -42,6 +51,11 @@ impl Failure {
     /// A bad file: the message is prefixed by the path (and the position it may carry).
     pub fn bad_file(path: &Path, code: &str, message: impl fmt::Display) -> Self {
         Self { exit: Exit::BadFile, code: code.to_string(), message: format!("{}: {message}", path.display()) }
+    }
+
+    /// A failure of category `exit`.
+    pub fn new(exit: Exit, code: &str, message: impl Into<String>) -> Self {
+        Self { exit, code: code.to_string(), message: message.into() }
     }
 
     /// An I/O error on `path`.

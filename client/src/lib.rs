@@ -1,6 +1,8 @@
-//! `fingerlab`: the command-line tool. This half is offline: run the
-//! paper's experiments on the digital twin (`sim`, `compare`, `sweep`,
-//! `identify`). Remote operation of a rig comes with the server.
+//! `fingerlab`: the command-line tool. Offline, it runs the paper's
+//! experiments on the digital twin (`sim`, `compare`, `sweep`, `identify`);
+//! remotely, it operates any rig over zenoh (`rigs`, `status`, `watch`,
+//! `upload`, `gains`, `method`, `run`, `estop`, `runs`, `fetch`,
+//! `experiment`).
 //!
 //! The binary is a thin shell: [`cli`] declares the flags, [`setup`] turns
 //! them into validated configurations of `fingerlab-control`, and each
@@ -13,6 +15,7 @@ pub mod cli;
 pub mod commands;
 pub mod failure;
 pub mod plots;
+pub mod remote;
 pub mod report;
 pub mod run_csv;
 pub mod setup;
@@ -27,5 +30,21 @@ pub fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Compare(a) => commands::compare::run(a),
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Identify(a) => commands::identify::run(a),
+        Command::Rigs(a) => commands::remote::rigs(a),
+        Command::Status(a) => commands::remote::status(a),
+        Command::Watch(a) => commands::remote::watch(a),
+        Command::Upload(a) => commands::remote::upload(a),
+        Command::Gains(a) => commands::remote::gains(a),
+        Command::Method(a) => commands::remote::method(a),
+        Command::Run(a) => commands::remote::run(a),
+        Command::Estop(a) => commands::remote::estop(a),
+        Command::Runs(a) => commands::remote::runs(a),
+        Command::Fetch(a) => commands::remote::fetch(a),
+        Command::Experiment(a) => commands::experiment::run(a),
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(*shell, &mut cmd, "fingerlab", &mut std::io::stdout());
+            Ok(())
+        }
     }
 }

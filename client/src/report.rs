@@ -56,13 +56,13 @@ fn metric(key: &str, s: &Scores, truth: &Scores) -> Option<f64> {
     }
 }
 
-/// One method's summary.
+/// One method's (or one recorded run group's) summary.
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodSummary {
-    /// Method id.
-    pub method: Method,
-    /// The paper's name.
-    pub paper_name: &'static str,
+    /// Method id, or the name of a recorded run.
+    pub method: String,
+    /// The paper's name of the method, or what the run is.
+    pub paper_name: String,
     /// Seeds run.
     pub seeds: Vec<u64>,
     /// key -> stat, in [`METRICS`] order.
@@ -85,12 +85,17 @@ pub struct SeedScores {
 impl MethodSummary {
     /// Summarises one method's runs `(seed, measured scores, truth scores)`.
     pub fn new(method: Method, runs: Vec<SeedScores>) -> Self {
+        Self::named(method.id().to_string(), method.paper_name().to_string(), runs)
+    }
+
+    /// Summarises runs under any name.
+    pub fn named(name: String, description: String, runs: Vec<SeedScores>) -> Self {
         let mut metrics = serde_json::Map::new();
         for (key, _) in METRICS {
             let stat = Stat::of(runs.iter().map(|r| metric(key, &r.scores, &r.truth_scores)));
             metrics.insert(key.to_string(), serde_json::to_value(stat).expect("stat serialises"));
         }
-        Self { method, paper_name: method.paper_name(), seeds: runs.iter().map(|r| r.seed).collect(), metrics, runs }
+        Self { method: name, paper_name: description, seeds: runs.iter().map(|r| r.seed).collect(), metrics, runs }
     }
 
     fn stat(&self, key: &str) -> Option<Stat> {

@@ -104,29 +104,24 @@ fn p7(seconds: f64) -> Value {
     }
     let s = peer(&[server.endpoint(), format!("tcp/127.0.0.1:{bare_port}")]);
     type Rx = Arc<Mutex<Vec<(u64, u64, usize)>>>;
-    let (srv, bar): (Rx, Rx) = (Arc::default(), Arc::default());
-    let sink = srv.clone();
-    let _a = s
-        .declare_subscriber("fingerlab/twin/angle")
-        .callback(move |m| {
-            let now = unix_us();
-            let b = m.payload().to_bytes();
-            let v: Value = serde_json::from_slice(&b).unwrap();
-            sink.lock().unwrap().push((v["seq"].as_u64().unwrap(), now.saturating_sub(v["published_unix_us"].as_u64().unwrap()), b.len()));
-        })
-        .wait()
-        .unwrap();
-    let sink = bar.clone();
-    let _b = s
-        .declare_subscriber("bench/bare")
-        .callback(move |m| {
-            let now = unix_us();
-            let b = m.payload().to_bytes();
-            let v: Value = serde_json::from_slice(&b).unwrap();
-            sink.lock().unwrap().push((v["seq"].as_u64().unwrap(), now.saturating_sub(v["published_unix_us"].as_u64().unwrap()), b.len()));
-        })
-        .wait()
-        .unwrap();
+    // (seq, latency us, payload bytes) of every message on `key`
+    let latencies = |key: &str| -> (Rx, zenoh::pubsub::Subscriber<()>) {
+        let rx: Rx = Arc::default();
+        let sink = rx.clone();
+        let sub = s
+            .declare_subscriber(key.to_string())
+            .callback(move |m| {
+                let now = unix_us();
+                let b = m.payload().to_bytes();
+                let v: Value = serde_json::from_slice(&b).unwrap();
+                sink.lock().unwrap().push((v["seq"].as_u64().unwrap(), now.saturating_sub(v["published_unix_us"].as_u64().unwrap()), b.len()));
+            })
+            .wait()
+            .unwrap();
+        (rx, sub)
+    };
+    let (srv, _a) = latencies("fingerlab/twin/angle");
+    let (bar, _b) = latencies("bench/bare");
     let _ = bare.wait();
     let srv = srv.lock().unwrap().clone();
     let bar = bar.lock().unwrap().clone();

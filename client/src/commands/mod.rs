@@ -2,7 +2,9 @@
 //! files and printed output, so tests can call it directly.
 
 pub mod compare;
+pub mod experiment;
 pub mod identify;
+pub mod remote;
 pub mod sim;
 pub mod sweep;
 
