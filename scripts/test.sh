@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2"
 
-# the end-to-end tests start the real binaries
-cargo build --workspace --bins --locked
-# unit, property and end-to-end tests, and the benchmarks once in test mode
+# Unit, property and end-to-end tests, and the benchmarks once in test mode.
+# Building the tests also builds every binary the end-to-end tests start
+# (each binary's package has integration tests of its own).
 cargo test --workspace --all-targets --locked

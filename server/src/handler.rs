@@ -256,8 +256,15 @@ impl Handler {
     /// Runs a write command from a caller identified by `attachment`.
     pub fn command(&self, cmd: Command, payload: &[u8], attachment: Option<&[u8]>) -> Reply {
         let caller = self.auth.caller(attachment);
+        // a large reference is parsed without holding the state (status
+        // queries and loop events go on meanwhile), but only for callers who
+        // may write at all
+        let parsed = (cmd == Command::Reference && caller.role >= Some(Role::Operator)).then(|| {
+            let limit = self.lock().gains.reference_limit();
+            validate::reference(payload, limit)
+        });
         let mut state = self.lock();
-        match self.apply(cmd, payload, &caller, &mut state) {
+        match self.apply(cmd, payload, parsed, &caller, &mut state) {
             Ok(data) => {
                 self.publish_state(&state);
                 Reply::accepted(data)
@@ -273,7 +280,14 @@ impl Handler {
         self.loop_tx.try_send(cmd).map_err(|_| reject("server.busy", "the control loop is not taking commands right now; try again"))
     }
 
-    fn apply(&self, cmd: Command, payload: &[u8], caller: &Caller, state: &mut State) -> Result<Option<serde_json::Value>, ProtoError> {
+    fn apply(
+        &self,
+        cmd: Command,
+        payload: &[u8],
+        parsed: Option<Result<Trajectory, ProtoError>>,
+        caller: &Caller,
+        state: &mut State,
+    ) -> Result<Option<serde_json::Value>, ProtoError> {
         // 1. rights
         let role = match (caller.role, caller.refusal) {
             (Some(r), _) => r,
@@ -308,7 +322,17 @@ impl Handler {
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
         let data = match cmd {
             Command::Reference => {
-                let t = validate::reference(payload, state.gains.reference_limit())?;
+                let t = match parsed {
+                    Some(r) => r?,
+                    None => validate::reference(payload, state.gains.reference_limit())?,
+                };
+                // the gains may have changed while it was parsed
+                if t.max_angle() > state.gains.reference_limit() {
+                    return Err(reject(
+                        "trajectory.angle_out_of_range",
+                        format!("the reference reaches {} rad, beyond {:.4} rad for the current gains", t.max_angle(), state.gains.reference_limit()),
+                    ));
+                }
                 let i = info(&t);
                 self.send(LoopCmd::SetReference(Box::new(t)))?;
                 state.reference_max = i.max_angle_rad;

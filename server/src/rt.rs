@@ -5,6 +5,14 @@
 pub fn apply(priority: i32, cpu: Option<usize>) -> String {
     let mut notes = Vec::new();
     if priority > 0 {
+        // no page faults on the loop: lock the process's memory (as real-time programs do)
+        // SAFETY: plain syscall with valid flags.
+        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if rc == 0 {
+            notes.push("memory locked (mlockall)".to_string());
+        } else {
+            notes.push(format!("mlockall refused by the OS ({})", std::io::Error::last_os_error()));
+        }
         let param = libc::sched_param { sched_priority: priority };
         // SAFETY: plain syscall on the calling thread with a valid parameter struct.
         let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
