@@ -88,7 +88,13 @@ struct State {
     reference: ReferenceInfo,
     reference_max: f64,
     run: RunState,
+    /// A stop (or emergency stop) was sent for the current run; the loop has
+    /// not confirmed yet. A new start may follow at once: the loop takes
+    /// commands in order.
+    stopping: bool,
     current: Option<CurrentRun>,
+    /// A run asked to stop and already replaced by a new one, until the loop confirms.
+    ending: Option<CurrentRun>,
     next_run: u64,
     safety: SafetyState,
     lease: Option<Lease>,
@@ -139,7 +145,9 @@ impl Handler {
             reference: info(reference),
             reference_max: reference.max_angle(),
             run: RunState { active: false, run_id: None, label: None, duration_s: None },
+            stopping: false,
             current: None,
+            ending: None,
             next_run: 1,
             safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
             lease: None,
@@ -360,6 +368,7 @@ impl Handler {
                         return Err(reject("run.not_active", "no run is active"));
                     }
                     self.send(LoopCmd::Stop)?;
+                    state.stopping = true;
                     None
                 }
             },
@@ -367,6 +376,7 @@ impl Handler {
                 validate::estop(payload)?;
                 // blocking send: an emergency stop must never be dropped
                 self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject("server.stopped", "the control loop has ended"))?;
+                state.stopping = state.run.active;
                 self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.client), seq, state);
                 None
             }
@@ -414,7 +424,7 @@ impl Handler {
         seed: Option<u64>,
         duration_s: Option<f64>,
     ) -> Result<serde_json::Value, ProtoError> {
-        if state.run.active {
+        if state.run.active && !state.stopping {
             return Err(reject("run.already_active", format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
         }
         let dt = 1.0 / self.config.rate_hz;
@@ -455,6 +465,8 @@ impl Handler {
         self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject("server.stopped", "the recorder has ended"))?;
         self.send(LoopCmd::Start { run: number, seed, samples: samples as u64 })?;
         state.next_run += 1;
+        state.stopping = false;
+        state.ending = state.current.take();
         state.run = RunState { active: true, run_id: Some(id.clone()), label, duration_s: Some(duration) };
         state.current = Some(CurrentRun { number, id: id.clone(), dropped_at_start: self.shared.recorder_dropped.load(Ordering::Relaxed) });
         state.safety.state = "ok".into();
@@ -478,17 +490,19 @@ impl Handler {
                     StopReason::Tripped(_) => "tripped",
                     StopReason::Shutdown => "shutdown",
                 };
-                let id = state.current.as_ref().filter(|c| c.number == run).map(|c| c.id.clone()).unwrap_or_default();
+                let this = state.current.as_ref().filter(|c| c.number == run).or(state.ending.as_ref().filter(|c| c.number == run));
+                let id = this.map(|c| c.id.clone()).unwrap_or_default();
+                let dropped_at_start = this.map(|c| c.dropped_at_start).unwrap_or(0);
                 self.emit("run_stop", Some(reason.code()), format!("run {id} {status} after {samples} samples"), Some(seq), &state);
-                let dropped = state
-                    .current
-                    .as_ref()
-                    .map(|c| self.shared.recorder_dropped.load(Ordering::Relaxed) - c.dropped_at_start)
-                    .unwrap_or(0);
+                let dropped = self.shared.recorder_dropped.load(Ordering::Relaxed).saturating_sub(dropped_at_start);
+                if state.ending.as_ref().is_some_and(|c| c.number == run) {
+                    state.ending = None;
+                }
                 let _ = self.recorder.send(RecorderMsg::Stop { run, status, code: reason.code(), dropped });
                 if state.current.as_ref().is_some_and(|c| c.number == run) {
                     state.current = None;
                     state.run.active = false;
+                    state.stopping = false;
                 }
             }
             LoopEvent::Tripped { trip, seq } => {
