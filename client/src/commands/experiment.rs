@@ -8,7 +8,7 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use super::compare::{recorded, write_comparison};
-use super::remote::{fetch_run, reference_payload, run_outcome, start_run, wait_for_run};
+use super::remote::{fetch_run, gains_of, reference_payload, run_outcome, start_run, wait_for_run};
 use crate::cli::ExperimentArgs;
 use crate::failure::{Failure, read_text};
 use crate::remote::{Remote, rig};
@@ -41,11 +41,7 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
     let resolve = |r: &str| if fingerlab_control::Trajectory::preset(r).is_some() { r.to_string() } else { base.join(r).display().to_string() };
     let remote = Remote::connect(&args.remote)?;
     let keys = rig(&args.rig)?;
-    let status = remote.status(&keys)?;
-    let limit = std::f64::consts::PI.min(
-        status["gains"]["lambda"].as_f64().unwrap_or(0.0) * (status["gains"]["kp"].as_f64().unwrap_or(-1.0) + 1.0)
-            / status["gains"]["kp"].as_f64().unwrap_or(1.0).powi(2),
-    );
+    let limit = gains_of(&remote.status(&keys)?)?.reference_limit();
     // every reference is checked before the first run starts
     let payloads: Vec<(String, Vec<u8>)> =
         plan.references.iter().map(|r| reference_payload(&resolve(r), limit).map(|(p, _)| (r.clone(), p))).collect::<Result<_, _>>()?;

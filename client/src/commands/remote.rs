@@ -34,7 +34,7 @@ fn spinner(message: String) -> ProgressBar {
 }
 
 /// The gains a status reports.
-fn gains_of(status: &Value) -> Result<Gains, Failure> {
+pub(crate) fn gains_of(status: &Value) -> Result<Gains, Failure> {
     let g = &status["gains"];
     let f = |k: &str| g[k].as_f64().ok_or_else(|| Failure::new(Exit::Internal, "rig.bad_reply", format!("status has no gains.{k}")));
     Gains::new(f("k")?, f("lambda")?, f("kp")?, f("kd")?, f("k_s")?).map_err(|e| Failure::new(Exit::Internal, "rig.bad_reply", e.to_string()))
