@@ -282,6 +282,9 @@ pub fn run(mut parts: LoopParts) -> LoopParts {
                     if let Some(a) = active.take() {
                         send_event(&parts, LoopEvent::RunStopped { run: a.run, seq, samples: a.samples, reason: StopReason::Stopped });
                     }
+                    // a stop queued before this start was for the run just ended
+                    // (an emergency stop is not cleared: safety wins)
+                    stop = None;
                     parts.backend.begin_run(seed);
                     parts.controller.reset();
                     parts.supervisor.rearm();
