@@ -24,4 +24,5 @@ pub mod rt_loop;
 pub mod runs;
 pub mod server;
 pub mod supervisor;
+pub mod vision;
 pub mod zenoh_adapter;
