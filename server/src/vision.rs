@@ -119,12 +119,13 @@ impl VisionError {
     }
 }
 
+/// `ratio_q8` is the dominance ratio in 1/256 units, so the test is integer.
 #[inline]
-fn classify_rgb(r: u8, g: u8, b: u8, min: u8, ratio: f32) -> u8 {
-    let (rf, gf, bf) = (r as f32, g as f32, b as f32);
-    if r >= min && rf >= ratio * gf && rf >= ratio * bf {
+fn classify_rgb(r: u8, g: u8, b: u8, min: u8, ratio_q8: u32) -> u8 {
+    let (r32, g32, b32) = (r as u32 * 256, g as u32 * 256, b as u32 * 256);
+    if r >= min && r32 >= ratio_q8 * g as u32 && r32 >= ratio_q8 * b as u32 {
         1
-    } else if b >= min && bf >= ratio * rf && bf >= ratio * gf {
+    } else if b >= min && b32 >= ratio_q8 * r as u32 && b32 >= ratio_q8 * g as u32 {
         2
     } else {
         0
@@ -163,18 +164,33 @@ pub fn detect(frame: &[u8], width: usize, height: usize, config: &VisionConfig) 
     if frame.len() < want {
         return Err(VisionError::BadFrame { got: frame.len(), want, width, height });
     }
-    // sums of x, y and counts per marker
+    // sums of x, y and counts per marker (index 0: neither, not summed)
     let mut acc = [[0u64; 3]; 3];
+    let min = config.rgb_min;
+    let ratio_q8 = (config.rgb_ratio.max(0.0) * 256.0) as u32;
+    // HSV: value and saturation floors in integer form (s = (max - min) / max)
+    let sv_q8 = (config.min_sv.clamp(0.0, 1.0) * 256.0) as u32;
     for (y, row) in frame[..want].chunks_exact(width * 3).enumerate() {
         for (x, px) in row.chunks_exact(3).enumerate() {
+            let (r, g, b) = (px[0], px[1], px[2]);
             let class = match config.space {
-                ColorSpace::Rgb => classify_rgb(px[0], px[1], px[2], config.rgb_min, config.rgb_ratio),
-                ColorSpace::Hsv => classify_hsv(px[0], px[1], px[2], config),
+                // most pixels are neither marker: one comparison pair rejects them
+                ColorSpace::Rgb if r < min && b < min => continue,
+                ColorSpace::Rgb => classify_rgb(r, g, b, min, ratio_q8),
+                ColorSpace::Hsv => {
+                    let (hi, lo) = (r.max(g).max(b) as u32, r.min(g).min(b) as u32);
+                    if hi * 256 < sv_q8 * 255 || (hi - lo) * 256 < sv_q8 * hi {
+                        continue;
+                    }
+                    classify_hsv(r, g, b, config)
+                }
             } as usize;
-            let a = &mut acc[class];
-            a[0] += x as u64;
-            a[1] += y as u64;
-            a[2] += 1;
+            if class != 0 {
+                let a = &mut acc[class];
+                a[0] += x as u64;
+                a[1] += y as u64;
+                a[2] += 1;
+            }
         }
     }
     let marker = |i: usize, name: &'static str| -> Result<Marker, VisionError> {
