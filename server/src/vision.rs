@@ -122,7 +122,7 @@ impl VisionError {
 /// `ratio_q8` is the dominance ratio in 1/256 units, so the test is integer.
 #[inline]
 fn classify_rgb(r: u8, g: u8, b: u8, min: u8, ratio_q8: u32) -> u8 {
-    let (r32, g32, b32) = (r as u32 * 256, g as u32 * 256, b as u32 * 256);
+    let (r32, b32) = (r as u32 * 256, b as u32 * 256);
     if r >= min && r32 >= ratio_q8 * g as u32 && r32 >= ratio_q8 * b as u32 {
         1
     } else if b >= min && b32 >= ratio_q8 * r as u32 && b32 >= ratio_q8 * g as u32 {

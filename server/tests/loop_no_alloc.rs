@@ -4,13 +4,12 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::Arc;
+mod common;
+
 use std::time::Duration;
 
-use fingerlab_control::{Controller, ControllerConfig, Gains, Method, Trajectory, TwinParams};
-use fingerlab_server::backend::{BackendAngle, TwinBackend};
-use fingerlab_server::rt_loop::{self, LoopCmd, LoopEvent, LoopOutputs, LoopParts, LoopShared};
-use fingerlab_server::supervisor::Supervisor;
+use fingerlab_control::{Gains, Method, Trajectory};
+use fingerlab_server::rt_loop::{self, LoopCmd, LoopEvent};
 
 struct Counting;
 
@@ -59,25 +58,8 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn the_loop_allocates_nothing() {
     TRACE.store(std::env::var_os("ALLOC_TRACE").is_some(), std::sync::atomic::Ordering::Relaxed);
-    let dt = 0.001;
-    let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
-    let (tel_tx, tel_rx) = crossbeam_channel::bounded(100_000);
-    let (rec_tx, rec_rx) = crossbeam_channel::bounded(100_000);
-    let (ev_tx, ev_rx) = crossbeam_channel::bounded(1000);
-    let mut cfg = ControllerConfig::paper(Method::Proposed);
-    cfg.dt_s = dt;
-    let parts = LoopParts {
-        backend: Box::new(TwinBackend::new(&TwinParams::default(), dt, 1, true).unwrap()),
-        source: Box::new(BackendAngle),
-        controller: Controller::new(&cfg).unwrap(),
-        trajectory: Box::new(Trajectory::staircase()),
-        supervisor: Supervisor::new(60e3, 1e6, dt, 3, 3),
-        period: Duration::from_secs_f64(dt),
-        spin: Duration::from_micros(200),
-        commands: cmd_rx,
-        outputs: LoopOutputs { telemetry: tel_tx, record: rec_tx, events: ev_tx },
-        shared: Arc::new(LoopShared::default()),
-    };
+    let (parts, ends) = common::twin_loop(0.001);
+    let (cmd_tx, tel_rx, rec_rx, ev_rx) = (ends.commands, ends.telemetry, ends.record, ends.events);
     let looper = std::thread::spawn(move || {
         COUNTING.with(|c| c.set(true));
         let parts = rt_loop::run(parts);
