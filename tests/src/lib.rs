@@ -175,6 +175,25 @@ pub fn settable(status: &Value) -> Value {
     })
 }
 
+/// Every JSON message on `key`, as it arrives (keep the subscriber alive).
+pub type Collected = std::sync::Arc<std::sync::Mutex<Vec<Value>>>;
+
+/// Subscribes to `key` and collects its JSON messages.
+pub fn collect(s: &zenoh::Session, key: &str) -> (Collected, zenoh::pubsub::Subscriber<()>) {
+    let v: Collected = Default::default();
+    let sink = v.clone();
+    let sub = s
+        .declare_subscriber(key.to_string())
+        .callback(move |sample| {
+            if let Ok(m) = serde_json::from_slice(&sample.payload().to_bytes()) {
+                sink.lock().unwrap_or_else(|p| p.into_inner()).push(m);
+            }
+        })
+        .wait()
+        .expect("subscribe");
+    (v, sub)
+}
+
 /// Waits until `f` holds or `timeout` passes.
 pub fn wait_for(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     let deadline = Instant::now() + timeout;

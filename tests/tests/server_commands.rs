@@ -1,10 +1,9 @@
 //! Commands on the real server: the hostile corpus, tokens and roles, the
 //! control lease, emergency stop and the watchdogs.
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use fingerlab_tests::{ServerProc, query, session, settable, status, wait_for};
+use fingerlab_tests::{Collected, ServerProc, collect, query, session, settable, status, wait_for};
 use serde_json::Value;
 use zenoh::Wait;
 
@@ -76,13 +75,7 @@ fn hostile() -> Vec<(&'static str, Vec<u8>, &'static str)> {
 fn every_hostile_input_is_refused_with_its_code_and_changes_nothing() {
     let server = ServerProc::start(20.0, "");
     let s = session(&server.endpoint());
-    let events: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let sink = events.clone();
-    let _sub = s
-        .declare_subscriber("fingerlab/twin/events")
-        .callback(move |sample| sink.lock().unwrap().push(serde_json::from_slice(&sample.payload().to_bytes()).unwrap()))
-        .wait()
-        .unwrap();
+    let (events, _sub) = collect(&s, "fingerlab/twin/events");
     let before = settable(&status(&s));
     let corpus = hostile();
     assert!(corpus.len() >= 50, "{} inputs", corpus.len());
@@ -177,24 +170,15 @@ fn lease_expires_when_its_holder_goes_silent() {
 
 /// Collects `pressure` and `events` messages.
 struct Watch {
-    pressure: Arc<Mutex<Vec<Value>>>,
-    events: Arc<Mutex<Vec<Value>>>,
-    _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    pressure: Collected,
+    events: Collected,
+    _subs: [zenoh::pubsub::Subscriber<()>; 2],
 }
 
 fn watch(s: &zenoh::Session) -> Watch {
-    let pressure: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let events: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let mut subs = vec![];
-    for (key, sink) in [("fingerlab/twin/pressure", pressure.clone()), ("fingerlab/twin/events", events.clone())] {
-        subs.push(
-            s.declare_subscriber(key)
-                .callback(move |sample| sink.lock().unwrap().push(serde_json::from_slice(&sample.payload().to_bytes()).unwrap()))
-                .wait()
-                .unwrap(),
-        );
-    }
-    Watch { pressure, events, _subs: subs }
+    let (pressure, a) = collect(s, "fingerlab/twin/pressure");
+    let (events, b) = collect(s, "fingerlab/twin/events");
+    Watch { pressure, events, _subs: [a, b] }
 }
 
 fn event(w: &Watch, kind: &str, code: Option<&str>) -> Option<Value> {

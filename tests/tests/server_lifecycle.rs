@@ -1,23 +1,10 @@
 //! Shutdown and crash: SIGTERM vents and closes the recording; SIGKILL loses
 //! at most a second of samples and the restarted server is healthy.
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use fingerlab_tests::{ServerProc, free_port, query, session, status, wait_for};
+use fingerlab_tests::{ServerProc, collect, free_port, query, session, status, wait_for};
 use serde_json::Value;
-use zenoh::Wait;
-
-fn collect(s: &zenoh::Session, key: &str) -> (Arc<Mutex<Vec<Value>>>, zenoh::pubsub::Subscriber<()>) {
-    let v: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let sink = v.clone();
-    let sub = s
-        .declare_subscriber(key)
-        .callback(move |sample| sink.lock().unwrap().push(serde_json::from_slice(&sample.payload().to_bytes()).unwrap()))
-        .wait()
-        .unwrap();
-    (v, sub)
-}
 
 fn manifest_of(data: &std::path::Path) -> (std::path::PathBuf, Value) {
     let dir = std::fs::read_dir(data.join("runs")).unwrap().flatten().next().expect("a run folder").path();

@@ -1,13 +1,11 @@
 //! A run on the real server binary: upload, start, stream, record, compare with the offline loop.
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use fingerlab_control::sim::simulate;
 use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
-use fingerlab_tests::{ServerProc, query, session, status, wait_for};
+use fingerlab_tests::{ServerProc, collect, query, session, status, wait_for};
 use serde_json::{Value, json};
-use zenoh::Wait;
 
 /// The staircase of the paper, 1 s a step instead of 10 (so the test takes seconds).
 const FAST_STAIRCASE: &str = "t_s,angle_rad\n0,0.5\n0.99,0.5\n1,1.0\n1.99,1.0\n2,1.5\n2.99,1.5\n3,1.0\n3.99,1.0\n4,0.5\n4.99,0.5\n5,0\n6,0\n";
@@ -21,16 +19,7 @@ fn rmse(errors: impl Iterator<Item = f64>) -> f64 {
 fn run_streams_every_sample_records_it_and_matches_sim() {
     let server = ServerProc::start(100.0, "");
     let s = session(&server.endpoint());
-    let angles: Arc<Mutex<Vec<Value>>> = Arc::default();
-    let sink = angles.clone();
-    let _sub = s
-        .declare_subscriber("fingerlab/twin/angle")
-        .callback(move |sample| {
-            let v: Value = serde_json::from_slice(&sample.payload().to_bytes()).unwrap();
-            sink.lock().unwrap().push(v);
-        })
-        .wait()
-        .unwrap();
+    let (angles, _sub) = collect(&s, "fingerlab/twin/angle");
     let r = query(&s, "fingerlab/twin/cmd/reference", Some(FAST_STAIRCASE.as_bytes()), None);
     assert_eq!(r["ok"], true, "{r}");
     assert_eq!(r["data"]["points"], 12);
