@@ -11,8 +11,20 @@
 //! `theta`. The markers cover the same length at each end, so the chord
 //! between their centroids is turned by exactly `theta / 2` from the base
 //! direction — what the vision measures.
+//!
+//! Drawing is analytic: for each pixel near the finger the distance to the
+//! centre-line arc (circle of radius `L0 / theta` about `base + n L0 /
+//! theta`, or the segment when straight) and the arc parameter of the nearest
+//! point give the coverage (a one-pixel linear edge) and the layer (red where
+//! the parameter is below `marker_fraction`, blue above `1 - marker_fraction`,
+//! body between). Every byte of the frame is written exactly once, so a frame
+//! can be rendered straight into a loaned, uninitialised shared-memory sample.
+//! Sensor noise comes from a seeded table of Gaussian levels indexed by a fast
+//! per-pixel generator seeded per frame (same seed, same frames).
 
-use rand::SeedableRng;
+use std::mem::MaybeUninit;
+
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -67,28 +79,128 @@ impl Default for RenderConfig {
     }
 }
 
-const BACKGROUND: [f64; 3] = [70.0, 78.0, 74.0];
-const BODY: [f64; 3] = [225.0, 215.0, 190.0];
-const RED: [f64; 3] = [215.0, 30.0, 35.0];
-const BLUE: [f64; 3] = [30.0, 60.0, 210.0];
+const BACKGROUND: [f32; 3] = [70.0, 78.0, 74.0];
+const BODY: [f32; 3] = [225.0, 215.0, 190.0];
+const RED: [f32; 3] = [215.0, 30.0, 35.0];
+const BLUE: [f32; 3] = [30.0, 60.0, 210.0];
+const LAYERS: [[f32; 3]; 3] = [BODY, RED, BLUE];
+/// Entries of the noise table (a power of two).
+const NOISE_TABLE: usize = 1 << 16;
+/// Copies of the finger drawn for motion blur.
+const BLUR_COPIES: usize = 5;
 
 /// Renders frames into caller-owned buffers (so a frame can be written in
-/// place into shared memory).
+/// place into shared memory). Allocates only in [`Renderer::new`].
 #[derive(Debug, Clone)]
 pub struct Renderer {
     config: RenderConfig,
     rng: ChaCha8Rng,
-    noise: Normal<f64>,
-    /// Per-pixel coverage of body, red and blue (reused frame to frame).
-    cover: Vec<[f32; 3]>,
+    /// Gaussian noise levels, `noise_sigma` standard deviation, rounded.
+    noise: Vec<i16>,
+}
+
+/// The finger's centre line for one angle, in pixels.
+#[derive(Debug, Clone, Copy)]
+struct Arc {
+    base: (f64, f64),
+    dir: (f64, f64),
+    /// Unit normal towards the centre of curvature.
+    normal: (f64, f64),
+    length_px: f64,
+    /// |theta|; 0 for a straight finger.
+    turn: f64,
+    radius_px: f64,
+    centre: (f64, f64),
+    tip: (f64, f64),
+}
+
+impl Arc {
+    fn new(c: &RenderConfig, theta: f64) -> Self {
+        let length_px = c.length_m * c.px_per_m;
+        let dir = (c.base_dir_rad.cos(), c.base_dir_rad.sin());
+        // image coordinates, y down: the finger bends towards +normal for theta > 0
+        let sign = if theta < 0.0 { -1.0 } else { 1.0 };
+        let normal = (-dir.1 * sign, dir.0 * sign);
+        let turn = theta.abs();
+        if turn < 1e-6 {
+            let tip = (c.base_px.0 + length_px * dir.0, c.base_px.1 + length_px * dir.1);
+            return Self { base: c.base_px, dir, normal, length_px, turn: 0.0, radius_px: f64::INFINITY, centre: tip, tip };
+        }
+        let radius_px = length_px / turn;
+        let centre = (c.base_px.0 + radius_px * normal.0, c.base_px.1 + radius_px * normal.1);
+        let tip = Self::on_circle(centre, radius_px, dir, normal, turn);
+        Self { base: c.base_px, dir, normal, length_px, turn, radius_px, centre, tip }
+    }
+
+    fn on_circle(centre: (f64, f64), r: f64, dir: (f64, f64), normal: (f64, f64), phi: f64) -> (f64, f64) {
+        let (s, c) = phi.sin_cos();
+        (centre.0 + r * (s * dir.0 - c * normal.0), centre.1 + r * (s * dir.1 - c * normal.1))
+    }
+
+    /// The point at arc fraction `u`.
+    fn point(&self, u: f64) -> (f64, f64) {
+        if self.turn == 0.0 {
+            (self.base.0 + u * self.length_px * self.dir.0, self.base.1 + u * self.length_px * self.dir.1)
+        } else {
+            Self::on_circle(self.centre, self.radius_px, self.dir, self.normal, u * self.turn)
+        }
+    }
+
+    /// Distance (px) from `(x, y)` to the centre line and the arc fraction of
+    /// the nearest point, or `None` when farther than `reach`.
+    fn nearest(&self, x: f64, y: f64, reach: f64) -> Option<(f64, f64)> {
+        let reach2 = reach * reach;
+        let (bx, by) = (x - self.base.0, y - self.base.1);
+        if self.turn == 0.0 {
+            let a = (bx * self.dir.0 + by * self.dir.1).clamp(0.0, self.length_px);
+            let (dx, dy) = (bx - a * self.dir.0, by - a * self.dir.1);
+            let d2 = dx * dx + dy * dy;
+            return (d2 <= reach2).then(|| (d2.sqrt(), a / self.length_px));
+        }
+        let (vx, vy) = (x - self.centre.0, y - self.centre.1);
+        let r2 = vx * vx + vy * vy;
+        let (inner, outer) = ((self.radius_px - reach).max(0.0), self.radius_px + reach);
+        if r2 >= inner * inner && r2 <= outer * outer {
+            let mut phi = (vx * self.dir.0 + vy * self.dir.1).atan2(-(vx * self.normal.0 + vy * self.normal.1));
+            // put the gap opposite the arc so that [0, turn] is one interval
+            if phi < -(std::f64::consts::PI - self.turn / 2.0) {
+                phi += std::f64::consts::TAU;
+            }
+            if (0.0..=self.turn).contains(&phi) {
+                return Some(((r2.sqrt() - self.radius_px).abs(), phi / self.turn));
+            }
+        }
+        // outside the arc's span: the nearest point is an end
+        let db = bx * bx + by * by;
+        let (tx, ty) = (x - self.tip.0, y - self.tip.1);
+        let dt = tx * tx + ty * ty;
+        let (d2, u) = if db <= dt { (db, 0.0) } else { (dt, 1.0) };
+        (d2 <= reach2).then(|| (d2.sqrt(), u))
+    }
+}
+
+/// A fast generator for noise indices (xorshift64*), seeded per frame.
+#[derive(Debug, Clone, Copy)]
+struct NoiseStream(u64);
+
+impl NoiseStream {
+    #[inline]
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
 }
 
 impl Renderer {
     /// A renderer with its own seeded noise.
     pub fn new(config: RenderConfig, seed: u64) -> Self {
-        let noise = Normal::new(0.0, config.noise_sigma.max(0.0)).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero noise"));
-        let cover = vec![[0.0; 3]; config.width * config.height];
-        Self { config, rng: ChaCha8Rng::seed_from_u64(seed), noise, cover }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let sigma = if config.noise_sigma.is_finite() { config.noise_sigma.max(0.0) } else { 0.0 };
+        let normal = Normal::new(0.0, sigma).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero noise"));
+        let noise = (0..NOISE_TABLE).map(|_| normal.sample(&mut rng).round().clamp(-255.0, 255.0) as i16).collect();
+        Self { config, rng, noise }
     }
 
     /// The configuration.
@@ -101,90 +213,107 @@ impl Renderer {
         self.config.width * self.config.height * BYTES_PER_PIXEL
     }
 
-    /// A point of the centre line at arc length fraction `u` in [0, 1], in px.
-    fn centre(&self, theta: f64, u: f64) -> (f64, f64) {
+    /// The pixel box (x0, y0, x1, y1), inclusive, that the finger can touch
+    /// at any of `arcs`.
+    fn bounds(&self, arcs: &[Arc], reach: f64) -> Option<(usize, usize, usize, usize)> {
         let c = &self.config;
-        let s = u * c.length_m;
-        let (lx, ly) = if theta.abs() < 1e-9 {
-            (s, 0.0)
-        } else {
-            let k = theta / c.length_m;
-            ((k * s).sin() / k, (1.0 - (k * s).cos()) / k)
-        };
-        let (cos, sin) = (c.base_dir_rad.cos(), c.base_dir_rad.sin());
-        (c.base_px.0 + c.px_per_m * (lx * cos - ly * sin), c.base_px.1 + c.px_per_m * (lx * sin + ly * cos))
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for arc in arcs {
+            for i in 0..=64 {
+                let (x, y) = arc.point(i as f64 / 64.0);
+                x0 = x0.min(x);
+                y0 = y0.min(y);
+                x1 = x1.max(x);
+                y1 = y1.max(y);
+            }
+        }
+        // the chords between the 65 points sag at most r (1 - cos(dphi / 2)) < 1 px
+        let pad = reach + 2.0;
+        let (x0, y0, x1, y1) = (x0 - pad, y0 - pad, x1 + pad, y1 + pad);
+        if x1 < 0.0 || y1 < 0.0 || x0 >= c.width as f64 || y0 >= c.height as f64 {
+            return None;
+        }
+        let clampx = |v: f64| v.clamp(0.0, (c.width - 1) as f64) as usize;
+        let clampy = |v: f64| v.clamp(0.0, (c.height - 1) as f64) as usize;
+        Some((clampx(x0), clampy(y0), clampx(x1.ceil()), clampy(y1.ceil())))
     }
 
-    /// Draws the finger at `theta_rad` into `frame` (RGB, `frame_len()` bytes).
+    /// Draws the finger at `theta_rad` into `frame` (RGB, `frame_len()`
+    /// bytes), writing every byte once and reading none: `frame` may be
+    /// uninitialised memory (a loaned shared-memory sample).
+    ///
+    /// # Panics
+    /// If `frame` is shorter than [`Renderer::frame_len`].
+    pub fn render_uninit(&mut self, theta_rad: f64, frame: &mut [MaybeUninit<u8>]) {
+        let c = &self.config;
+        let len = self.frame_len();
+        let frame = &mut frame[..len];
+        let copies = if c.blur_rad > 0.0 { BLUR_COPIES } else { 1 };
+        let mut arcs = [Arc::new(c, theta_rad); BLUR_COPIES];
+        if copies > 1 {
+            for (a, arc) in arcs.iter_mut().enumerate() {
+                *arc = Arc::new(c, theta_rad + c.blur_rad * (a as f64 / (copies - 1) as f64 - 0.5));
+            }
+        }
+        let arcs = &arcs[..copies];
+        let half_w = c.thickness_m * c.px_per_m / 2.0;
+        let reach = half_w + 0.5;
+        let bounds = self.bounds(arcs, reach);
+        let mut noise = NoiseStream(self.rng.random::<u64>() | 1);
+        let table = &self.noise[..];
+        let mask = (NOISE_TABLE - 1) as u64;
+        let occlusion = c.occlusion;
+        let (width, mf) = (c.width, c.marker_fraction);
+        for (i, px) in frame.chunks_exact_mut(BYTES_PER_PIXEL).enumerate() {
+            let (x, y) = (i % width, i / width);
+            let mut rgb = BACKGROUND;
+            let inside = bounds.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1);
+            let occluded = occlusion.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x < x1 && y >= y0 && y < y1);
+            if inside && !occluded {
+                let (fx, fy) = (x as f64 + 0.5, y as f64 + 0.5);
+                let mut acc = [0.0f32; 3];
+                let mut hit = false;
+                for arc in arcs {
+                    match arc.nearest(fx, fy, reach) {
+                        Some((d, u)) => {
+                            hit = true;
+                            let cover = (half_w + 0.5 - d).clamp(0.0, 1.0) as f32;
+                            let layer = if u < mf {
+                                1
+                            } else if u > 1.0 - mf {
+                                2
+                            } else {
+                                0
+                            };
+                            for ch in 0..3 {
+                                acc[ch] += cover * LAYERS[layer][ch] + (1.0 - cover) * BACKGROUND[ch];
+                            }
+                        }
+                        None => (0..3).for_each(|ch| acc[ch] += BACKGROUND[ch]),
+                    }
+                }
+                if hit {
+                    let n = copies as f32;
+                    rgb = [acc[0] / n, acc[1] / n, acc[2] / n];
+                }
+            }
+            let r = noise.next();
+            for ch in 0..3 {
+                let level = table[((r >> (16 * ch)) & mask) as usize];
+                px[ch].write((rgb[ch].round() as i16 + level).clamp(0, 255) as u8);
+            }
+        }
+    }
+
+    /// Draws the finger at `theta_rad` into an initialised buffer.
     ///
     /// # Panics
     /// If `frame` is shorter than [`Renderer::frame_len`].
     pub fn render(&mut self, theta_rad: f64, frame: &mut [u8]) {
-        let c = self.config.clone();
-        let len = self.frame_len();
-        let frame = &mut frame[..len];
-        // coverage of each colour, accumulated over sub-samples along the arc and blur copies
-        let angles = if c.blur_rad > 0.0 { 5 } else { 1 };
-        let half_w = c.thickness_m * c.px_per_m / 2.0;
-        let steps = (c.length_m * c.px_per_m * 3.0).ceil() as usize;
-        let mut cover = std::mem::take(&mut self.cover);
-        cover.iter_mut().for_each(|c| *c = [0.0; 3]);
-        for a in 0..angles {
-            let theta = if angles > 1 { theta_rad + c.blur_rad * (a as f64 / (angles - 1) as f64 - 0.5) } else { theta_rad };
-            let weight = 1.0 / angles as f32;
-            for i in 0..=steps {
-                let u = i as f64 / steps as f64;
-                let (x, y) = self.centre(theta, u);
-                let layer = if u < c.marker_fraction {
-                    1
-                } else if u > 1.0 - c.marker_fraction {
-                    2
-                } else {
-                    0
-                };
-                // a disc of the finger's half width, 4 x 4 supersampled at its edge
-                let (x0, x1) = ((x - half_w - 1.0).floor().max(0.0) as usize, ((x + half_w + 1.0).ceil() as usize).min(c.width - 1));
-                let (y0, y1) = ((y - half_w - 1.0).floor().max(0.0) as usize, ((y + half_w + 1.0).ceil() as usize).min(c.height - 1));
-                for py in y0..=y1 {
-                    for px in x0..=x1 {
-                        let cell = &mut cover[py * c.width + px];
-                        let mut hit = 0.0f32;
-                        for sy in 0..4 {
-                            for sx in 0..4 {
-                                let dx = px as f64 + (sx as f64 + 0.5) / 4.0 - x;
-                                let dy = py as f64 + (sy as f64 + 0.5) / 4.0 - y;
-                                if dx * dx + dy * dy <= half_w * half_w {
-                                    hit += 1.0 / 16.0;
-                                }
-                            }
-                        }
-                        let v = hit * weight;
-                        if v > cell[layer] {
-                            cell[layer] = v;
-                        }
-                    }
-                }
-            }
-        }
-        for (i, cell) in cover.iter().enumerate() {
-            // markers are painted over the body
-            let red = cell[1] as f64;
-            let blue = (cell[2] as f64).min(1.0 - red);
-            let body = (cell[0] as f64).max(red + blue).min(1.0) - red - blue;
-            let bg = 1.0 - body - red - blue;
-            let occluded = c.occlusion.is_some_and(|(x0, y0, x1, y1)| {
-                let (x, y) = (i % c.width, i / c.width);
-                x >= x0 && x < x1 && y >= y0 && y < y1
-            });
-            for ch in 0..3 {
-                let mut v = if occluded { BACKGROUND[ch] } else { bg * BACKGROUND[ch] + body * BODY[ch] + red * RED[ch] + blue * BLUE[ch] };
-                if c.noise_sigma > 0.0 {
-                    v += self.noise.sample(&mut self.rng);
-                }
-                frame[i * 3 + ch] = v.round().clamp(0.0, 255.0) as u8;
-            }
-        }
-        self.cover = cover;
+        // SAFETY: `MaybeUninit<u8>` has the layout of `u8`, and `render_uninit`
+        // only writes initialised bytes, so `frame` stays initialised.
+        let uninit = unsafe { &mut *(frame as *mut [u8] as *mut [MaybeUninit<u8>]) };
+        self.render_uninit(theta_rad, uninit);
     }
 
     /// A new frame buffer with the finger at `theta_rad`.
@@ -192,5 +321,41 @@ impl Renderer {
         let mut f = vec![0u8; self.frame_len()];
         self.render(theta_rad, &mut f);
         f
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_frame_and_every_byte_written() {
+        let mut a = Renderer::new(RenderConfig::default(), 4);
+        let mut b = Renderer::new(RenderConfig::default(), 4);
+        assert_eq!(a.frame(1.0), b.frame(1.0));
+        // a buffer full of a sentinel comes back with no sentinel left in the background rows
+        let mut c = Renderer::new(RenderConfig { noise_sigma: 0.0, ..RenderConfig::default() }, 4);
+        let mut f = vec![1u8; c.frame_len()];
+        c.render(1.0, &mut f);
+        assert_eq!(&f[..3], &[70, 78, 74]);
+    }
+
+    #[test]
+    fn nearest_point_on_the_arc() {
+        let c = RenderConfig::default();
+        for theta in [0.0, 0.3, -0.7, 1.5, std::f64::consts::PI] {
+            let arc = Arc::new(&c, theta);
+            for i in 0..=20 {
+                let u = i as f64 / 20.0;
+                let (x, y) = arc.point(u);
+                let (d, got) = arc.nearest(x, y, 5.0).expect("on the line");
+                assert!(d < 1e-6, "theta {theta} u {u}: d {d}");
+                assert!((got - u).abs() < 1e-6, "theta {theta} u {u}: got {got}");
+            }
+            // the tip is turned by theta
+            let (x0, y0) = arc.point(0.999_999);
+            let t = (arc.tip.1 - y0).atan2(arc.tip.0 - x0);
+            assert!((t - theta).abs() < 1e-4, "tip direction {t} vs {theta}");
+        }
     }
 }
