@@ -1,0 +1,21 @@
+//! `fingerlab-link`: the serial link between the server and the rig's
+//! microcontroller, protocol version 1 (deploy/firmware/PROTOCOL.md;
+//! system.md, Backends). Issue 7.
+//!
+//! - [`frame`]: packets, CRC-16/CCITT-FALSE, COBS framing and the streaming
+//!   decoder that resynchronises after garbage;
+//! - [`msg`]: the host and board messages and their byte layouts;
+//! - [`board`]: the board's rules (configuration, set-point, the vent rule),
+//!   run by the simulator `fingerlab-mcu-sim` and mirrored by the sketch in
+//!   deploy/firmware/fingerlab_mcu/;
+//! - [`pty`]: the pseudo-terminal the simulator speaks on.
+
+#![warn(missing_docs)]
+
+pub mod board;
+pub mod frame;
+pub mod msg;
+pub mod pty;
+
+pub use frame::{DecodeError, Decoder, Frame, Packet, VERSION};
+pub use msg::{BoardConfig, BoardMsg, ErrorCode, HostMsg, Status};

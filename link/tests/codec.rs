@@ -1,0 +1,132 @@
+//! The codec against the test vectors of deploy/firmware/PROTOCOL.md (the
+//! sketch's self-test uses the same bytes), and the decoder's fuzz target
+//! on stable (quality.md R2): arbitrary byte streams never panic it, and
+//! every valid frame embedded in garbage comes out.
+
+use fingerlab_link::frame::{DecodeError, Decoder, MAX_PAYLOAD, Packet};
+use fingerlab_link::msg::{BoardConfig, BoardMsg, HostMsg, Status};
+use proptest::prelude::*;
+
+fn hex(s: &str) -> Vec<u8> {
+    s.split_whitespace().map(|b| u8::from_str_radix(b, 16).unwrap()).collect()
+}
+
+/// (name, frame on the wire, message): the table of PROTOCOL.md, "Test vectors".
+fn vectors() -> Vec<(&'static str, Vec<u8>, Result<HostMsg, BoardMsg>, u16)> {
+    let cfg = BoardConfig { vent_timeout_ms: 300, full_scale_centi_kpa: 10_000, output_max: 4095, output_zero: 0 };
+    let status = Status { flags: 0x0D, setpoint_centi_kpa: 2500, pressure_centi_kpa: 2437, angle_urad: 523_599 };
+    vec![
+        ("HEARTBEAT seq 0", hex("00 03 01 03 01 03 24 AB 00"), Ok(HostMsg::Heartbeat), 0),
+        ("SETPOINT 25.00 kPa seq 0x0102", hex("00 09 01 02 02 01 C4 09 D2 9E 00"), Ok(HostMsg::Setpoint { centi_kpa: 2500 }), 0x0102),
+        ("CONFIG 300 ms, 100 kPa = 4095, zero 0, seq 1", hex("00 04 01 01 01 07 2C 01 10 27 FF 0F 01 03 48 F0 00"), Ok(HostMsg::Config(cfg)), 1),
+        ("BEGIN seed 5 seq 7", hex("00 04 01 04 07 02 05 01 01 01 01 01 01 03 8F 82 00"), Ok(HostMsg::Begin { seed: 5 }), 7),
+        ("STATUS seq 0x0102", hex("00 0D 01 81 02 01 0D C4 09 85 09 4F FD 07 03 35 C7 00"), Err(BoardMsg::Status(status)), 0x0102),
+        ("ERROR not configured seq 3", hex("00 04 01 82 03 02 04 03 FB 7A 00"), Err(BoardMsg::Error { code: 4, detail: 0 }), 3),
+    ]
+}
+
+fn decode_all(bytes: &[u8]) -> Vec<Result<Packet, DecodeError>> {
+    let mut d = Decoder::new();
+    let mut out = vec![];
+    d.feed(bytes, |r| out.push(r));
+    out
+}
+
+#[test]
+fn the_protocol_test_vectors_encode_and_decode() {
+    for (name, wire, msg, seq) in vectors() {
+        let encoded = match msg {
+            Ok(h) => h.encode(seq),
+            Err(b) => b.encode(seq),
+        };
+        assert_eq!(encoded.as_bytes(), &wire[..], "{name}");
+        let got = decode_all(&wire);
+        assert_eq!(got.len(), 1, "{name}");
+        let p = got[0].unwrap();
+        assert_eq!(p.seq, seq, "{name}");
+        match msg {
+            Ok(h) => assert_eq!(HostMsg::parse(&p), Ok(h), "{name}"),
+            Err(b) => assert_eq!(BoardMsg::parse(&p), Ok(b), "{name}"),
+        }
+    }
+}
+
+#[test]
+fn status_units() {
+    let s = Status { flags: 0x0D, setpoint_centi_kpa: 2500, pressure_centi_kpa: 2437, angle_urad: 523_599 };
+    assert_eq!(s.pressure_pa(), Some(24_370.0));
+    assert!((s.angle_rad().unwrap() - 0.523599).abs() < 1e-12);
+    assert_eq!(Status { flags: 0x01, ..s }.angle_rad(), None);
+    assert_eq!(fingerlab_link::msg::centi_kpa(25_004.0), 2500);
+    assert_eq!(fingerlab_link::msg::centi_kpa(-3.0), 0);
+    assert_eq!(fingerlab_link::msg::centi_kpa(f64::NAN), 0);
+}
+
+fn any_packet() -> impl Strategy<Value = Packet> {
+    (any::<u8>(), any::<u16>(), proptest::collection::vec(any::<u8>(), 0..=MAX_PAYLOAD)).prop_map(|(k, s, p)| Packet::new(k, s, &p))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+    /// Fuzz on stable: any bytes at all, fed in any split, never panic, and
+    /// at most one outcome per delimiter.
+    #[test]
+    fn arbitrary_streams_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..4096), split in 1usize..64) {
+        let mut d = Decoder::new();
+        let mut outcomes = 0usize;
+        for chunk in bytes.chunks(split) {
+            d.feed(chunk, |_| outcomes += 1);
+        }
+        prop_assert!(outcomes <= bytes.iter().filter(|b| **b == 0).count());
+        prop_assert!(d.pending() <= fingerlab_link::frame::MAX_FRAME);
+    }
+
+    /// Every valid frame between arbitrary garbage is recovered, in order.
+    #[test]
+    fn frames_embedded_in_garbage_are_recovered(
+        items in proptest::collection::vec((proptest::collection::vec(any::<u8>(), 0..300), any_packet()), 1..20),
+        tail in proptest::collection::vec(any::<u8>(), 0..100),
+    ) {
+        let mut stream = vec![];
+        for (garbage, p) in &items {
+            stream.extend_from_slice(garbage);
+            stream.extend_from_slice(p.encode().as_bytes());
+        }
+        stream.extend_from_slice(&tail);
+        let got: Vec<Packet> = decode_all(&stream).into_iter().filter_map(Result::ok).collect();
+        let want: Vec<Packet> = items.iter().map(|(_, p)| *p).collect();
+        // garbage can, rarely, hold a valid frame of its own: the sent ones are a subsequence
+        let mut it = got.iter();
+        for w in &want {
+            prop_assert!(it.any(|g| g == w), "frame {:?} lost", w);
+        }
+    }
+
+    /// CRC-16 catches every single-bit error in a packet: one flipped bit
+    /// anywhere is a bad checksum, never a packet.
+    #[test]
+    fn one_flipped_bit_is_a_bad_checksum(p in any_packet(), at in any::<prop::sample::Index>(), bit in 0u8..8) {
+        let mut raw = [0u8; fingerlab_link::frame::MAX_PACKET];
+        let n = p.to_bytes(&mut raw);
+        raw[at.index(n)] ^= 1 << bit;
+        let mut wire = vec![0u8; cobs::max_encoding_length(n) + 2];
+        let m = cobs::encode(&raw[..n], &mut wire[1..]);
+        wire.truncate(m + 2);
+        *wire.last_mut().unwrap() = 0;
+        let got = decode_all(&wire);
+        prop_assert_eq!(got, vec![Err(DecodeError::Checksum)]);
+    }
+
+    /// Host and board messages survive the round trip.
+    #[test]
+    fn messages_round_trip(sp in any::<u16>(), seed in any::<u64>(), seq in any::<u16>(), f in any::<u8>(), pr in any::<u16>(), a in any::<i32>()) {
+        for m in [HostMsg::Setpoint { centi_kpa: sp }, HostMsg::Begin { seed }, HostMsg::Heartbeat] {
+            let got = decode_all(m.encode(seq).as_bytes());
+            prop_assert_eq!(HostMsg::parse(&got[0].unwrap()), Ok(m));
+        }
+        let b = BoardMsg::Status(Status { flags: f, setpoint_centi_kpa: sp, pressure_centi_kpa: pr, angle_urad: a });
+        let got = decode_all(b.encode(seq).as_bytes());
+        prop_assert_eq!(BoardMsg::parse(&got[0].unwrap()), Ok(b));
+    }
+}
