@@ -1,10 +1,14 @@
-//! `fingerlab-camera`: the camera side of the rig. Frame sources behind one
-//! shape (a frame is `width x height` RGB bytes written into a buffer the
-//! caller owns — shared memory, later); today the synthetic renderer of the
-//! twin ([`render`]). The iceoryx2 link to the server, image replay and V4L2
-//! come next (issue: camera process and zero-copy frame link).
+//! `fingerlab-camera`: the camera side of the rig (system.md, Processes).
+//! Frame sources behind one trait ([`source`]): the synthetic renderer of the
+//! twin ([`render`]), image replay, and a V4L2 device behind the `v4l2`
+//! feature; the iceoryx2 frame link to the server ([`link`]); and the camera
+//! process that joins them ([`process`]).
 
 #![warn(missing_docs)]
 
 pub mod link;
+pub mod process;
 pub mod render;
+pub mod source;
+#[cfg(feature = "v4l2")]
+pub mod v4l2;

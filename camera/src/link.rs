@@ -182,16 +182,18 @@ impl FramePublisher {
     }
 
     /// Loans a sample for a `width x height` RGB frame, lets `fill` write
-    /// every pixel byte in place, and sends it. Returns the frame's sequence
-    /// number, or `None` when the frame was dropped (counted).
-    pub fn publish(&mut self, width: u32, height: u32, truth: Option<&TruthMsg>, fill: impl FnOnce(&mut [MaybeUninit<u8>])) -> Option<u64> {
+    /// every pixel byte in place, and sends it. `fill` returns whether it
+    /// wrote the frame; if not, nothing is sent. Returns the frame's sequence
+    /// number, or `None` when nothing was sent (a failed loan or send is
+    /// counted in `dropped`).
+    pub fn publish(&mut self, width: u32, height: u32, truth: Option<&TruthMsg>, fill: impl FnOnce(&mut [MaybeUninit<u8>]) -> bool) -> Option<u64> {
         let len = width as usize * height as usize * 3;
-        let seq = self.seq;
-        self.seq += 1;
         let Ok(mut sample) = self.publisher.loan_slice_uninit(len) else {
             self.dropped += 1;
+            self.seq += 1;
             return None;
         };
+        let seq = self.seq;
         *sample.user_header_mut() = FrameHeader {
             seq,
             capture_unix_ns: unix_ns(),
@@ -202,9 +204,13 @@ impl FramePublisher {
             truth_seq: truth.map_or(u64::MAX, |t| t.seq),
             truth_angle_rad: truth.map_or(f64::NAN, |t| t.angle_rad),
         };
-        fill(sample.payload_mut());
-        // SAFETY: `fill` is a frame source's writer, which writes every byte
-        // of the slice it is given (each source's documented contract).
+        if !fill(sample.payload_mut()) {
+            // the loan goes back to the pool unsent
+            return None;
+        }
+        self.seq += 1;
+        // SAFETY: `fill` said it wrote the frame: a frame source's writer
+        // writes every byte of the slice it is given (`FrameSource::write`).
         let sample = unsafe { sample.assume_init() };
         match sample.send() {
             Ok(_) => {
@@ -335,9 +341,12 @@ mod tests {
         let mut publ = FramePublisher::new(&node, &cfg).unwrap();
         let truth = TruthMsg { seq: 7, angle_rad: 0.5, unix_ns: 1 };
         for i in 0..3u8 {
-            let seq = publ.publish(4, 2, Some(&truth), |px| px.iter_mut().enumerate().for_each(|(k, b)| {
-                b.write(i.wrapping_mul(10).wrapping_add(k as u8));
-            }));
+            let seq = publ.publish(4, 2, Some(&truth), |px| {
+                px.iter_mut().enumerate().for_each(|(k, b)| {
+                    b.write(i.wrapping_mul(10).wrapping_add(k as u8));
+                });
+                true
+            });
             assert_eq!(seq, Some(i as u64));
         }
         // buffer 2 with safe overflow: frame 0 was replaced, newest is 2
@@ -348,17 +357,22 @@ mod tests {
         assert_eq!(f.payload()[5], 25);
         assert_eq!(sub.lost, 0, "first frame seen sets the origin");
         drop(f);
-        publ.publish(4, 2, None, |px| px.iter_mut().for_each(|b| { b.write(1); }));
-        publ.publish(4, 2, None, |px| px.iter_mut().for_each(|b| { b.write(1); }));
+        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
         let _ = sub.next().unwrap().expect("frame 3");
         let _ = sub.next().unwrap().expect("frame 4");
         assert!(sub.next().unwrap().is_none());
         assert_eq!((sub.received, sub.lost), (3, 0));
         // a gap
-        publ.publish(4, 2, None, |px| px.iter_mut().for_each(|b| { b.write(1); }));
-        publ.publish(4, 2, None, |px| px.iter_mut().for_each(|b| { b.write(1); }));
+        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
         let _ = sub.latest().unwrap().expect("frame 6");
         assert_eq!(sub.lost, 1);
+        // a source that did not write sends nothing and loses no number
+        assert_eq!(publ.publish(4, 2, None, |_| false), None);
+        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        let f = sub.latest().unwrap().expect("frame 7");
+        assert_eq!((f.user_header().seq, sub.lost), (7, 1));
     }
 
     #[test]

@@ -1,33 +1,50 @@
-//! `fingerlab-camera`: today, renders a synthetic frame of the finger to a PNG
-//! (to look at what the vision sees). Publishing frames over iceoryx2 comes next.
+//! `fingerlab-camera`: the camera process. Publishes frames from one source
+//! (synthetic renderer of the twin, image replay, V4L2 device) over the
+//! iceoryx2 frame link until SIGINT/SIGTERM; or, with `--snapshot FILE`,
+//! writes one synthetic frame as a PNG and exits.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
-use fingerlab_camera::render::{RenderConfig, Renderer};
+use fingerlab_camera::process::{self, CameraArgs};
+use fingerlab_camera::render::Renderer;
 
-/// Render one synthetic camera frame of the finger.
+/// The fingerlab camera process.
 #[derive(Debug, Parser)]
-#[command(name = "fingerlab-camera", version, after_help = "Example:\n  fingerlab-camera --angle 1.2 --out frame.png")]
+#[command(
+    name = "fingerlab-camera",
+    version,
+    after_help = "Examples:\n  fingerlab-camera --rig twin                      # synthetic camera of the twin, paced by the server\n  fingerlab-camera --source replay --replay-dir frames/ --fps 30 --loop\n  fingerlab-camera --snapshot frame.png --angle 1.2  # one frame to look at"
+)]
 struct Cli {
-    /// Bending angle (rad), 0 to pi.
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Write one synthetic frame at `--angle` to this PNG and exit.
+    #[arg(long)]
+    snapshot: Option<std::path::PathBuf>,
+    /// Bending angle (rad) of the snapshot.
     #[arg(long, default_value_t = 1.0)]
     angle: f64,
-    /// Output PNG.
-    #[arg(long)]
-    out: std::path::PathBuf,
-    /// Noise seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    anyhow::ensure!(cli.angle.is_finite() && (0.0..=std::f64::consts::PI).contains(&cli.angle), "--angle must be in [0, pi] rad");
-    let config = RenderConfig::default();
-    let (w, h) = (config.width as u32, config.height as u32);
-    let mut r = Renderer::new(config, cli.seed);
-    let frame = r.frame(cli.angle);
-    let img = image::RgbImage::from_raw(w, h, frame).ok_or_else(|| anyhow::anyhow!("frame size"))?;
-    img.save(&cli.out)?;
-    println!("wrote {} ({w}x{h}, angle {} rad)", cli.out.display(), cli.angle);
+    if let Some(out) = &cli.snapshot {
+        anyhow::ensure!(cli.angle.is_finite() && cli.angle.abs() <= std::f64::consts::PI, "--angle must be in [-pi, pi] rad");
+        let config = cli.camera.render_config()?;
+        let (w, h) = (config.width as u32, config.height as u32);
+        let frame = Renderer::new(config, cli.camera.seed).frame(cli.angle);
+        let img = image::RgbImage::from_raw(w, h, frame).ok_or_else(|| anyhow::anyhow!("frame size"))?;
+        img.save(out)?;
+        println!("wrote {} ({w}x{h}, angle {} rad)", out.display(), cli.angle);
+        return Ok(());
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let report = process::run(&cli.camera, stop, |line| eprintln!("{line}"))?;
+    eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", report.sent, report.dropped);
     Ok(())
 }

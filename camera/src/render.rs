@@ -79,6 +79,15 @@ impl Default for RenderConfig {
     }
 }
 
+impl RenderConfig {
+    /// The default scene drawn at `width x height`: the same finger in the
+    /// same place, scaled with the smaller of the two ratios to 640x480.
+    pub fn scaled_to(self, width: usize, height: usize) -> Self {
+        let k = (width as f64 / self.width as f64).min(height as f64 / self.height as f64);
+        Self { width, height, px_per_m: self.px_per_m * k, base_px: (self.base_px.0 * k, self.base_px.1 * k), ..self }
+    }
+}
+
 const BACKGROUND: [f32; 3] = [70.0, 78.0, 74.0];
 const BODY: [f32; 3] = [225.0, 215.0, 190.0];
 const RED: [f32; 3] = [215.0, 30.0, 35.0];

@@ -1,0 +1,147 @@
+//! Frame sources behind one trait (issue: camera process): the synthetic
+//! renderer of the twin, a replay of image files, and (feature `v4l2`) a
+//! Linux camera device. Each writes one frame straight into the buffer the
+//! link loaned from shared memory.
+
+use std::mem::MaybeUninit;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+
+use crate::link::TruthMsg;
+use crate::render::{RenderConfig, Renderer};
+
+/// How a source decides when to produce a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pacing {
+    /// One frame per truth sample from the server (the synthetic camera of
+    /// the twin: it "captures" when the simulated finger has moved), and at
+    /// `idle` intervals when no truth comes.
+    Truth {
+        /// Frame interval while no truth arrives.
+        idle: Duration,
+    },
+    /// A free-running camera at a fixed interval.
+    Interval(Duration),
+}
+
+/// A frame source. `write` must write every byte of `out` (the link sends
+/// the sample as initialised).
+pub trait FrameSource {
+    /// A short name (`synthetic`, `replay`, `v4l2`).
+    fn name(&self) -> &'static str;
+    /// Frame size (px) of the next frame.
+    fn size(&self) -> (u32, u32);
+    /// When to produce frames.
+    fn pacing(&self) -> Pacing;
+    /// Writes the next frame (`size()` RGB pixels) into `out`; `truth` is the
+    /// newest truth sample, if any. `Ok(false)` when the source has ended.
+    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool>;
+}
+
+/// The synthetic camera: the finger drawn at the twin's visible angle.
+pub struct Synthetic {
+    renderer: Renderer,
+    idle: Duration,
+}
+
+impl Synthetic {
+    /// A renderer with `config` and noise `seed`; `idle` paces frames while
+    /// no truth arrives.
+    pub fn new(config: RenderConfig, seed: u64, idle: Duration) -> Self {
+        Self { renderer: Renderer::new(config, seed), idle }
+    }
+}
+
+impl FrameSource for Synthetic {
+    fn name(&self) -> &'static str {
+        "synthetic"
+    }
+
+    fn size(&self) -> (u32, u32) {
+        let c = self.renderer.config();
+        (c.width as u32, c.height as u32)
+    }
+
+    fn pacing(&self) -> Pacing {
+        Pacing::Truth { idle: self.idle }
+    }
+
+    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool> {
+        // before the server speaks, the finger is at rest
+        let angle = truth.map_or(0.0, |t| t.angle_rad);
+        self.renderer.render_uninit(if angle.is_finite() { angle } else { 0.0 }, out);
+        Ok(true)
+    }
+}
+
+/// Replays image files (PNG or JPEG, all of one size) at a fixed rate.
+pub struct Replay {
+    frames: Vec<Vec<u8>>,
+    size: (u32, u32),
+    next: usize,
+    looping: bool,
+    interval: Duration,
+}
+
+impl Replay {
+    /// Loads every `.png`, `.jpg` and `.jpeg` in `dir`, in name order.
+    pub fn open(dir: &Path, fps: f64, looping: bool) -> anyhow::Result<Self> {
+        let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("replay folder {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg")))
+            .collect();
+        paths.sort();
+        if paths.is_empty() {
+            bail!("replay folder {} holds no .png or .jpg frames", dir.display());
+        }
+        let mut frames = Vec::with_capacity(paths.len());
+        let mut size = None;
+        for p in &paths {
+            let img = image::open(p).with_context(|| format!("cannot read frame {}", p.display()))?.to_rgb8();
+            let s = img.dimensions();
+            if *size.get_or_insert(s) != s {
+                bail!("frame {} is {}x{}, the first frame is {}x{}: a replay has one size", p.display(), s.0, s.1, size.unwrap().0, size.unwrap().1);
+            }
+            frames.push(img.into_raw());
+        }
+        anyhow::ensure!(fps.is_finite() && fps > 0.0 && fps <= 10_000.0, "--fps must be in (0, 10000]");
+        Ok(Self { frames, size: size.unwrap_or_default(), next: 0, looping, interval: Duration::from_secs_f64(1.0 / fps) })
+    }
+}
+
+impl FrameSource for Replay {
+    fn name(&self) -> &'static str {
+        "replay"
+    }
+
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn pacing(&self) -> Pacing {
+        Pacing::Interval(self.interval)
+    }
+
+    fn write(&mut self, _truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool> {
+        if self.next == self.frames.len() {
+            if !self.looping {
+                return Ok(false);
+            }
+            self.next = 0;
+        }
+        let frame = &self.frames[self.next];
+        self.next += 1;
+        // the decoded file is this source's capture buffer; this is the one
+        // write into the loaned sample
+        for (o, &b) in out.iter_mut().zip(frame) {
+            o.write(b);
+        }
+        Ok(true)
+    }
+}
+
+#[cfg(feature = "v4l2")]
+pub use crate::v4l2::V4l2;
