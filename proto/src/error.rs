@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// A refused input.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[error("{code}: {message}")]
 pub struct ProtoError {
     /// Stable machine-readable code, e.g. `gain.kp_out_of_range`.

@@ -15,6 +15,7 @@ fn schema() -> u32 {
 
 /// The reply to every command and query.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Reply {
     /// Always 1.
     #[serde(default = "schema")]
@@ -61,6 +62,7 @@ impl Reply {
 
 /// `fingerlab/<rig>/angle`: one per loop step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct AngleMsg {
     /// Always 1.
     pub schema: u32,
@@ -88,6 +90,7 @@ pub struct AngleMsg {
 
 /// `fingerlab/<rig>/pressure`: one per loop step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct PressureMsg {
     /// Always 1.
     pub schema: u32,
@@ -103,6 +106,7 @@ pub struct PressureMsg {
 
 /// Gains as they travel (the five of control.md section 4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct GainsMsg {
     /// K.
     pub k: f64,
@@ -124,6 +128,7 @@ impl From<Gains> for GainsMsg {
 
 /// The run part of the state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct RunState {
     /// A run is in progress.
     pub active: bool,
@@ -137,6 +142,7 @@ pub struct RunState {
 
 /// Safety supervisor state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct SafetyState {
     /// `ok` or `tripped`.
     pub state: String,
@@ -150,6 +156,7 @@ pub struct SafetyState {
 
 /// Who holds the control lease.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LeaseState {
     /// The holder's client name.
     pub holder: String,
@@ -161,6 +168,7 @@ pub struct LeaseState {
 
 /// Loop timing figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LoopStats {
     /// Loop rate (Hz).
     pub rate_hz: f64,
@@ -182,6 +190,7 @@ pub struct LoopStats {
 
 /// `fingerlab/<rig>/state`: on change and at 1 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct StateMsg {
     /// Always 1.
     pub schema: u32,
@@ -192,6 +201,7 @@ pub struct StateMsg {
     /// Run status.
     pub run: RunState,
     /// Current method.
+    #[cfg_attr(feature = "openapi", schema(value_type = String))]
     pub method: Method,
     /// Current gains.
     pub gains: GainsMsg,
@@ -207,6 +217,7 @@ pub struct StateMsg {
 
 /// What the installed reference is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ReferenceInfo {
     /// Number of points.
     pub points: usize,
@@ -218,6 +229,7 @@ pub struct ReferenceInfo {
 
 /// `fingerlab/<rig>/status` reply data: the state plus version and uptime.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct StatusMsg {
     /// Everything `state` holds.
     #[serde(flatten)]
@@ -230,6 +242,7 @@ pub struct StatusMsg {
 
 /// `fingerlab/<rig>/events`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct EventMsg {
     /// Always 1.
     pub schema: u32,

@@ -17,12 +17,19 @@ pub const MAX_LABEL_CHARS: usize = 64;
 /// Longest run a command may ask for (s).
 pub const MAX_RUN_S: f64 = 86_400.0;
 
+/// `<kind>.too_large`: a payload of `len` bytes (`None`: unknown, over `max`) is refused.
+/// Also used by adapters that stop reading a body at the limit (HTTP).
+pub fn too_large(kind: &str, len: Option<usize>, max: usize) -> ProtoError {
+    let size = match len {
+        Some(n) => format!("{n} bytes"),
+        None => format!("over {max} bytes"),
+    };
+    ProtoError::new(format!("{kind}.too_large"), format!("the payload is {size}; at most {max} bytes are accepted"))
+}
+
 fn text<'a>(kind: &str, payload: &'a [u8], max: usize) -> Result<&'a str, ProtoError> {
     if payload.len() > max {
-        return Err(ProtoError::new(
-            format!("{kind}.too_large"),
-            format!("the payload is {} bytes; at most {max} bytes are accepted", payload.len()),
-        ));
+        return Err(too_large(kind, Some(payload.len()), max));
     }
     std::str::from_utf8(payload).map_err(|e| {
         ProtoError::new(format!("{kind}.not_utf8"), format!("byte {} is not valid UTF-8; payloads are UTF-8 JSON", e.valid_up_to()))

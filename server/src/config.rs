@@ -27,6 +27,8 @@ pub struct ServerConfig {
     pub data_dir: PathBuf,
     /// zenoh session settings.
     pub zenoh: ZenohConfig,
+    /// HTTP interface and dashboard (system.md, HTTP interface).
+    pub http: HttpConfig,
     /// The twin backend.
     pub twin: TwinConfig,
     /// The safety supervisor.
@@ -54,6 +56,7 @@ impl Default for ServerConfig {
             gains: GainUpdate::default(),
             data_dir: PathBuf::from("data"),
             zenoh: ZenohConfig::default(),
+            http: HttpConfig::default(),
             twin: TwinConfig::default(),
             safety: SafetyConfig::default(),
             lease: LeaseConfig::default(),
@@ -82,6 +85,40 @@ pub struct ZenohConfig {
 impl Default for ZenohConfig {
     fn default() -> Self {
         Self { mode: "peer".into(), listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false }
+    }
+}
+
+/// HTTP interface and dashboard (system.md, HTTP interface and Security).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HttpConfig {
+    /// Serve HTTP at all.
+    pub enabled: bool,
+    /// Address to listen on (`host:port`); loopback only unless tokens are configured.
+    pub listen: String,
+    /// Largest request body (bytes): a reference upload; every other command has the protocol's 64 KiB.
+    pub body_limit_bytes: usize,
+    /// A request that takes longer is answered 408 (s); the stream is not limited.
+    pub request_timeout_s: f64,
+    /// Origins other sites' pages may call the API from (CORS); none by default.
+    pub cors_origins: Vec<String>,
+    /// The built dashboard (`web/dist`), served at `/`.
+    pub web_dir: PathBuf,
+    /// Samples a stream client may fall behind by before its oldest are dropped (and counted).
+    pub stream_queue: usize,
+}
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            listen: "127.0.0.1:8080".into(),
+            body_limit_bytes: fingerlab_proto::validate::MAX_REFERENCE_BYTES,
+            request_timeout_s: 30.0,
+            cors_origins: vec![],
+            web_dir: PathBuf::from("web/dist"),
+            stream_queue: 8192,
+        }
     }
 }
 
@@ -255,6 +292,7 @@ impl ServerConfig {
                 return Err(ConfigError::Invalid(format!("token '{}': sha256 must be 64 hex digits", t.name)));
             }
         }
+        self.http.check(self.tokens.is_empty())?;
         if self.tokens.is_empty() {
             for ep in &self.zenoh.listen {
                 if !crate::auth::is_loopback_endpoint(ep) {
@@ -267,6 +305,41 @@ impl ServerConfig {
         }
         self.start_gains()?;
         fingerlab_control::Twin::new(&self.twin.plant, 1.0 / self.rate_hz, 0).map_err(|e| ConfigError::Invalid(format!("twin: {e}")))?;
+        Ok(())
+    }
+}
+
+impl HttpConfig {
+    fn check(&self, no_tokens: bool) -> Result<(), ConfigError> {
+        if !self.enabled {
+            return Ok(());
+        }
+        if self.listen.parse::<std::net::SocketAddr>().is_err() && !self.listen.starts_with("localhost:") {
+            return Err(ConfigError::Invalid(format!("http.listen '{}' must be host:port, e.g. 127.0.0.1:8080", self.listen)));
+        }
+        if no_tokens && !crate::auth::is_loopback_endpoint(&self.listen) {
+            return Err(ConfigError::Invalid(format!(
+                "no tokens are configured, so the server binds loopback only; http.listen '{}' is not a loopback address \
+                 (configure [[tokens]] to listen beyond this machine)",
+                self.listen
+            )));
+        }
+        let (lo, hi) = (fingerlab_proto::validate::MAX_COMMAND_BYTES, fingerlab_proto::validate::MAX_REFERENCE_BYTES);
+        if !(lo..=hi).contains(&self.body_limit_bytes) {
+            return Err(ConfigError::Invalid(format!("http.body_limit_bytes must be in [{lo}, {hi}]")));
+        }
+        if !(self.request_timeout_s > 0.0 && self.request_timeout_s <= 3600.0) {
+            return Err(ConfigError::Invalid("http.request_timeout_s must be in (0, 3600]".into()));
+        }
+        for o in &self.cors_origins {
+            let ok = (o.starts_with("http://") || o.starts_with("https://")) && !o.ends_with('/') && o.bytes().all(|b| b.is_ascii_graphic());
+            if !ok {
+                return Err(ConfigError::Invalid(format!("http.cors_origins: '{o}' must be an origin like https://lab.example.org")));
+            }
+        }
+        if !(16..=1 << 20).contains(&self.stream_queue) {
+            return Err(ConfigError::Invalid("http.stream_queue must be in [16, 1048576]".into()));
+        }
         Ok(())
     }
 }
@@ -288,6 +361,14 @@ mod tests {
         let mut c = ServerConfig::default();
         c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
         assert!(c.check().unwrap_err().to_string().contains("loopback"));
+        let mut c = ServerConfig::default();
+        c.http.listen = "0.0.0.0:8080".into();
+        assert!(c.check().unwrap_err().to_string().contains("loopback"));
+        c.http.listen = "8080".into();
+        assert!(c.check().unwrap_err().to_string().contains("host:port"));
+        let mut c = ServerConfig::default();
+        c.http.cors_origins = vec!["*".into()];
+        assert!(c.check().is_err());
         let mut c = ServerConfig::default();
         c.rate_hz = 0.0;
         assert!(c.check().is_err());

@@ -176,6 +176,12 @@ impl Handler {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// Who a caller is, from its token (an attachment or a bearer token): for
+    /// an adapter's read-only "who am I" answer; commands check it themselves.
+    pub fn caller(&self, attachment: Option<&[u8]>) -> Caller {
+        self.auth.caller(attachment)
+    }
+
     /// Whether writes need tokens.
     pub fn tokens_required(&self) -> bool {
         self.auth.enabled()

@@ -9,6 +9,7 @@
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
 //!   validation, change);
 //! - [`zenoh_adapter`]: streams, queryables and liveliness over zenoh;
+//! - [`http`]: REST, WebSocket stream, metrics, OpenAPI and the dashboard over HTTP;
 //! - [`config`]: the typed configuration and its defaults; [`auth`]: tokens.
 
 #![warn(missing_docs)]
@@ -18,6 +19,7 @@ pub mod backend;
 pub mod config;
 pub mod handler;
 pub mod histogram;
+pub mod http;
 pub mod recorder;
 pub mod rt;
 pub mod rt_loop;

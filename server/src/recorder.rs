@@ -29,7 +29,7 @@ use fingerlab_proto::run_csv;
 use serde::{Deserialize, Serialize};
 
 /// Everything a run's manifest holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct RunManifest {
     /// Always 1.
     pub schema: u32,
@@ -44,6 +44,7 @@ pub struct RunManifest {
     /// Who started it.
     pub started_by: String,
     /// Method at start.
+    #[schema(value_type = String)]
     pub method: fingerlab_control::Method,
     /// Gains at start.
     pub gains: fingerlab_proto::GainsMsg,
@@ -56,6 +57,7 @@ pub struct RunManifest {
     /// Backend name.
     pub backend: String,
     /// Twin parameters, when the backend is the twin.
+    #[schema(value_type = Option<Object>)]
     pub twin: Option<fingerlab_control::TwinParams>,
     /// Server version.
     pub version: String,

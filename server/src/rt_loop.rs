@@ -133,6 +133,10 @@ pub enum LoopEvent {
     },
 }
 
+/// A second reader of the telemetry, called by the zenoh publisher thread for
+/// every step after it is published (the HTTP stream); it must not block.
+pub type TelemetryTap = Arc<dyn Fn(&Telemetry) + Send + Sync>;
+
 /// One loop step as it leaves the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Telemetry {

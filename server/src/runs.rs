@@ -56,6 +56,23 @@ impl Runs {
         Ok(text)
     }
 
+    /// One of a run's recorded files (`manifest.json`, `samples.csv`, `events.jsonl`) and its content type.
+    pub fn file(&self, id: &str, name: &str) -> Result<(Vec<u8>, &'static str), ProtoError> {
+        self.manifest(id)?;
+        let content_type = match name {
+            "manifest.json" => "application/json",
+            "samples.csv" => "text/csv",
+            "events.jsonl" => "application/jsonl",
+            _ => {
+                return Err(ProtoError::new("runs.not_found", format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'"))
+                    .field("name"));
+            }
+        };
+        let bytes = std::fs::read(self.dir.join(id).join(name))
+            .map_err(|e| ProtoError::new("runs.corrupt", format!("run '{id}': {name} unreadable: {e}")))?;
+        Ok((bytes, content_type))
+    }
+
     /// Marks runs left `running` by a crashed server as `interrupted`, with the
     /// samples actually on disk. Returns their ids.
     pub fn recover_interrupted(&self) -> Vec<String> {

@@ -13,6 +13,7 @@ use fingerlab_proto::{Keys, RigId};
 use crate::backend::{BackendAngle, TwinBackend};
 use crate::config::ServerConfig;
 use crate::handler::Handler;
+use crate::http::HttpAdapter;
 use crate::recorder::{Recorder, RecorderMsg};
 use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
 use crate::runs::Runs;
@@ -30,6 +31,7 @@ pub struct Server {
     recorder_thread: Option<JoinHandle<()>>,
     recorder: crossbeam_channel::Sender<RecorderMsg>,
     zenoh: Option<ZenohAdapter>,
+    http: Option<HttpAdapter>,
     /// What the server printed at start.
     pub banner: Vec<String>,
 }
@@ -86,7 +88,9 @@ impl Server {
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
         let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(rec_rx, recctl_rx))?;
 
-        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), tel_rx)?;
+        // HTTP first: the zenoh publisher feeds its stream through a tap
+        let http = if cfg.http.enabled { Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), None)?) } else { None };
+        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), tel_rx, http.as_ref().map(HttpAdapter::tap))?;
 
         let h = handler.clone();
         let events_thread = std::thread::Builder::new().name("events".into()).spawn(move || {
@@ -125,6 +129,9 @@ impl Server {
             if cfg.zenoh.listen.is_empty() { "(nothing)".to_string() } else { cfg.zenoh.listen.join(", ") },
             if cfg.zenoh.connect.is_empty() { String::new() } else { format!(", connecting to {}", cfg.zenoh.connect.join(", ")) }
         ));
+        if let Some(h) = &http {
+            banner.push(format!("http on http://{}/ : dashboard at /, API under /api/v1 (described at /api/v1/openapi.json)", h.local_addr));
+        }
         banner.push(format!("keys under fingerlab/{}/ ; recording runs in {}", cfg.rig, cfg.data_dir.join("runs").display()));
         if handler.tokens_required() {
             banner.push(format!("{} access token(s) configured: writes need an operator token in the query attachment", cfg.tokens.len()));
@@ -147,6 +154,7 @@ impl Server {
             recorder_thread: Some(recorder_thread),
             recorder: recctl_tx,
             zenoh: Some(zenoh),
+            http,
             banner,
         })
     }
@@ -166,6 +174,9 @@ impl Server {
         }
         if let Some(z) = self.zenoh.take() {
             z.close();
+        }
+        if let Some(h) = self.http.take() {
+            h.close();
         }
     }
 }

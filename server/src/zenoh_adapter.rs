@@ -19,7 +19,7 @@ use zenoh::query::{Query, Queryable};
 
 use crate::config::ZenohConfig;
 use crate::handler::{Command, Handler, Outlet};
-use crate::rt_loop::Telemetry;
+use crate::rt_loop::{Telemetry, TelemetryTap};
 
 /// A zenoh config for our settings: mode, explicit endpoints, multicast scouting as configured.
 pub fn zenoh_config(cfg: &ZenohConfig) -> anyhow::Result<zenoh::Config> {
@@ -80,7 +80,13 @@ fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<
 
 impl ZenohAdapter {
     /// Opens the session and declares every key of the rig.
-    pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>) -> anyhow::Result<Self> {
+    pub fn start(
+        cfg: &ZenohConfig,
+        keys: Keys,
+        handler: Arc<Handler>,
+        telemetry: Receiver<Telemetry>,
+        tap: Option<TelemetryTap>,
+    ) -> anyhow::Result<Self> {
         let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
         handler.add_outlet(Arc::new(outlet));
@@ -168,6 +174,9 @@ impl ZenohAdapter {
                 }
                 if let Ok(b) = serde_json::to_vec(&p) {
                     let _ = pressure.put(b).wait();
+                }
+                if let Some(tap) = &tap {
+                    tap(&t);
                 }
             }
         })?;

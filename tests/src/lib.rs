@@ -33,6 +33,8 @@ pub struct ServerProc {
     pub child: Child,
     /// Its zenoh port.
     pub port: u16,
+    /// Its HTTP port (127.0.0.1).
+    pub http_port: u16,
     /// Its data folder.
     pub data_dir: PathBuf,
     /// Its config file.
@@ -59,9 +61,16 @@ impl ServerProc {
 
     /// Starts a server on `port` with data in `data` (to restart on the same folder).
     pub fn start_in(data: &Path, dir: &Path, rate_hz: f64, extra: &str, port: u16) -> Self {
+        Self::start_with_http(data, dir, rate_hz, extra, port, "")
+    }
+
+    /// Starts a server with `http` TOML added to its `[http]` table (which sets a free port).
+    pub fn start_with_http(data: &Path, dir: &Path, rate_hz: f64, extra: &str, port: u16, http: &str) -> Self {
         let config = dir.join(format!("server-{port}.toml"));
+        let http_port = free_port();
         let top = format!(
-            "rig = \"twin\"\nrate_hz = {rate_hz:?}\ndata_dir = {:?}\nfault_injection = true\n{extra}\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n",
+            "rig = \"twin\"\nrate_hz = {rate_hz:?}\ndata_dir = {:?}\nfault_injection = true\n{extra}\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
+             [http]\nlisten = \"127.0.0.1:{http_port}\"\n{http}\n",
             data.display().to_string()
         );
         std::fs::write(&config, top).expect("write config");
@@ -96,12 +105,17 @@ impl ServerProc {
                 }
             }
         }
-        Self { child, port, data_dir: data.to_path_buf(), config, log, stdout: rx, banner, _tmp: None }
+        Self { child, port, http_port, data_dir: data.to_path_buf(), config, log, stdout: rx, banner, _tmp: None }
     }
 
     /// Everything the server wrote to stderr (its log) so far.
     pub fn log(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// The HTTP base URL, e.g. `http://127.0.0.1:PORT`.
+    pub fn http_url(&self) -> String {
+        format!("http://127.0.0.1:{}", self.http_port)
     }
 
     /// The zenoh endpoint.

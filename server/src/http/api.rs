@@ -1,0 +1,489 @@
+//! The routes (system.md, HTTP interface). Every write goes through
+//! [`Handler::command`](crate::handler::Handler::command) exactly as a zenoh
+//! query does (rights, lease, validation, change), so codes and sentences are
+//! the same; reads call the same handler queries. Each route carries its
+//! OpenAPI annotation and is registered once, in [`routes`], which yields the
+//! router and the document together.
+
+use axum::body::Body;
+use axum::extract::{Path, Query, State, WebSocketUpgrade};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use fingerlab_control::{Gains, Method, Trajectory};
+use fingerlab_proto::validate::{MAX_COMMAND_BYTES, MAX_LABEL_CHARS};
+use fingerlab_proto::{ProtoError, Reply, StatusMsg};
+use serde::Serialize;
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::reply::{self, attachment, check_origin, error, ok_json, read_body};
+use super::{AppState, metrics, stream};
+use crate::auth::Role;
+use crate::handler::Command;
+use crate::recorder::RunManifest;
+
+/// The API's OpenAPI description (paths are added by [`routes`]).
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(title = "fingerlab rig server", description = "REST mirror of the zenoh interface of one rig (system.md, HTTP interface). \
+        Writes need `Authorization: Bearer <operator token>` when the server has tokens; errors are `{schema, ok: false, code, message, field}`."),
+    modifiers(&BearerAuth),
+    tags((name = "commands", description = "Writes: the zenoh cmd/* queries"), (name = "queries", description = "Reads"), (name = "runs", description = "Recorded runs"))
+)]
+struct ApiDoc;
+
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme("bearer", SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()));
+    }
+}
+
+/// Every route, registered once for both the router and the OpenAPI document.
+pub fn routes() -> OpenApiRouter<AppState> {
+    use utoipa::OpenApi;
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(post_reference))
+        .routes(routes!(post_gains))
+        .routes(routes!(post_method))
+        .routes(routes!(post_run))
+        .routes(routes!(post_estop))
+        .routes(routes!(post_lease))
+        .routes(routes!(post_fault))
+        .routes(routes!(get_status))
+        .routes(routes!(get_session))
+        .routes(routes!(get_limits))
+        .routes(routes!(get_presets))
+        .routes(routes!(get_preset))
+        .routes(routes!(get_runs))
+        .routes(routes!(get_run))
+        .routes(routes!(get_run_samples))
+        .routes(routes!(get_run_scores))
+        .routes(routes!(get_run_file))
+        .routes(routes!(get_stream))
+        .routes(routes!(get_camera))
+        .routes(routes!(get_metrics))
+        .routes(routes!(get_openapi))
+}
+
+/// The protocol kind of a command's payload (the prefix of its codes).
+fn kind(cmd: Command) -> &'static str {
+    match cmd {
+        Command::Reference => "trajectory",
+        other => other.name(),
+    }
+}
+
+/// A write: origin, body under its limit, then the handler.
+async fn command(app: AppState, headers: HeaderMap, body: Body, cmd: Command) -> Response {
+    if let Err(e) = check_origin(&headers, &app.config.http) {
+        return error(&e);
+    }
+    if cmd == Command::Reference {
+        let ct = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
+        let mime = ct.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+        if !matches!(mime.as_str(), "application/json" | "text/csv") {
+            return error(&ProtoError::new(
+                "http.unsupported_media_type",
+                format!("Content-Type '{ct}' is not accepted for a reference; send application/json or text/csv"),
+            ));
+        }
+    }
+    let max = if cmd == Command::Reference { app.config.http.body_limit_bytes } else { MAX_COMMAND_BYTES };
+    let payload = match read_body(body, kind(cmd), max).await {
+        Ok(p) => p,
+        Err(e) => return error(&e),
+    };
+    let att = attachment(&headers);
+    let handler = app.handler.clone();
+    // a million-point reference is parsed off the async threads
+    let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, att.as_deref())).await;
+    match r {
+        Ok(r) => reply::reply(&r),
+        Err(_) => error(&ProtoError::new("server.busy", "the command could not be run; try again")),
+    }
+}
+
+/// Install a reference trajectory (zenoh `cmd/reference`).
+#[utoipa::path(post, path = "/api/v1/reference", tag = "commands",
+    request_body(description = "CSV `t_s,angle_rad` or JSON `{\"schema\":1,\"points\":[{\"t_s\":0,\"angle_rad\":0.5}]}`",
+        content(("text/csv"), ("application/json"))),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply, description = "installed: points, duration, largest angle"),
+        (status = 400, body = Reply, description = "refused with its code; nothing changed"),
+        (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply), (status = 413, body = Reply), (status = 415, body = Reply)))]
+async fn post_reference(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Reference).await
+}
+
+/// Change any subset of k, lambda, kp, kd, k_s, all or none (zenoh `cmd/gains`).
+#[utoipa::path(post, path = "/api/v1/gains", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"kp\":-0.5}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
+async fn post_gains(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Gains).await
+}
+
+/// Switch the method, bumpless (zenoh `cmd/method`).
+#[utoipa::path(post, path = "/api/v1/method", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"method\":\"proposed\"}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
+async fn post_method(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Method).await
+}
+
+/// Start or stop a run (zenoh `cmd/run`).
+#[utoipa::path(post, path = "/api/v1/run", tag = "commands",
+    request_body(content = Object, content_type = "application/json",
+        description = "`{\"schema\":1,\"action\":\"start\",\"label\":\"trial-1\",\"seed\":1,\"duration_s\":60}` or `{\"schema\":1,\"action\":\"stop\"}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
+async fn post_run(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Run).await
+}
+
+/// Emergency stop: command 0 kPa, safe state; always honoured for an operator (zenoh `cmd/estop`).
+#[utoipa::path(post, path = "/api/v1/estop", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "empty, or `{\"schema\":1}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply)))]
+async fn post_estop(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Estop).await
+}
+
+/// Acquire, renew, release, or (admin) take over the control lease (zenoh `cmd/lease`).
+#[utoipa::path(post, path = "/api/v1/lease", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"action\":\"acquire\"|\"renew\"|\"release\"|\"take\"}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
+async fn post_lease(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Lease).await
+}
+
+/// Fault injection, for tests; refused unless the server enables it (zenoh `cmd/fault`).
+#[utoipa::path(post, path = "/api/v1/fault", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"fault\":\"stall_backend\"|\"resume_backend\"|\"overrun\",\"samples\":5}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 403, body = Reply)))]
+async fn post_fault(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Fault).await
+}
+
+/// Everything `state` holds, plus version and uptime (zenoh `status`).
+#[utoipa::path(get, path = "/api/v1/status", tag = "queries", responses((status = 200, body = StatusMsg)))]
+async fn get_status(State(app): State<AppState>) -> Response {
+    ok_json(&app.handler.status())
+}
+
+/// Who the caller is for this server.
+#[derive(Serialize, utoipa::ToSchema)]
+struct SessionInfo {
+    /// The client name (the lease holder's name when it writes).
+    client: String,
+    /// `viewer`, `operator`, `admin`, or null for a missing or wrong token.
+    role: Option<&'static str>,
+    /// Whether writes may be sent (operator or admin).
+    can_write: bool,
+    /// Whether the server has tokens at all (without, it binds loopback only and local writes are accepted).
+    tokens_required: bool,
+    /// Why there is no role: `auth.missing_token` or `auth.bad_token`.
+    refusal: Option<&'static str>,
+}
+
+/// The caller's role from its bearer token (never echoes the token).
+#[utoipa::path(get, path = "/api/v1/session", tag = "queries", security((), ("bearer" = [])), responses((status = 200, body = SessionInfo)))]
+async fn get_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
+    let c = app.handler.caller(attachment(&headers).as_deref());
+    ok_json(&SessionInfo {
+        client: c.client,
+        role: c.role.map(Role::as_str),
+        can_write: c.role >= Some(Role::Operator),
+        tokens_required: app.handler.tokens_required(),
+        refusal: c.refusal,
+    })
+}
+
+/// A bound of one gain: `min < value < max` (exclusive) or `min <= value` (inclusive).
+#[derive(Serialize, utoipa::ToSchema)]
+struct Bound {
+    /// The gain's field name.
+    field: &'static str,
+    /// Lower bound.
+    min: Option<f64>,
+    /// Whether `min` itself is allowed.
+    min_inclusive: bool,
+    /// Upper bound.
+    max: Option<f64>,
+    /// The rule as written in control.md section 4.
+    rule: &'static str,
+}
+
+/// The bounds of control.md section 4 as data, for the dashboard's in-page
+/// check; a unit test checks them against [`Gains::new`] at every edge.
+fn gain_bounds() -> Vec<Bound> {
+    let b = |field, min, min_inclusive, max, rule| Bound { field, min, min_inclusive, max, rule };
+    vec![
+        b("k", Some(0.0), false, None, "K > 0"),
+        b("lambda", Some(0.0), false, None, "lambda > 0"),
+        b("kp", Some(-1.0), false, Some(0.0), "-1 < Kp < 0"),
+        b("kd", Some(0.0), true, None, "Kd >= 0"),
+        b("k_s", Some(0.0), false, None, "K_s > 0"),
+    ]
+}
+
+/// What the dashboard checks before it sends anything.
+#[derive(Serialize, utoipa::ToSchema)]
+struct Limits {
+    gains: Vec<Bound>,
+    /// The convergence bound of eq. 16 for the current gains (rad): a reference must stay below it.
+    reference_limit_rad: f64,
+    /// Method ids (control.md section 6).
+    methods: Vec<&'static str>,
+    /// Reference presets.
+    presets: Vec<&'static str>,
+    /// Command limit (kPa).
+    u_max_kpa: f64,
+    /// Loop rate (Hz).
+    rate_hz: f64,
+    /// Longest run label.
+    max_label_chars: usize,
+    /// Largest reference upload (bytes).
+    max_reference_bytes: usize,
+}
+
+/// Gain bounds, methods, presets and limits (for checks in the page).
+#[utoipa::path(get, path = "/api/v1/limits", tag = "queries", responses((status = 200, body = Limits)))]
+async fn get_limits(State(app): State<AppState>) -> Response {
+    let g = &app.handler.status().state.gains;
+    let limit = Gains::new(g.k, g.lambda, g.kp, g.kd, g.k_s).map(|g| g.reference_limit()).unwrap_or(0.0);
+    ok_json(&Limits {
+        gains: gain_bounds(),
+        reference_limit_rad: limit,
+        methods: Method::ALL.iter().map(|m| m.id()).collect(),
+        presets: Trajectory::PRESETS.to_vec(),
+        u_max_kpa: app.config.safety.u_max_kpa,
+        rate_hz: app.config.rate_hz,
+        max_label_chars: MAX_LABEL_CHARS,
+        max_reference_bytes: app.config.http.body_limit_bytes,
+    })
+}
+
+/// The reference presets' names.
+#[utoipa::path(get, path = "/api/v1/presets", tag = "queries", responses((status = 200, body = Vec<String>)))]
+async fn get_presets() -> Response {
+    ok_json(&Trajectory::PRESETS)
+}
+
+/// One preset as a JSON trajectory, ready to upload to `/api/v1/reference`.
+#[utoipa::path(get, path = "/api/v1/presets/{name}", tag = "queries", params(("name" = String, Path, description = "staircase, sine or ramp")),
+    responses((status = 200, body = Object, content_type = "application/json"), (status = 404, body = Reply)))]
+async fn get_preset(Path(name): Path<String>) -> Response {
+    match Trajectory::preset(&name) {
+        Some(t) => reply::json(StatusCode::OK, t.to_json()),
+        None => error(
+            &ProtoError::new("preset.unknown", format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"),
+        ),
+    }
+}
+
+/// Every recorded run's manifest, oldest first (zenoh `runs`).
+#[utoipa::path(get, path = "/api/v1/runs", tag = "runs", responses((status = 200, body = Vec<RunManifest>)))]
+async fn get_runs(State(app): State<AppState>) -> Response {
+    ok_json(&app.runs.list())
+}
+
+/// One run's manifest (zenoh `runs/<id>`).
+#[utoipa::path(get, path = "/api/v1/runs/{id}", tag = "runs", params(("id" = String, Path)),
+    responses((status = 200, body = RunManifest), (status = 400, body = Reply), (status = 404, body = Reply)))]
+async fn get_run(State(app): State<AppState>, Path(id): Path<String>) -> Response {
+    match app.runs.manifest(&id) {
+        Ok(m) => ok_json(&m),
+        Err(e) => error(&e),
+    }
+}
+
+fn download(content_type: &'static str, filename: String, body: Vec<u8>) -> Response {
+    let mut r = (StatusCode::OK, [(header::CONTENT_TYPE, HeaderValue::from_static(content_type))], body).into_response();
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{filename}\"")) {
+        r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
+    }
+    r
+}
+
+/// One run's samples as the run CSV (zenoh `runs/<id>/samples`), up to the last complete line.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/samples.csv", tag = "runs", params(("id" = String, Path)),
+    responses((status = 200, body = String, content_type = "text/csv"), (status = 404, body = Reply)))]
+async fn get_run_samples(State(app): State<AppState>, Path(id): Path<String>) -> Response {
+    match app.runs.samples(&id) {
+        Ok(csv) => download("text/csv", format!("{id}.csv"), csv.into_bytes()),
+        Err(e) => error(&e),
+    }
+}
+
+/// The scores of control.md section 8 of a recorded run, against the measured angle and (twin) the true angle.
+#[derive(Serialize, utoipa::ToSchema)]
+struct RunScores {
+    run_id: String,
+    /// Method of the run.
+    method: String,
+    /// Label of the run.
+    label: Option<String>,
+    /// Against the measured angle.
+    #[schema(value_type = Object)]
+    measured: fingerlab_control::score::Scores,
+    /// Against the twin's true angle, where the run has it.
+    #[schema(value_type = Option<Object>)]
+    truth: Option<fingerlab_control::score::Scores>,
+}
+
+/// Scores of one run (the comparison table of the paper's Fig. 18).
+#[utoipa::path(get, path = "/api/v1/runs/{id}/scores", tag = "runs", params(("id" = String, Path)),
+    responses((status = 200, body = RunScores), (status = 404, body = Reply)))]
+async fn get_run_scores(State(app): State<AppState>, Path(id): Path<String>) -> Response {
+    let run = app.runs.manifest(&id).and_then(|m| Ok((m, app.runs.samples(&id)?)));
+    let (m, csv) = match run {
+        Ok(x) => x,
+        Err(e) => return error(&e),
+    };
+    let cols = csv_columns(&csv, &["t_s", "reference_rad", "angle_rad", "true_angle_rad"]);
+    let [t, r, y, truth] = cols;
+    let has_truth = truth.iter().any(|v| v.is_finite() && *v != 0.0);
+    ok_json(&RunScores {
+        run_id: m.run_id,
+        method: m.method.id().into(),
+        label: m.label,
+        measured: fingerlab_control::score::score(&t, &r, &y),
+        truth: has_truth.then(|| fingerlab_control::score::score(&t, &r, &truth)),
+    })
+}
+
+/// Columns of a run CSV by name (a missing column is empty; an unreadable cell is NaN).
+fn csv_columns<const N: usize>(csv: &str, names: &[&str; N]) -> [Vec<f64>; N] {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let idx: Vec<Option<usize>> = names.iter().map(|n| header.iter().position(|h| h == n)).collect();
+    let mut out: [Vec<f64>; N] = std::array::from_fn(|_| Vec::new());
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        for (k, i) in idx.iter().enumerate() {
+            if let Some(i) = i {
+                out[k].push(cells.get(*i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN));
+            }
+        }
+    }
+    out
+}
+
+/// One of the recording's own files: `manifest.json`, `samples.csv` or `events.jsonl`.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/files/{name}", tag = "runs",
+    params(("id" = String, Path), ("name" = String, Path, description = "manifest.json, samples.csv or events.jsonl")),
+    responses((status = 200, description = "the file"), (status = 404, body = Reply)))]
+async fn get_run_file(State(app): State<AppState>, Path((id, name)): Path<(String, String)>) -> Response {
+    match app.runs.file(&id, &name) {
+        Ok((bytes, content_type)) => download(content_type, format!("{id}-{name}"), bytes),
+        Err(e) => error(&e),
+    }
+}
+
+/// Live angle, pressure, state and events over a WebSocket, decimated to `rate_hz` samples/s and sent
+/// in frames at `frame_hz`. Messages are JSON: `hello`, `telemetry` (columns), `state`, `event`.
+#[utoipa::path(get, path = "/api/v1/stream", tag = "queries", params(stream::StreamParams),
+    responses((status = 101, description = "WebSocket"), (status = 400, body = Reply)))]
+async fn get_stream(
+    State(app): State<AppState>,
+    Query(params): Query<stream::StreamParams>,
+    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Response {
+    let p = match params.check(app.config.rate_hz) {
+        Ok(p) => p,
+        Err(e) => return error(&e),
+    };
+    match ws {
+        Ok(ws) => ws.on_upgrade(move |socket| stream::client(socket, app, p)),
+        Err(e) => error(&ProtoError::new("stream.not_websocket", format!("/api/v1/stream is a WebSocket; open it with a WebSocket client ({e})"))),
+    }
+}
+
+/// The latest camera frame with the detected markers (JPEG); poll it at a few frames per second.
+#[utoipa::path(get, path = "/api/v1/camera.jpg", tag = "queries",
+    responses((status = 200, body = [u8], content_type = "image/jpeg"), (status = 404, body = Reply, description = "camera.none: no camera configured"),
+        (status = 503, body = Reply, description = "camera.no_frame")))]
+async fn get_camera(State(app): State<AppState>) -> Response {
+    let Some(camera) = app.camera.clone() else {
+        return error(&ProtoError::new("camera.none", "this server has no camera configured; the twin's angle comes from its measurement model"));
+    };
+    match tokio::task::spawn_blocking(move || camera()).await.ok().flatten() {
+        Some(jpeg) => (StatusCode::OK, [(header::CONTENT_TYPE, "image/jpeg"), (header::CACHE_CONTROL, "no-store")], jpeg).into_response(),
+        None => error(&ProtoError::new("camera.no_frame", "the camera has not delivered a frame yet")),
+    }
+}
+
+/// Prometheus text: loop lateness histogram, deadline misses, dropped samples, safety trips, clients.
+#[utoipa::path(get, path = "/metrics", tag = "queries", responses((status = 200, body = String, content_type = "text/plain; version=0.0.4")))]
+async fn get_metrics(State(app): State<AppState>) -> Response {
+    let text = metrics::render(&app);
+    (StatusCode::OK, [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response()
+}
+
+/// This document (OpenAPI 3, generated from the routes).
+#[utoipa::path(get, path = "/api/v1/openapi.json", tag = "queries", responses((status = 200, body = Object)))]
+async fn get_openapi(State(app): State<AppState>) -> Response {
+    reply::json(StatusCode::OK, app.openapi.get().cloned().unwrap_or_default())
+}
+
+/// Unknown API paths: a JSON 404.
+pub async fn not_found(uri: axum::http::Uri) -> Response {
+    error(&ProtoError::new("http.not_found", format!("no route {}; see /api/v1/openapi.json", uri.path())))
+}
+
+/// `/` when the dashboard is not built.
+pub async fn no_dashboard(State(app): State<AppState>, uri: axum::http::Uri) -> Response {
+    if uri.path().starts_with("/api/") {
+        return not_found(uri).await;
+    }
+    let dir = app.config.http.web_dir.display().to_string();
+    let page = format!(
+        "<!doctype html><title>fingerlab</title><p>The dashboard is not built in <code>{dir}</code>. \
+         Run <code>bash scripts/serve.sh</code> (or <code>cd web &amp;&amp; npm ci &amp;&amp; npm run build</code>). \
+         The API is at <a href=\"/api/v1/status\">/api/v1/status</a>, described at <a href=\"/api/v1/openapi.json\">/api/v1/openapi.json</a>.</p>"
+    );
+    (StatusCode::NOT_FOUND, [(header::CONTENT_TYPE, "text/html; charset=utf-8")], page).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gain_bounds_match_the_controller() {
+        let d = Gains::default();
+        let with = |field: &str, v: f64| {
+            let mut g = [d.k(), d.lambda(), d.kp(), d.kd(), d.k_s()];
+            let i = ["k", "lambda", "kp", "kd", "k_s"].iter().position(|f| *f == field).unwrap();
+            g[i] = v;
+            Gains::new(g[0], g[1], g[2], g[3], g[4]).is_ok()
+        };
+        for b in gain_bounds() {
+            if let Some(min) = b.min {
+                assert_eq!(with(b.field, min), b.min_inclusive, "{} at its min", b.field);
+                assert!(!with(b.field, min - 1e-9), "{} below its min", b.field);
+                assert!(with(b.field, min + 1e-9), "{} above its min", b.field);
+            }
+            if let Some(max) = b.max {
+                assert!(!with(b.field, max), "{} at its max", b.field);
+                assert!(with(b.field, max - 1e-9), "{} below its max", b.field);
+            }
+        }
+    }
+
+    #[test]
+    fn csv_columns_by_name() {
+        let [t, y] = csv_columns("t_s,x,angle_rad\n0,9,1\n0.1,9,2\n", &["t_s", "angle_rad"]);
+        assert_eq!((t, y), (vec![0.0, 0.1], vec![1.0, 2.0]));
+    }
+}

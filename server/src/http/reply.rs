@@ -1,0 +1,155 @@
+//! What HTTP adds around the handler's replies (system.md, Security): the
+//! bearer token and client name as the handler's attachment, the body read
+//! under its limit, the page origin check, and error codes mapped to HTTP
+//! statuses. Bodies are the zenoh [`Reply`] itself, so an error is
+//! `{schema, ok: false, code, message, field}` over both interfaces.
+
+use axum::body::Body;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use fingerlab_proto::{ProtoError, Reply};
+
+use crate::config::HttpConfig;
+
+/// Header naming the client (the lease holder's name) when a token does not.
+pub const CLIENT_HEADER: &str = "x-fingerlab-client";
+
+/// The HTTP status of a refusal, from its stable code.
+pub fn status_for(code: &str) -> StatusCode {
+    match code {
+        "auth.missing_token" | "auth.bad_token" => StatusCode::UNAUTHORIZED,
+        "auth.forbidden" | "fault.disabled" | "http.cross_origin" => StatusCode::FORBIDDEN,
+        "lease.held" | "lease.not_held" | "run.already_active" | "run.not_active" => StatusCode::CONFLICT,
+        "runs.not_found" | "camera.none" | "http.not_found" | "preset.unknown" => StatusCode::NOT_FOUND,
+        "server.busy" | "server.stopped" | "camera.no_frame" => StatusCode::SERVICE_UNAVAILABLE,
+        "runs.corrupt" => StatusCode::INTERNAL_SERVER_ERROR,
+        "http.unsupported_media_type" => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        c if c.ends_with(".too_large") => StatusCode::PAYLOAD_TOO_LARGE,
+        _ => StatusCode::BAD_REQUEST,
+    }
+}
+
+/// A JSON response with a status.
+pub fn json(status: StatusCode, body: String) -> Response {
+    (status, [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))], body).into_response()
+}
+
+/// A reply: 200 when accepted, else the status of its code (401s say `Bearer`).
+pub fn reply(r: &Reply) -> Response {
+    let status = if r.ok { StatusCode::OK } else { status_for(r.code.as_deref().unwrap_or("")) };
+    let mut resp = json(status, r.to_json());
+    if status == StatusCode::UNAUTHORIZED {
+        resp.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+    }
+    resp
+}
+
+/// A refusal.
+pub fn error(e: &ProtoError) -> Response {
+    reply(&Reply::rejected(e))
+}
+
+/// A serialisable value as a 200 JSON response.
+pub fn ok_json<T: serde::Serialize>(v: &T) -> Response {
+    json(StatusCode::OK, serde_json::to_string(v).unwrap_or_default())
+}
+
+/// The handler's attachment from `Authorization: Bearer <token>` and the client header.
+/// The token is only passed on (hashed by [`crate::auth`]), never logged.
+pub fn attachment(headers: &HeaderMap) -> Option<Vec<u8>> {
+    let token = headers.get(header::AUTHORIZATION).map(|v| {
+        let s = v.to_str().unwrap_or("").trim();
+        match s.split_once(' ') {
+            Some((scheme, t)) if scheme.eq_ignore_ascii_case("bearer") => t.trim().to_string(),
+            // anything else is a wrong token, not a missing one
+            _ => format!("not-a-bearer-token:{s}"),
+        }
+    });
+    let client = headers.get(CLIENT_HEADER).and_then(|v| v.to_str().ok()).map(str::trim).filter(|c| !c.is_empty());
+    if token.is_none() && client.is_none() {
+        return None;
+    }
+    Some(serde_json::json!({"token": token, "client": client}).to_string().into_bytes())
+}
+
+/// Refuses a write from another site's page (CSRF): a browser names the page's
+/// origin, which must be this server's own or a configured CORS origin.
+pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoError> {
+    let Some(origin) = headers.get(header::ORIGIN).map(|o| o.to_str().unwrap_or("null")) else {
+        return Ok(()); // not a browser page
+    };
+    let host = headers.get(header::HOST).and_then(|h| h.to_str().ok()).unwrap_or("");
+    let same = origin.split_once("://").is_some_and(|(_, rest)| !host.is_empty() && rest == host);
+    if same || cfg.cors_origins.iter().any(|o| o == origin) {
+        return Ok(());
+    }
+    Err(ProtoError::new(
+        "http.cross_origin",
+        format!("writes from a page at {origin} are refused; add the origin to http.cors_origins to allow it"),
+    ))
+}
+
+/// Reads a body of at most `max` bytes. A longer one is read to its end (up
+/// to a cap, so the client sees the answer) and refused with the same
+/// `<kind>.too_large` code and sentence as over zenoh.
+pub async fn read_body(body: Body, kind: &str, max: usize) -> Result<Vec<u8>, ProtoError> {
+    use http_body_util::BodyExt;
+    let cap = max.saturating_mul(2).saturating_add(1 << 20);
+    let mut body = body;
+    let mut out = Vec::new();
+    let mut total = 0usize;
+    while let Some(frame) = body.frame().await {
+        let frame = frame.map_err(|e| ProtoError::new("http.body", format!("the request body could not be read: {e}")))?;
+        if let Some(data) = frame.data_ref() {
+            total += data.len();
+            if total <= max {
+                out.extend_from_slice(data);
+            } else if total > cap {
+                return Err(fingerlab_proto::validate::too_large(kind, None, max));
+            }
+        }
+    }
+    if total > max {
+        return Err(fingerlab_proto::validate::too_large(kind, Some(total), max));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_map_to_statuses() {
+        assert_eq!(status_for("auth.missing_token"), StatusCode::UNAUTHORIZED);
+        assert_eq!(status_for("auth.forbidden"), StatusCode::FORBIDDEN);
+        assert_eq!(status_for("lease.held"), StatusCode::CONFLICT);
+        assert_eq!(status_for("runs.not_found"), StatusCode::NOT_FOUND);
+        assert_eq!(status_for("trajectory.too_large"), StatusCode::PAYLOAD_TOO_LARGE);
+        assert_eq!(status_for("gain.kp_out_of_range"), StatusCode::BAD_REQUEST);
+    }
+
+    #[test]
+    fn bearer_tokens_become_attachments() {
+        let mut h = HeaderMap::new();
+        assert_eq!(attachment(&h), None);
+        h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer abc"));
+        let a: serde_json::Value = serde_json::from_slice(&attachment(&h).unwrap()).unwrap();
+        assert_eq!(a["token"], "abc");
+        h.insert(header::AUTHORIZATION, HeaderValue::from_static("Basic abc"));
+        let a: serde_json::Value = serde_json::from_slice(&attachment(&h).unwrap()).unwrap();
+        assert_ne!(a["token"], "abc");
+    }
+
+    #[test]
+    fn other_sites_cannot_write() {
+        let cfg = HttpConfig::default();
+        let mut h = HeaderMap::new();
+        assert!(check_origin(&h, &cfg).is_ok());
+        h.insert(header::HOST, HeaderValue::from_static("127.0.0.1:8080"));
+        h.insert(header::ORIGIN, HeaderValue::from_static("http://127.0.0.1:8080"));
+        assert!(check_origin(&h, &cfg).is_ok());
+        h.insert(header::ORIGIN, HeaderValue::from_static("https://evil.example"));
+        assert_eq!(check_origin(&h, &cfg).unwrap_err().code, "http.cross_origin");
+    }
+}
