@@ -120,6 +120,9 @@ pub fn unix_ns() -> u64 {
 
 /// A node of this process. Signal handling is left to the process.
 pub fn node(name: &str) -> anyhow::Result<Node<ipc::Service>> {
+    // iceoryx2 warns that no config file is loaded (its defaults are ours); keep its errors
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| set_log_level(LogLevel::Error));
     let name: NodeName = name.try_into().map_err(ipc("node name"))?;
     NodeBuilder::new().name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(ipc("create node"))
 }

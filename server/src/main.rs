@@ -1,5 +1,7 @@
 //! `fingerlab-server`: run one rig. With no arguments: the rig `twin` on the
-//! digital twin, zenoh peer on tcp/127.0.0.1:7447, loop at 10 Hz.
+//! digital twin measured through the synthetic camera (a camera process the
+//! server starts: `fingerlab-server camera`), zenoh peer on
+//! tcp/127.0.0.1:7447, HTTP and dashboard on 127.0.0.1:8080, loop at 30 Hz.
 
 use std::path::PathBuf;
 
@@ -45,6 +47,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Sub {
+    /// Run the camera process (what the server starts with camera.spawn = true;
+    /// the same as the `fingerlab-camera` binary).
+    Camera(fingerlab_camera::process::CameraArgs),
     /// Print the SHA-256 of a token, for the [[tokens]] table of the config.
     HashToken {
         /// The token.
@@ -58,9 +63,26 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    if let Some(Sub::HashToken { token }) = &cli.command {
-        println!("{}", fingerlab_server::auth::hash_token(token));
-        return;
+    match &cli.command {
+        Some(Sub::HashToken { token }) => {
+            println!("{}", fingerlab_server::auth::hash_token(token));
+            return;
+        }
+        Some(Sub::Camera(args)) => {
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                let _ = signal_hook::flag::register(sig, stop.clone());
+            }
+            match fingerlab_camera::process::run(args, stop, |line| eprintln!("{line}")) {
+                Ok(r) => eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", r.sent, r.dropped),
+                Err(e) => {
+                    eprintln!("fingerlab-camera: error: {e:#}");
+                    std::process::exit(1);
+                }
+            }
+            return;
+        }
+        None => {}
     }
     if let Err(e) = run(cli) {
         eprintln!("fingerlab-server: error: {e:#}");
