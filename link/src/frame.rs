@@ -154,6 +154,7 @@ pub struct Decoder {
     buf: [u8; MAX_FRAME],
     len: usize,
     overlong: bool,
+    discarded: u64,
 }
 
 impl Default for Decoder {
@@ -165,7 +166,7 @@ impl Default for Decoder {
 impl Decoder {
     /// An empty decoder.
     pub fn new() -> Self {
-        Self { buf: [0u8; MAX_FRAME], len: 0, overlong: false }
+        Self { buf: [0u8; MAX_FRAME], len: 0, overlong: false, discarded: 0 }
     }
 
     /// One byte; at a delimiter that ends a non-empty chunk, its outcome.
@@ -176,17 +177,23 @@ impl Decoder {
             } else if self.len == 0 {
                 None // idle delimiters (a frame's leading one) are not frames
             } else {
-                Some(decode_chunk(&self.buf[..self.len]))
+                let r = decode_chunk(&self.buf[..self.len]);
+                if r.is_err() {
+                    self.discarded += self.len as u64;
+                }
+                Some(r)
             };
             self.len = 0;
             self.overlong = false;
             return out;
         }
         if self.overlong {
+            self.discarded += 1;
             return None;
         }
         if self.len == self.buf.len() {
             self.overlong = true;
+            self.discarded += self.len as u64 + 1;
             self.len = 0;
             return None;
         }
@@ -207,6 +214,12 @@ impl Decoder {
     /// Bytes held since the last delimiter (a partial frame, or garbage).
     pub fn pending(&self) -> usize {
         self.len
+    }
+
+    /// Bytes thrown away so far: chunks that were not packets, and overlong runs
+    /// (counted as they come, so garbage without delimiters shows at once).
+    pub fn discarded(&self) -> u64 {
+        self.discarded
     }
 }
 
@@ -259,6 +272,10 @@ mod tests {
         let p = Packet::new(0x03, 1, &[]);
         stream.extend_from_slice(p.encode().as_bytes());
         assert_eq!(decode_all(&stream), vec![Err(DecodeError::Overlong), Ok(p)]);
+        let mut d = Decoder::new();
+        d.feed(&[0x11; 100], |_| {});
+        assert_eq!(d.discarded(), 100 - d.pending() as u64);
+        assert!(d.discarded() > 0, "garbage without a delimiter shows before one comes");
         assert_eq!(decode_all(&[0, 0, 0]), vec![]);
         assert_eq!(decode_all(&[0, 1, 0]), vec![Err(DecodeError::Short)]);
     }

@@ -238,6 +238,39 @@ pub struct StatusMsg {
     pub version: String,
     /// Seconds since the server started.
     pub uptime_s: f64,
+    /// The serial link's counters, when the backend is `serial`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkStats>,
+}
+
+/// The serial link to the rig's board (deploy/firmware/PROTOCOL.md), as counted by the server.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct LinkStats {
+    /// The device path configured.
+    pub device: String,
+    /// The device is open.
+    pub connected: bool,
+    /// The board accepted the configuration on this connection.
+    pub configured: bool,
+    /// Frames written.
+    pub frames_sent: u64,
+    /// Valid frames received.
+    pub frames_received: u64,
+    /// Frames received with a wrong checksum.
+    pub bad_checksum: u64,
+    /// Received chunks that were not frames (garbage), or not messages of this protocol version.
+    pub bad_frames: u64,
+    /// Received bytes thrown away as garbage.
+    pub bad_bytes: u64,
+    /// Commands whose reply did not come within the reply timeout.
+    pub timeouts: u64,
+    /// ERROR replies from the board.
+    pub board_errors: u64,
+    /// Times the device was opened again after it went away.
+    pub reconnects: u64,
+    /// Frames not sent (queue full, write timed out).
+    pub dropped: u64,
 }
 
 /// `fingerlab/<rig>/events`.

@@ -1,9 +1,16 @@
 //! Backends: what the loop commands and reads each sample. The digital twin
-//! is the default; a serial backend (microcontroller and regulator) and the
-//! camera's measurement source come later behind the same traits.
+//! is the default; the serial backend (microcontroller and regulator,
+//! [`crate::serial_backend`]) and the camera's measurement source sit behind
+//! the same traits.
+
+use std::sync::Arc;
+use std::time::Duration;
 
 use fingerlab_control::twin::TwinTruth;
 use fingerlab_control::{Twin, TwinParams};
+
+use crate::config::ServerConfig;
+use crate::serial_backend::{LinkCounters, SerialBackend};
 
 /// What a backend reports at the start of a sample.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -23,6 +30,18 @@ pub enum BackendError {
     /// No answer this sample.
     #[error("the backend did not answer")]
     Silent,
+    /// The device is gone (unplugged) or not open yet.
+    #[error("the backend's device is not connected")]
+    Disconnected,
+    /// Replies arrived with a wrong checksum.
+    #[error("the backend's replies failed their checksum")]
+    BadChecksum,
+    /// Bytes arrived that were not frames.
+    #[error("the backend sent garbage instead of replies")]
+    Garbage,
+    /// The board refused the frame (an ERROR reply with this code, deploy/firmware/PROTOCOL.md).
+    #[error("the board refused the command (error code {0})")]
+    Refused(u8),
 }
 
 /// The plant side of the loop. Called only from the loop thread; every call
@@ -102,4 +121,18 @@ impl Backend for TwinBackend {
     fn set_stalled(&mut self, stalled: bool) {
         self.stalled = stalled;
     }
+}
+
+/// The configured backend for a loop of period `dt_s`, and the serial link's
+/// counters when it is `serial` (it waits up to 1 s for the board at start).
+pub fn from_config(cfg: &ServerConfig, dt_s: f64) -> anyhow::Result<(Box<dyn Backend>, Option<Arc<LinkCounters>>)> {
+    if cfg.backend == "serial" {
+        let b = SerialBackend::start(&cfg.serial, dt_s, Duration::from_secs(1))
+            .map_err(|e| anyhow::anyhow!("serial backend on {}: {e}", cfg.serial.device.display()))?;
+        let c = b.counters();
+        return Ok((Box::new(b), Some(c)));
+    }
+    let t = &cfg.twin;
+    let b = TwinBackend::new(&t.plant, dt_s, t.seed, t.reset_on_run).map_err(|e| anyhow::anyhow!("twin: {e}"))?;
+    Ok((Box::new(b), None))
 }

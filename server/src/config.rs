@@ -15,7 +15,8 @@ pub struct ServerConfig {
     pub rig: String,
     /// Loop rate (Hz); also the controller's and the twin's `1/dt`.
     pub rate_hz: f64,
-    /// Backend: `twin` (the digital twin of control.md section 7).
+    /// Backend: `twin` (the digital twin of control.md section 7) or `serial`
+    /// (the rig's microcontroller, `[serial]`).
     pub backend: String,
     /// The method at start (control.md section 6).
     pub method: Method,
@@ -31,6 +32,8 @@ pub struct ServerConfig {
     pub http: HttpConfig,
     /// The twin backend.
     pub twin: TwinConfig,
+    /// The serial backend (deploy/firmware/PROTOCOL.md).
+    pub serial: SerialConfig,
     /// The safety supervisor.
     pub safety: SafetyConfig,
     /// Control lease.
@@ -58,6 +61,7 @@ impl Default for ServerConfig {
             zenoh: ZenohConfig::default(),
             http: HttpConfig::default(),
             twin: TwinConfig::default(),
+            serial: SerialConfig::default(),
             safety: SafetyConfig::default(),
             lease: LeaseConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -138,6 +142,103 @@ pub struct TwinConfig {
 impl Default for TwinConfig {
     fn default() -> Self {
         Self { plant: TwinParams::default(), seed: 0, reset_on_run: true }
+    }
+}
+
+/// The serial backend: the rig's microcontroller behind a USB serial device,
+/// link protocol v1 (deploy/firmware/PROTOCOL.md); `deploy/serial.toml`
+/// shows these defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SerialConfig {
+    /// The device, e.g. `/dev/ttyACM0` (better a stable `/dev/serial/by-id/...` path).
+    pub device: PathBuf,
+    /// Baud rate.
+    pub baud: u32,
+    /// Send a HEARTBEAT when nothing else was sent for this long (s).
+    pub heartbeat_period_s: f64,
+    /// The board vents to 0 kPa after this long without a valid frame (s; sent to it in CONFIG).
+    pub vent_timeout_s: f64,
+    /// A command's reply counts as lost after this long (s; at most half a loop period is waited).
+    pub reply_timeout_s: f64,
+    /// Try to open the device again this often while it is away (s).
+    pub reconnect_interval_s: f64,
+    /// The board's scaling of kPa to its DAC/PWM output.
+    pub scaling: SerialScaling,
+}
+
+impl Default for SerialConfig {
+    fn default() -> Self {
+        Self {
+            device: PathBuf::from("/dev/ttyACM0"),
+            baud: 115_200,
+            heartbeat_period_s: 0.1,
+            vent_timeout_s: 0.3,
+            reply_timeout_s: 0.02,
+            reconnect_interval_s: 0.2,
+            scaling: SerialScaling::default(),
+        }
+    }
+}
+
+/// kPa to output counts on the board: `zero + kPa * (max - zero) / full_scale_kpa`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SerialScaling {
+    /// The pressure the regulator gives at full output (kPa; SMC ITV0010: 100 kPa at 10 V).
+    pub full_scale_kpa: f64,
+    /// Output counts at full scale (4095: 12-bit DAC; 255: 8-bit PWM).
+    pub output_max: u16,
+    /// Output counts at 0 kPa.
+    pub output_zero: u16,
+}
+
+impl Default for SerialScaling {
+    fn default() -> Self {
+        Self { full_scale_kpa: 100.0, output_max: 4095, output_zero: 0 }
+    }
+}
+
+impl SerialConfig {
+    /// What CONFIG tells the board.
+    pub fn board_config(&self) -> fingerlab_link::BoardConfig {
+        fingerlab_link::BoardConfig {
+            vent_timeout_ms: (self.vent_timeout_s * 1e3).round() as u16,
+            full_scale_centi_kpa: fingerlab_link::msg::centi_kpa(self.scaling.full_scale_kpa * 1e3),
+            output_max: self.scaling.output_max,
+            output_zero: self.scaling.output_zero,
+        }
+    }
+
+    fn check(&self, dt_s: f64, u_max_kpa: f64) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError::Invalid(format!("serial.{m}")));
+        if self.device.as_os_str().is_empty() {
+            return bad("device must be a path".into());
+        }
+        if self.baud == 0 {
+            return bad("baud must be > 0".into());
+        }
+        if !(self.heartbeat_period_s > 0.0 && self.heartbeat_period_s <= 1.0) {
+            return bad("heartbeat_period_s must be in (0, 1]".into());
+        }
+        let beat = self.heartbeat_period_s.max(dt_s);
+        if !(self.vent_timeout_s >= 2.0 * beat && self.vent_timeout_s <= 10.0) {
+            return bad(format!("vent_timeout_s must be in [{}, 10]: at least two heartbeats or loop periods", 2.0 * beat));
+        }
+        if !(self.reply_timeout_s > 0.0 && self.reply_timeout_s <= 1.0) {
+            return bad("reply_timeout_s must be in (0, 1]".into());
+        }
+        if !(self.reconnect_interval_s > 0.0 && self.reconnect_interval_s <= 60.0) {
+            return bad("reconnect_interval_s must be in (0, 60]".into());
+        }
+        let sc = &self.scaling;
+        if !(sc.full_scale_kpa >= u_max_kpa && sc.full_scale_kpa <= 655.0) {
+            return bad(format!("scaling.full_scale_kpa must be in [safety.u_max_kpa = {u_max_kpa}, 655]"));
+        }
+        if sc.output_max <= sc.output_zero {
+            return bad("scaling.output_max must be above scaling.output_zero".into());
+        }
+        Ok(())
     }
 }
 
@@ -261,8 +362,10 @@ impl ServerConfig {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return Err(ConfigError::Invalid(format!("rate_hz = {} must be in (0, 1000]", self.rate_hz)));
         }
-        if self.backend != "twin" {
-            return Err(ConfigError::Invalid(format!("backend '{}' is not known; this build has: twin", self.backend)));
+        match self.backend.as_str() {
+            "twin" => {}
+            "serial" => self.serial.check(1.0 / self.rate_hz, self.safety.u_max_kpa)?,
+            other => return Err(ConfigError::Invalid(format!("backend '{other}' is not known; this build has: twin, serial"))),
         }
         if !matches!(self.zenoh.mode.as_str(), "peer" | "client") {
             return Err(ConfigError::Invalid(format!("zenoh.mode '{}' must be peer or client", self.zenoh.mode)));
@@ -354,6 +457,21 @@ mod tests {
         let loaded = ServerConfig::load(&path).unwrap();
         assert_eq!(loaded, ServerConfig::default());
         loaded.check().unwrap();
+    }
+
+    #[test]
+    fn deploy_serial_toml_shows_the_serial_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/serial.toml");
+        let loaded = ServerConfig::load(&path).unwrap();
+        assert_eq!(loaded.backend, "serial");
+        assert_eq!(loaded.serial, SerialConfig::default());
+        loaded.check().unwrap();
+        let mut c = loaded.clone();
+        c.serial.vent_timeout_s = 0.15;
+        assert!(c.check().unwrap_err().to_string().contains("serial.vent_timeout_s"));
+        let mut c = loaded;
+        c.serial.scaling.full_scale_kpa = 50.0;
+        assert!(c.check().unwrap_err().to_string().contains("u_max_kpa"));
     }
 
     #[test]

@@ -113,6 +113,8 @@ pub struct Handler {
     runs: Runs,
     outlets: Mutex<Vec<Arc<dyn Outlet>>>,
     started: Instant,
+    /// The serial link's counters and device, when the backend is serial.
+    link: std::sync::OnceLock<(Arc<crate::serial_backend::LinkCounters>, String)>,
 }
 
 fn info(t: &Trajectory) -> ReferenceInfo {
@@ -164,6 +166,7 @@ impl Handler {
             shared,
             outlets: Mutex::new(vec![]),
             started: Instant::now(),
+            link: std::sync::OnceLock::new(),
         }
     }
 
@@ -248,7 +251,17 @@ impl Handler {
     /// `status`: the state plus version and uptime.
     pub fn status(&self) -> StatusMsg {
         let state = self.lock();
-        StatusMsg { state: self.state_msg(&state), version: env!("CARGO_PKG_VERSION").into(), uptime_s: self.t_s() }
+        StatusMsg {
+            state: self.state_msg(&state),
+            version: env!("CARGO_PKG_VERSION").into(),
+            uptime_s: self.t_s(),
+            link: self.link.get().map(|(c, device)| c.snapshot(device)),
+        }
+    }
+
+    /// Shows the serial link's counters in `status` (once, at start).
+    pub fn set_link(&self, counters: Arc<crate::serial_backend::LinkCounters>, device: String) {
+        let _ = self.link.set((counters, device));
     }
 
     /// The real-time scheduling note of the loop.

@@ -3,7 +3,8 @@
 //!
 //! - [`rt_loop`]: the control loop on its own thread (absolute deadlines, no
 //!   locks, no allocation, no I/O), measure - decide - act - hand on;
-//! - [`backend`]: the plant behind a trait (the digital twin today);
+//! - [`backend`]: the plant behind a trait (the digital twin, or the rig's
+//!   board over [`serial_backend`]);
 //! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop;
 //! - [`recorder`] and [`runs`]: every run to disk and back;
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
@@ -25,6 +26,7 @@ pub mod rt;
 pub mod rt_loop;
 pub mod runs;
 pub mod server;
+pub mod serial_backend;
 pub mod supervisor;
 pub mod vision;
 pub mod zenoh_adapter;

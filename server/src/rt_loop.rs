@@ -308,7 +308,7 @@ pub fn run(mut parts: LoopParts) -> LoopParts {
         // 3. measure
         let reading = parts.backend.read();
         let answered = reading.is_ok();
-        if let Some(t) = parts.supervisor.backend(answered) {
+        if let Some(t) = parts.supervisor.backend_result(reading.as_ref().map(|_| ()).map_err(|e| *e)) {
             trip = trip.or(Some(t));
         }
         let reading = reading.unwrap_or_default();

@@ -10,7 +10,7 @@ use crossbeam_channel::RecvTimeoutError;
 use fingerlab_control::{ControllerConfig, Finger, PiParams, Trajectory};
 use fingerlab_proto::{Keys, RigId};
 
-use crate::backend::{BackendAngle, TwinBackend};
+use crate::backend::BackendAngle;
 use crate::config::ServerConfig;
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
@@ -69,7 +69,7 @@ impl Server {
         let (recctl_tx, recctl_rx) = crossbeam_channel::bounded(4096);
         let shared = Arc::new(LoopShared::default());
 
-        let backend = TwinBackend::new(&cfg.twin.plant, dt, cfg.twin.seed, cfg.twin.reset_on_run).map_err(|e| anyhow::anyhow!("twin: {e}"))?;
+        let (backend, link) = crate::backend::from_config(&cfg, dt)?;
         let controller = fingerlab_control::Controller::new(&ControllerConfig {
             finger: Finger::default(),
             gains,
@@ -82,7 +82,12 @@ impl Server {
         let s = &cfg.safety;
         let supervisor = Supervisor::new(s.u_max_kpa * 1e3, s.slew_kpa_per_s * 1e3, dt, s.backend_silent_periods, s.deadline_miss_periods);
 
-        let handler = Arc::new(Handler::new(cfg.clone(), "twin", gains, &reference, cmd_tx, recctl_tx.clone(), shared.clone()));
+        let handler = Arc::new(Handler::new(cfg.clone(), backend.name(), gains, &reference, cmd_tx, recctl_tx.clone(), shared.clone()));
+        if let Some(c) = &link {
+            let up = if c.configured.load(std::sync::atomic::Ordering::Acquire) { "board answering" } else { "no board yet, retrying" };
+            banner.push(format!("serial link on {} at {} baud: {up}", cfg.serial.device.display(), cfg.serial.baud));
+            handler.set_link(c.clone(), cfg.serial.device.display().to_string());
+        }
 
         let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s))
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
@@ -109,7 +114,7 @@ impl Server {
         })?;
 
         let parts = LoopParts {
-            backend: Box::new(backend),
+            backend,
             source: Box::new(BackendAngle),
             controller,
             trajectory: Box::new(reference),

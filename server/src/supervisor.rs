@@ -1,11 +1,21 @@
 //! The safety supervisor (system.md, Safety): command clamp and slew limit,
 //! and the watchdogs that trip the safe state. Pure logic, called by the loop.
 
+use crate::backend::BackendError;
+
 /// Why the safe state was entered. Each has a stable code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Trip {
     /// The backend stopped answering.
     BackendSilent,
+    /// The backend's device went away (unplugged).
+    BackendDisconnected,
+    /// The backend's replies kept failing their checksum.
+    BackendBadChecksum,
+    /// The backend kept sending garbage instead of replies.
+    BackendGarbage,
+    /// The board kept refusing commands.
+    BackendRefused,
     /// The measurement source gave no angle.
     MeasurementMissing,
     /// The loop missed its deadlines.
@@ -19,6 +29,10 @@ impl Trip {
     pub fn code(self) -> &'static str {
         match self {
             Self::BackendSilent => "safety.backend_silent",
+            Self::BackendDisconnected => "safety.backend_disconnected",
+            Self::BackendBadChecksum => "safety.backend_bad_checksum",
+            Self::BackendGarbage => "safety.backend_garbage",
+            Self::BackendRefused => "safety.backend_refused",
             Self::MeasurementMissing => "safety.measurement_missing",
             Self::DeadlineMissed => "safety.deadline_missed",
             Self::Estop => "safety.estop",
@@ -29,6 +43,10 @@ impl Trip {
     pub fn message(self) -> &'static str {
         match self {
             Self::BackendSilent => "the backend stopped answering; command set to 0 kPa and the run stopped",
+            Self::BackendDisconnected => "the backend's device is not connected (unplugged?); command set to 0 kPa and the run stopped",
+            Self::BackendBadChecksum => "the backend's replies fail their checksum; command set to 0 kPa and the run stopped",
+            Self::BackendGarbage => "the backend sends garbage instead of replies; command set to 0 kPa and the run stopped",
+            Self::BackendRefused => "the board refuses the commands; command set to 0 kPa and the run stopped",
             Self::MeasurementMissing => "no angle measurement; command set to 0 kPa and the run stopped",
             Self::DeadlineMissed => "the control loop missed its deadlines; command set to 0 kPa and the run stopped",
             Self::Estop => "emergency stop; command set to 0 kPa and the run stopped",
@@ -74,8 +92,20 @@ impl Supervisor {
 
     /// Reports whether the backend answered; trips once, at the `silent_limit`-th silent period in a row.
     pub fn backend(&mut self, answered: bool) -> Option<Trip> {
-        self.silent = if answered { 0 } else { self.silent + 1 };
-        (self.silent == self.silent_limit).then_some(Trip::BackendSilent)
+        self.backend_result(if answered { Ok(()) } else { Err(BackendError::Silent) })
+    }
+
+    /// [`Supervisor::backend`] with the reason: the trip names the fault of the period that trips.
+    pub fn backend_result(&mut self, r: Result<(), BackendError>) -> Option<Trip> {
+        self.silent = if r.is_ok() { 0 } else { self.silent + 1 };
+        let trip = match r {
+            Ok(()) | Err(BackendError::Silent) => Trip::BackendSilent,
+            Err(BackendError::Disconnected) => Trip::BackendDisconnected,
+            Err(BackendError::BadChecksum) => Trip::BackendBadChecksum,
+            Err(BackendError::Garbage) => Trip::BackendGarbage,
+            Err(BackendError::Refused(_)) => Trip::BackendRefused,
+        };
+        (self.silent == self.silent_limit).then_some(trip)
     }
 
     /// Reports whether an angle was measured; trips after `silent_limit` periods without.
@@ -121,6 +151,12 @@ mod tests {
         assert_eq!(s.backend(false), None);
         assert_eq!(s.backend(false), None);
         assert_eq!(s.backend(false), Some(Trip::BackendSilent));
+        // the trip names the fault of the period that trips
+        s.rearm();
+        assert_eq!(s.backend_result(Err(BackendError::Silent)), None);
+        assert_eq!(s.backend_result(Err(BackendError::BadChecksum)), None);
+        assert_eq!(s.backend_result(Err(BackendError::Disconnected)), Some(Trip::BackendDisconnected));
+        assert_eq!(Trip::BackendDisconnected.code(), "safety.backend_disconnected");
         assert_eq!(s.deadline(true), None);
         assert_eq!(s.deadline(true), None);
         assert_eq!(s.deadline(true), Some(Trip::DeadlineMissed));

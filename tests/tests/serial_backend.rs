@@ -1,0 +1,285 @@
+//! The serial backend over a real pseudo-terminal (issue 7): the real
+//! `fingerlab-mcu-sim` board and the real `fingerlab-server`, link protocol
+//! v1 in between (deploy/firmware/PROTOCOL.md). A run on the simulated
+//! board matches the twin run; every link fault trips the safe state within
+//! 3 periods (R3) with its own code; an unplugged board plugged back in
+//! takes a new run without a server restart; the board vents on its own
+//! when the server goes quiet.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use fingerlab_control::sim::simulate;
+use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
+use fingerlab_tests::{Collected, ServerProc, binary, collect, query, session, status, wait_for};
+use serde_json::Value;
+
+/// A simulated board on a pseudo-terminal, reachable at `link`.
+struct Board {
+    child: Child,
+    stdin: ChildStdin,
+    lines: mpsc::Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Board {
+    fn start(link: &Path, rate_hz: f64) -> Self {
+        let mut child = Command::new(binary("fingerlab-mcu-sim"))
+            .arg("--link")
+            .arg(link)
+            .arg("--rate-hz")
+            .arg(rate_hz.to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start fingerlab-mcu-sim");
+        let stdin = child.stdin.take().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut b = Self { child, stdin, lines, seen: vec![] };
+        assert!(b.wait_line(Duration::from_secs(10), |l| l == "ready").is_some(), "the board did not start: {:?}", b.seen);
+        b
+    }
+
+    /// Waits for a line the board prints.
+    fn wait_line(&mut self, timeout: Duration, f: impl Fn(&str) -> bool) -> Option<String> {
+        if let Some(l) = self.seen.iter().find(|l| f(l)) {
+            return Some(l.clone());
+        }
+        let deadline = std::time::Instant::now() + timeout;
+        while let Ok(l) = self.lines.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())) {
+            self.seen.push(l.clone());
+            if f(&l) {
+                return Some(l);
+            }
+        }
+        None
+    }
+
+    /// A fault switch, acknowledged.
+    fn fault(&mut self, cmd: &str) {
+        writeln!(self.stdin, "{cmd}").unwrap();
+        let ack = format!("ok {cmd}");
+        assert!(self.wait_line(Duration::from_secs(5), |l| l == ack).is_some(), "no ack for '{cmd}': {:?}", self.seen);
+        self.seen.retain(|l| *l != ack);
+    }
+
+    /// Unplugs: the process ends, the device goes away.
+    fn unplug(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Board {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A server on the serial backend at `link`.
+fn server(rate_hz: f64, link: &Path) -> ServerProc {
+    ServerProc::start(rate_hz, &format!("backend = \"serial\"\n[serial]\ndevice = {:?}\n", link.display().to_string()))
+}
+
+struct Watch {
+    angle: Collected,
+    pressure: Collected,
+    events: Collected,
+    _subs: [zenoh::pubsub::Subscriber<()>; 3],
+}
+
+fn watch(s: &zenoh::Session) -> Watch {
+    let (angle, a) = collect(s, "fingerlab/twin/angle");
+    let (pressure, b) = collect(s, "fingerlab/twin/pressure");
+    let (events, c) = collect(s, "fingerlab/twin/events");
+    Watch { angle, pressure, events, _subs: [a, b, c] }
+}
+
+impl Watch {
+    fn event(&self, kind: &str, code: &str) -> Option<Value> {
+        self.events.lock().unwrap().iter().find(|e| e["kind"] == kind && e["code"] == code).cloned()
+    }
+
+    /// The last step of run `run` that had a measurement.
+    fn last_sample(&self, run: u64) -> Option<u64> {
+        self.angle.lock().unwrap().iter().filter(|m| m["run"] == run).filter_map(|m| m["seq"].as_u64()).max()
+    }
+}
+
+fn start_run(s: &zenoh::Session, body: &str) -> u64 {
+    let r = query(s, "fingerlab/twin/cmd/run", Some(body.as_bytes()), None);
+    assert_eq!(r["ok"], true, "{r}");
+    r["data"]["run"].as_u64().unwrap()
+}
+
+fn tmp_link() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("board");
+    (dir, link)
+}
+
+/// Steps of 0.8 s up and down (a short staircase, so the test takes seconds).
+const STAIRS: &str = "t_s,angle_rad\n0,0.4\n0.79,0.4\n0.8,0.9\n1.59,0.9\n1.6,1.4\n2.39,1.4\n2.4,0.9\n3.19,0.9\n3.2,0.4\n4,0.4\n";
+
+#[test]
+fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_counted() {
+    let (_dir, link) = tmp_link();
+    let _board = Board::start(&link, 100.0);
+    let srv = server(100.0, &link);
+    assert!(srv.banner.iter().any(|l| l.contains("serial link on") && l.contains("board answering")), "{:?}", srv.banner);
+    let s = session(&srv.endpoint());
+    let w = watch(&s);
+    let r = query(&s, "fingerlab/twin/cmd/reference", Some(STAIRS.as_bytes()), None);
+    assert_eq!(r["ok"], true, "{r}");
+    let run = start_run(&s, r#"{"schema":1,"action":"start","label":"serial","seed":11}"#);
+    assert!(wait_for(Duration::from_secs(20), || status(&s)["run"]["active"] == false), "run did not end");
+    std::thread::sleep(Duration::from_millis(300));
+    let st = status(&s);
+    assert_eq!(st["backend"], "serial");
+    assert_eq!(st["safety"]["state"], "ok", "{st}");
+
+    let samples: Vec<Value> = w.angle.lock().unwrap().iter().filter(|m| m["run"] == run).cloned().collect();
+    assert_eq!(samples.len(), 400, "every sample of the run came back over the link");
+    let rmse = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+    let board: Vec<f64> = samples.iter().map(|m| m["error_rad"].as_f64().unwrap()).collect();
+    let tr = Trajectory::parse(STAIRS, std::f64::consts::PI).unwrap();
+    let mut cfg = ControllerConfig::paper(Method::Proposed);
+    cfg.dt_s = 0.01;
+    let twin: Vec<f64> = simulate(&cfg, &TwinParams::default(), &tr, 4.0, 11).unwrap().iter().map(|s| s.error_rad).collect();
+    let (rb, rt) = (rmse(&board), rmse(&twin));
+    println!("RMSE on the simulated board {rb:.5} rad, twin run {rt:.5} rad ({:+.2} %)", 100.0 * (rb - rt) / rt);
+    assert!((rb - rt).abs() <= 0.1 * rt, "board {rb} vs twin {rt}");
+    // pressure read-back travels too
+    assert!(w.pressure.lock().unwrap().iter().any(|m| m["pressure_kpa"].as_f64().is_some_and(|p| p > 1.0)));
+
+    // the link counters are in status
+    let l = &st["link"];
+    assert_eq!(l["device"], link.display().to_string());
+    assert_eq!(l["connected"], true);
+    assert_eq!(l["configured"], true);
+    assert!(l["frames_sent"].as_u64().unwrap() >= 400, "{l}");
+    assert!(l["frames_received"].as_u64().unwrap() >= 400, "{l}");
+    for k in ["bad_checksum", "bad_frames", "bad_bytes", "timeouts", "board_errors", "reconnects"] {
+        assert_eq!(l[k], 0, "{k}: {l}");
+    }
+}
+
+#[test]
+fn each_link_fault_trips_the_safe_state_within_three_periods() {
+    let (_dir, link) = tmp_link();
+    let mut board = Board::start(&link, 20.0);
+    let srv = server(20.0, &link);
+    let s = session(&srv.endpoint());
+    let w = watch(&s);
+    let cases = [
+        ("garbage on", "safety.backend_garbage", "bad_bytes"),
+        ("checksum on", "safety.backend_bad_checksum", "bad_checksum"),
+        ("drop 1", "safety.backend_silent", "timeouts"),
+        ("silent on", "safety.backend_silent", "timeouts"),
+    ];
+    for (fault, code, counter) in cases {
+        w.events.lock().unwrap().clear();
+        let before = status(&s)["link"][counter].as_u64().unwrap();
+        let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+        assert!(wait_for(Duration::from_secs(5), || w.last_sample(run).is_some()), "run {run} has no samples");
+        std::thread::sleep(Duration::from_millis(300));
+        board.fault(fault);
+        assert!(wait_for(Duration::from_secs(5), || w.event("safety_trip", code).is_some()), "{fault}: no {code} trip");
+        let trip = w.event("safety_trip", code).unwrap()["seq"].as_u64().unwrap();
+        let last = w.last_sample(run).unwrap();
+        assert!(trip > last && trip - last <= 3, "{fault}: last answered step {last}, safe state at step {trip}");
+        assert!(wait_for(Duration::from_secs(2), || w.event("run_stop", code).is_some()), "{fault}: the run did not stop");
+        let st = status(&s);
+        assert_eq!(st["run"]["active"], false);
+        assert_eq!(st["safety"]["code"], code);
+        assert!(st["link"][counter].as_u64().unwrap() > before, "{fault}: {counter} not counted: {}", st["link"]);
+        std::thread::sleep(Duration::from_millis(200));
+        let zero = w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip).all(|m| m["command_kpa"] == 0.0);
+        assert!(zero, "{fault}: a command above 0 kPa after the trip");
+        println!("{fault}: last answered step {last}, {code} at step {trip}");
+        board.fault("normal");
+    }
+    // the board is back to normal: a run goes on
+    let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    std::thread::sleep(Duration::from_millis(800));
+    assert_eq!(status(&s)["run"]["active"], true);
+    assert!(w.last_sample(run).is_some());
+}
+
+#[test]
+fn line_noise_and_single_lost_replies_are_counted_and_survived() {
+    let (_dir, link) = tmp_link();
+    let mut board = Board::start(&link, 20.0);
+    let srv = server(20.0, &link);
+    let s = session(&srv.endpoint());
+    start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    board.fault("noise on");
+    board.fault("drop 4");
+    std::thread::sleep(Duration::from_secs(2));
+    let st = status(&s);
+    assert_eq!(st["run"]["active"], true, "the link survives noise and single losses: {st}");
+    assert_eq!(st["safety"]["state"], "ok");
+    assert!(st["link"]["bad_frames"].as_u64().unwrap() > 0, "{}", st["link"]);
+    assert!(st["link"]["timeouts"].as_u64().unwrap() > 0, "{}", st["link"]);
+}
+
+#[test]
+fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
+    let (_dir, link) = tmp_link();
+    let board = Board::start(&link, 20.0);
+    let srv = server(20.0, &link);
+    let s = session(&srv.endpoint());
+    let w = watch(&s);
+    let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    assert!(wait_for(Duration::from_secs(5), || w.last_sample(run).is_some()));
+    std::thread::sleep(Duration::from_millis(300));
+    board.unplug();
+    let code = "safety.backend_disconnected";
+    assert!(wait_for(Duration::from_secs(5), || w.event("safety_trip", code).is_some()), "no {code} trip");
+    let trip = w.event("safety_trip", code).unwrap()["seq"].as_u64().unwrap();
+    let last = w.last_sample(run).unwrap();
+    assert!(trip - last <= 3, "last answered step {last}, safe state at step {trip}");
+    assert!(wait_for(Duration::from_secs(2), || status(&s)["link"]["connected"] == false));
+    // a run cannot go on without the board
+    let r = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    assert!(wait_for(Duration::from_secs(3), || status(&s)["run"]["active"] == false), "run {r} went on without a board");
+
+    // plug it back in (a new board process on the same path): no server restart
+    let _board = Board::start(&link, 20.0);
+    assert!(wait_for(Duration::from_secs(5), || status(&s)["link"]["configured"] == true), "the server did not reconnect");
+    let st = status(&s);
+    assert!(st["link"]["reconnects"].as_u64().unwrap() >= 1, "{}", st["link"]);
+    let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    std::thread::sleep(Duration::from_millis(800));
+    let st = status(&s);
+    assert_eq!(st["run"]["active"], true, "{st}");
+    assert_eq!(st["safety"]["state"], "ok");
+    assert!(w.last_sample(run).is_some(), "the new run measures");
+}
+
+#[test]
+fn the_board_vents_on_its_own_when_the_server_goes_quiet() {
+    let (_dir, link) = tmp_link();
+    let mut board = Board::start(&link, 20.0);
+    let srv = server(20.0, &link);
+    let s = session(&srv.endpoint());
+    let w = watch(&s);
+    start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
+    assert!(wait_for(Duration::from_secs(5), || w.pressure.lock().unwrap().last().is_some_and(|p| p["command_kpa"].as_f64().unwrap() > 1.0)));
+    // SIGKILL: no last 0 kPa from the server; only the board's own rule is left
+    srv.signal("KILL");
+    let vented = board.wait_line(Duration::from_secs(3), |l| l.starts_with("vented"));
+    assert!(vented.is_some(), "the board did not vent: {:?}", board.seen);
+}
