@@ -38,7 +38,8 @@ pub const LINK_VERSION: u32 = 1;
 pub struct FrameHeader {
     /// Frame number since the camera started (gaps are lost frames).
     pub seq: u64,
-    /// When the frame was captured (ns since the Unix epoch).
+    /// When the frame was captured: its pixels complete, just before it is
+    /// sent (ns since the Unix epoch, the system clock, so comparable across processes).
     pub capture_unix_ns: u64,
     /// Width (px).
     pub width: u32,
@@ -211,6 +212,8 @@ impl FramePublisher {
             // the loan goes back to the pool unsent
             return None;
         }
+        // captured = the pixels are complete
+        sample.user_header_mut().capture_unix_ns = unix_ns();
         self.seq += 1;
         // SAFETY: `fill` said it wrote the frame: a frame source's writer
         // writes every byte of the slice it is given (`FrameSource::write`).

@@ -117,7 +117,7 @@ impl CameraArgs {
                 Box::new(Replay::open(dir, self.fps, self.r#loop)?)
             }
             #[cfg(feature = "v4l2")]
-            SourceKind::V4l2 => Box::new(crate::v4l2::V4l2::open(&self.device, self.fps)?),
+            SourceKind::V4l2 => Box::new(crate::v4l2::V4l2::open(&self.device, self.width, self.height)?),
             #[cfg(not(feature = "v4l2"))]
             SourceKind::V4l2 => bail!("this build has no V4L2 support: build fingerlab-camera with `--features v4l2` (device {})", self.device),
         })

@@ -97,6 +97,10 @@ impl Keys {
     pub fn cmd_fault(&self) -> String {
         self.key("cmd/fault")
     }
+    /// Query: calibrate the camera's base direction on the newest frame at 0 kPa.
+    pub fn cmd_calibrate(&self) -> String {
+        self.key("cmd/calibrate")
+    }
     /// Query: the server's status.
     pub fn status(&self) -> String {
         self.key("status")

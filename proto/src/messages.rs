@@ -241,6 +241,53 @@ pub struct StatusMsg {
     /// The serial link's counters, when the backend is `serial`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<LinkStats>,
+    /// The camera and its vision, when the rig measures through one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraStatus>,
+}
+
+/// The camera link and the vision (`status.camera`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct CameraStatus {
+    /// A new frame came within the stale limit (3 periods).
+    pub frames_arriving: bool,
+    /// Age of the newest frame (ms), if one ever came.
+    pub last_frame_age_ms: Option<f64>,
+    /// Frame width (px).
+    pub width: u32,
+    /// Frame height (px).
+    pub height: u32,
+    /// Frames the server received.
+    pub frames_received: u64,
+    /// Frames the camera sent that the server never saw.
+    pub frames_lost: u64,
+    /// Frames the vision refused.
+    pub frames_refused: u64,
+    /// Times a new camera process started sending.
+    pub camera_restarts: u64,
+    /// Red marker pixels on the newest frame (the quality figure).
+    pub red_pixels: Option<u32>,
+    /// Blue marker pixels on the newest frame.
+    pub blue_pixels: Option<u32>,
+    /// Why the newest frame was refused (stable code), if it was.
+    pub refusal: Option<String>,
+    /// ... as a sentence.
+    pub refusal_message: Option<String>,
+    /// Whether a base direction is calibrated.
+    pub calibrated: bool,
+    /// The calibrated base direction (rad, image axes).
+    pub base_dir_rad: Option<f64>,
+    /// The angle measured on the newest frame (rad).
+    pub angle_rad: Option<f64>,
+    /// The twin's true visible angle the newest frame was rendered at (synthetic camera).
+    pub truth_angle_rad: Option<f64>,
+    /// Vision time of the newest frame (us).
+    pub vision_us: f64,
+    /// Process id of the camera process the server started.
+    pub process_id: Option<u32>,
+    /// Whether the server starts (and restarts) the camera process itself.
+    pub spawned: bool,
 }
 
 /// The serial link to the rig's board (deploy/firmware/PROTOCOL.md), as counted by the server.

@@ -211,6 +211,13 @@ pub fn estop(payload: &[u8]) -> Result<(), ProtoError> {
     Ok(())
 }
 
+/// `cmd/calibrate`: empty, or an empty JSON object.
+pub fn calibrate(payload: &[u8]) -> Result<(), ProtoError> {
+    let map = object("calibrate", payload, true)?;
+    only_fields("calibrate", &map, &[])?;
+    Ok(())
+}
+
 /// A validated `cmd/lease`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LeaseCmd {

@@ -61,8 +61,14 @@ pub trait Backend: Send {
 
 /// Where the loop's angle comes from.
 pub trait MeasurementSource: Send {
-    /// The angle (rad) for this sample, given the backend's reading.
+    /// The angle (rad) for this sample, given the backend's reading; `None`
+    /// when there is none this sample (the loop holds the last one until the
+    /// supervisor's limit).
     fn angle(&mut self, reading: &Reading) -> Option<f64>;
+    /// Which trip a run of missing angles means (the cause of the last `None`).
+    fn missing_trip(&self) -> crate::supervisor::Trip {
+        crate::supervisor::Trip::MeasurementMissing
+    }
 }
 
 /// The backend's own measurement (the twin's measurement model).

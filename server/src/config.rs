@@ -18,6 +18,10 @@ pub struct ServerConfig {
     /// Backend: `twin` (the digital twin of control.md section 7) or `serial`
     /// (the rig's microcontroller, `[serial]`).
     pub backend: String,
+    /// Where the loop's angle comes from: `camera` (frames from the camera
+    /// process through iceoryx2 and the vision, `[camera]`) or `twin` (the
+    /// twin's measurement model, no images; also runs at up to 1 kHz).
+    pub measurement: String,
     /// The method at start (control.md section 6).
     pub method: Method,
     /// The reference installed at start: a preset name or a trajectory file.
@@ -34,6 +38,8 @@ pub struct ServerConfig {
     pub twin: TwinConfig,
     /// The serial backend (deploy/firmware/PROTOCOL.md).
     pub serial: SerialConfig,
+    /// The camera process and the vision (`measurement = "camera"`).
+    pub camera: CameraConfig,
     /// The safety supervisor.
     pub safety: SafetyConfig,
     /// Control lease.
@@ -52,8 +58,9 @@ impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             rig: "twin".into(),
-            rate_hz: 10.0,
+            rate_hz: 30.0,
             backend: "twin".into(),
+            measurement: "camera".into(),
             method: Method::Proposed,
             reference: "staircase".into(),
             gains: GainUpdate::default(),
@@ -62,6 +69,7 @@ impl Default for ServerConfig {
             http: HttpConfig::default(),
             twin: TwinConfig::default(),
             serial: SerialConfig::default(),
+            camera: CameraConfig::default(),
             safety: SafetyConfig::default(),
             lease: LeaseConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -69,6 +77,101 @@ impl Default for ServerConfig {
             tokens: Vec::new(),
             fault_injection: false,
         }
+    }
+}
+
+/// The camera process and the vision (system.md, Processes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Start the camera process (and start it again if it dies); `false`:
+    /// expect one started by someone else on the same link.
+    pub spawn: bool,
+    /// The camera command; empty: this server's own `fingerlab-server camera`
+    /// with the arguments below.
+    pub command: Vec<String>,
+    /// Extra arguments for the camera process (see `fingerlab-camera --help`),
+    /// e.g. `["--source", "replay", "--replay-dir", "frames", "--loop"]`.
+    pub args: Vec<String>,
+    /// iceoryx2 service prefix; empty: `fingerlab/<rig>`.
+    pub prefix: String,
+    /// Frame width of the synthetic camera (px).
+    pub width: u32,
+    /// Frame height of the synthetic camera (px).
+    pub height: u32,
+    /// Sensor noise of the synthetic camera (levels of 255).
+    pub noise_sigma: f64,
+    /// The base direction (rad, image axes), if known; otherwise the stored
+    /// calibration, or the automatic one.
+    pub base_dir_rad: Option<f64>,
+    /// Without a calibration, take the first good frame at 0 kPa as the
+    /// straight finger (right for the twin, which starts straight).
+    pub auto_calibrate: bool,
+    /// Marker colour thresholds.
+    pub vision: crate::vision::VisionConfig,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            spawn: true,
+            command: Vec::new(),
+            args: Vec::new(),
+            prefix: String::new(),
+            width: 640,
+            height: 480,
+            noise_sigma: 3.0,
+            base_dir_rad: None,
+            auto_calibrate: true,
+            vision: crate::vision::VisionConfig::default(),
+        }
+    }
+}
+
+impl CameraConfig {
+    /// The iceoryx2 link of rig `rig`.
+    pub fn link(&self, rig: &str) -> fingerlab_camera::link::LinkConfig {
+        let mut l = fingerlab_camera::link::LinkConfig::for_rig(rig);
+        if !self.prefix.is_empty() {
+            l.prefix = self.prefix.clone();
+        }
+        l.max_frame_bytes = self.width as usize * self.height as usize * 3;
+        l
+    }
+
+    /// The command line of the camera process.
+    pub fn command_line(&self, rig: &str, seed: u64) -> Vec<String> {
+        let mut cmd = if self.command.is_empty() {
+            let exe = std::env::current_exe().map(|p| p.display().to_string()).unwrap_or_else(|_| "fingerlab-server".into());
+            vec![exe, "camera".into()]
+        } else {
+            self.command.clone()
+        };
+        let link = self.link(rig);
+        cmd.extend(["--rig".into(), rig.into(), "--prefix".into(), link.prefix]);
+        cmd.extend(["--width".into(), self.width.to_string(), "--height".into(), self.height.to_string()]);
+        cmd.extend(["--noise-sigma".into(), self.noise_sigma.to_string(), "--seed".into(), seed.to_string()]);
+        cmd.extend(self.args.iter().cloned());
+        cmd
+    }
+
+    fn check(&self, rate_hz: f64) -> Result<(), ConfigError> {
+        if !(16..=8192).contains(&self.width) || !(16..=8192).contains(&self.height) {
+            return Err(ConfigError::Invalid("camera.width and camera.height must be in [16, 8192] px".into()));
+        }
+        if !(self.noise_sigma.is_finite() && self.noise_sigma >= 0.0) {
+            return Err(ConfigError::Invalid("camera.noise_sigma must be >= 0".into()));
+        }
+        if rate_hz > 240.0 {
+            return Err(ConfigError::Invalid(format!(
+                "rate_hz = {rate_hz} is faster than a camera: with measurement = \"camera\" the loop runs at the frame rate (at most 240 Hz); \
+                 use measurement = \"twin\" for faster loops"
+            )));
+        }
+        if self.base_dir_rad.is_some_and(|b| !b.is_finite()) {
+            return Err(ConfigError::Invalid("camera.base_dir_rad must be finite".into()));
+        }
+        Ok(())
     }
 }
 
@@ -361,6 +464,14 @@ impl ServerConfig {
         fingerlab_proto::RigId::new(&self.rig).map_err(|e| ConfigError::Invalid(e.message))?;
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return Err(ConfigError::Invalid(format!("rate_hz = {} must be in (0, 1000]", self.rate_hz)));
+        }
+        match self.measurement.as_str() {
+            "camera" => self.camera.check(self.rate_hz)?,
+            "twin" if self.backend == "twin" => {}
+            // the angle the board reports: fingerlab-mcu-sim's twin (a real board has no angle sensor)
+            "twin" if self.backend == "serial" => {}
+            "twin" => return Err(ConfigError::Invalid(format!("measurement = \"twin\" needs the twin backend; the {} backend measures through the camera", self.backend))),
+            m => return Err(ConfigError::Invalid(format!("measurement '{m}' is not known: camera or twin"))),
         }
         match self.backend.as_str() {
             "twin" => {}

@@ -41,12 +41,14 @@ pub enum Command {
     Lease,
     /// `cmd/fault` (tests).
     Fault,
+    /// `cmd/calibrate`: the camera's base direction from the newest frame at 0 kPa.
+    Calibrate,
 }
 
 impl Command {
     /// Every command.
-    pub const ALL: [Command; 7] =
-        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault];
+    pub const ALL: [Command; 8] =
+        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault, Command::Calibrate];
 
     /// The name (last key chunk).
     pub fn name(self) -> &'static str {
@@ -58,6 +60,7 @@ impl Command {
             Self::Estop => "estop",
             Self::Lease => "lease",
             Self::Fault => "fault",
+            Self::Calibrate => "calibrate",
         }
     }
 }
@@ -115,6 +118,7 @@ pub struct Handler {
     started: Instant,
     /// The serial link's counters and device, when the backend is serial.
     link: std::sync::OnceLock<(Arc<crate::serial_backend::LinkCounters>, String)>,
+    camera: std::sync::OnceLock<Arc<crate::camera::CameraShared>>,
 }
 
 fn info(t: &Trajectory) -> ReferenceInfo {
@@ -167,6 +171,7 @@ impl Handler {
             outlets: Mutex::new(vec![]),
             started: Instant::now(),
             link: std::sync::OnceLock::new(),
+            camera: std::sync::OnceLock::new(),
         }
     }
 
@@ -256,12 +261,29 @@ impl Handler {
             version: env!("CARGO_PKG_VERSION").into(),
             uptime_s: self.t_s(),
             link: self.link.get().map(|(c, device)| c.snapshot(device)),
+            camera: self.camera.get().map(|c| c.status(self.stale_after())),
         }
     }
 
     /// Shows the serial link's counters in `status` (once, at start).
     pub fn set_link(&self, counters: Arc<crate::serial_backend::LinkCounters>, device: String) {
         let _ = self.link.set((counters, device));
+    }
+
+    /// Measures through the camera: its state in `status`, `cmd/calibrate` (once, at start).
+    pub fn set_camera(&self, camera: Arc<crate::camera::CameraShared>) {
+        let _ = self.camera.set(camera);
+    }
+
+    /// A frame older than this is stale: the supervisor's limit of periods.
+    fn stale_after(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.config.safety.backend_silent_periods as f64 / self.config.rate_hz)
+    }
+
+    /// An event from outside the loop (the camera link, the camera process).
+    pub fn notice(&self, kind: &str, code: &str, message: String) {
+        let state = self.lock();
+        self.emit(kind, Some(code), message, None, &state);
     }
 
     /// The real-time scheduling note of the loop.
@@ -421,6 +443,22 @@ impl Handler {
                 }
                 None
             }
+            Command::Calibrate => {
+                validate::calibrate(payload)?;
+                let Some(camera) = self.camera.get() else {
+                    return Err(reject("calibrate.no_camera", "this rig measures without a camera (measurement = \"twin\"): nothing to calibrate"));
+                };
+                if state.run.active {
+                    return Err(reject("calibrate.busy", "a run is active: calibrate between runs, with the finger at rest at 0 kPa"));
+                }
+                let u = f64::from_bits(self.shared.last_command_bits.load(Ordering::Relaxed));
+                if u != 0.0 {
+                    return Err(reject("calibrate.pressure", format!("the command is {:.2} kPa: calibration needs the finger at 0 kPa", u / 1e3)));
+                }
+                let base = camera.calibrate_from_latest(self.stale_after())?;
+                self.emit("camera", Some("camera.calibrated"), format!("base direction {base:.5} rad, calibrated by {}", caller.client), seq, state);
+                Some(serde_json::json!({ "base_dir_rad": base }))
+            }
             Command::Fault => {
                 let f = validate::fault(payload)?;
                 self.send(LoopCmd::Fault(f))?;
@@ -445,6 +483,15 @@ impl Handler {
     ) -> Result<serde_json::Value, ProtoError> {
         if state.run.active && !state.stopping {
             return Err(reject("run.already_active", format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
+        }
+        if let Some(camera) = self.camera.get() {
+            let st = camera.status(self.stale_after());
+            if !st.frames_arriving {
+                return Err(reject("run.no_measurement", "no camera frames are arriving: start the camera process (or wait for the server to restart it)"));
+            }
+            if !st.calibrated {
+                return Err(reject("run.uncalibrated", "the camera is not calibrated: send cmd/calibrate with the finger at rest at 0 kPa"));
+            }
         }
         let dt = 1.0 / self.config.rate_hz;
         let duration = duration_s.unwrap_or(state.reference.duration_s);

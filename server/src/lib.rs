@@ -5,6 +5,8 @@
 //!   locks, no allocation, no I/O), measure - decide - act - hand on;
 //! - [`backend`]: the plant behind a trait (the digital twin, or the rig's
 //!   board over [`serial_backend`]);
+//! - [`camera`] and [`vision`]: frames from the camera process over iceoryx2,
+//!   the markers found and the angle measured;
 //! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop;
 //! - [`recorder`] and [`runs`]: every run to disk and back;
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
@@ -17,6 +19,7 @@
 
 pub mod auth;
 pub mod backend;
+pub mod camera;
 pub mod config;
 pub mod handler;
 pub mod histogram;

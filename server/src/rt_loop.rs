@@ -163,6 +163,8 @@ pub struct LoopShared {
     pub deadline_misses: AtomicU64,
     /// Samples the telemetry queue could not take.
     pub telemetry_dropped: AtomicU64,
+    /// Samples run on a held angle (the measurement missing, not yet tripped).
+    pub measurements_held: AtomicU64,
     /// Samples the recorder queue could not take.
     pub recorder_dropped: AtomicU64,
     /// Events the event queue could not take.
@@ -241,6 +243,7 @@ pub fn run(mut parts: LoopParts) -> LoopParts {
     let mut seq: u64 = 0; // step counter
     let mut active: Option<ActiveRun> = None;
     let mut u_prev = 0.0f64;
+    let mut y_last: Option<f64> = None;
     let mut overrun = 0u32;
     parts.shared.running.store(true, Ordering::Release);
     loop {
@@ -312,12 +315,18 @@ pub fn run(mut parts: LoopParts) -> LoopParts {
             trip = trip.or(Some(t));
         }
         let reading = reading.unwrap_or_default();
-        let y = parts.source.angle(&reading);
-        if answered {
-            if let Some(t) = parts.supervisor.measurement(y.is_some()) {
-                trip = trip.or(Some(t));
-            }
+        let measured = parts.source.angle(&reading);
+        if answered && parts.supervisor.measurement(measured.is_some()).is_some() {
+            trip = trip.or(Some(parts.source.missing_trip()));
         }
+        // a missing angle (a dropped frame) is held until the supervisor
+        // trips, so that one lost frame does not jolt the finger
+        if measured.is_some() {
+            y_last = measured;
+        } else if y_last.is_some() {
+            parts.shared.measurements_held.fetch_add(1, Ordering::Relaxed);
+        }
+        let y = measured.or(y_last);
 
         // 4. decide: the controller while a run is active and safe, else 0 kPa
         let mut sample = Sample { angle_rad: y.unwrap_or(f64::NAN), ..Sample::default() };
@@ -379,6 +388,8 @@ pub fn run(mut parts: LoopParts) -> LoopParts {
 
         // 7. the run ends: completed, stopped, tripped or shut down
         if let Some(t) = trip {
+            // what was held is not evidence for the next run
+            y_last = None;
             send_event(&parts, LoopEvent::Tripped { trip: t, seq });
         }
         let reason = trip.map(StopReason::Tripped).or(stop).or(shutdown.then_some(StopReason::Shutdown));

@@ -11,6 +11,7 @@ use fingerlab_control::{ControllerConfig, Finger, PiParams, Trajectory};
 use fingerlab_proto::{Keys, RigId};
 
 use crate::backend::BackendAngle;
+use crate::camera::{CameraAngle, CameraLink, CameraProcess, CameraShared, Notify};
 use crate::config::ServerConfig;
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
@@ -20,8 +21,56 @@ use crate::runs::Runs;
 use crate::supervisor::Supervisor;
 use crate::zenoh_adapter::ZenohAdapter;
 
+/// The camera side of a server.
+struct Camera {
+    shared: Arc<CameraShared>,
+    link: CameraLink,
+    process: Option<CameraProcess>,
+    banner: String,
+}
+
+impl Camera {
+    fn snapshot(&self) -> crate::http::CameraSnapshot {
+        let s = self.shared.clone();
+        Arc::new(move || s.snapshot_jpeg())
+    }
+
+    fn stop(self) {
+        if let Some(p) = self.process {
+            p.stop();
+        }
+        self.link.stop();
+    }
+}
+
+fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<LoopShared>) -> anyhow::Result<Camera> {
+    let c = &cfg.camera;
+    let shared = Arc::new(CameraShared::new(&cfg.data_dir, c.base_dir_rad, c.spawn));
+    let h = handler.clone();
+    let notify: Notify = Arc::new(move |code, message| h.notice("camera", code, message));
+    let l = loop_shared.clone();
+    let last_command = Arc::new(move || f64::from_bits(l.last_command_bits.load(std::sync::atomic::Ordering::Relaxed)));
+    let stale = Duration::from_secs_f64(cfg.safety.backend_silent_periods as f64 / cfg.rate_hz);
+    let link_cfg = c.link(&cfg.rig);
+    let prefix = link_cfg.prefix.clone();
+    let link = CameraLink::start(link_cfg, c, stale, shared.clone(), last_command, notify.clone())?;
+    let process = if c.spawn { Some(CameraProcess::spawn(c.command_line(&cfg.rig, cfg.twin.seed), shared.clone(), notify)?) } else { None };
+    handler.set_camera(shared.clone());
+    let banner = format!(
+        "camera: frames over iceoryx2 on {prefix}/camera/frames, {}; {}",
+        if c.spawn { "the server runs the camera process (restarted if it dies)" } else { "expecting a camera process started separately (camera.spawn = false)" },
+        match shared.base_dir() {
+            Some(b) => format!("calibrated base direction {b:.5} rad"),
+            None if c.auto_calibrate => "calibrating on the first frame at 0 kPa".into(),
+            None => "not calibrated: send cmd/calibrate at 0 kPa".into(),
+        }
+    );
+    Ok(Camera { shared, link, process, banner })
+}
+
 /// A running server.
 pub struct Server {
+    camera: Option<Camera>,
     /// The command handler (for adapters and tests in-process).
     pub handler: Arc<Handler>,
     /// Counters shared with the loop.
@@ -89,12 +138,18 @@ impl Server {
             handler.set_link(c.clone(), cfg.serial.device.display().to_string());
         }
 
+        // the camera: its process, the frame link and the vision (measurement = "camera")
+        let camera = if cfg.measurement == "camera" { Some(start_camera(&cfg, &handler, &shared)?) } else { None };
+        if let Some(c) = &camera {
+            banner.push(c.banner.clone());
+        }
+
         let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s))
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
         let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(rec_rx, recctl_rx))?;
 
         // HTTP first: the zenoh publisher feeds its stream through a tap
-        let http = if cfg.http.enabled { Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), None)?) } else { None };
+        let http = if cfg.http.enabled { Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), camera.as_ref().map(Camera::snapshot))?) } else { None };
         let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), tel_rx, http.as_ref().map(HttpAdapter::tap))?;
 
         let h = handler.clone();
@@ -115,7 +170,10 @@ impl Server {
 
         let parts = LoopParts {
             backend,
-            source: Box::new(BackendAngle),
+            source: match &camera {
+                Some(c) => Box::new(CameraAngle::new(c.shared.clone())),
+                None => Box::new(BackendAngle),
+            },
             controller,
             trajectory: Box::new(reference),
             supervisor,
@@ -160,6 +218,7 @@ impl Server {
             recorder: recctl_tx,
             zenoh: Some(zenoh),
             http,
+            camera,
             banner,
         })
     }
@@ -182,6 +241,9 @@ impl Server {
         }
         if let Some(h) = self.http.take() {
             h.close();
+        }
+        if let Some(c) = self.camera.take() {
+            c.stop();
         }
     }
 }

@@ -18,6 +18,10 @@ pub enum Trip {
     BackendRefused,
     /// The measurement source gave no angle.
     MeasurementMissing,
+    /// No new camera frame for the limit of periods.
+    CameraStale,
+    /// The vision refused the camera's frames (a marker missing or too small, not calibrated).
+    VisionRefused,
     /// The loop missed its deadlines.
     DeadlineMissed,
     /// An operator's emergency stop.
@@ -34,6 +38,8 @@ impl Trip {
             Self::BackendGarbage => "safety.backend_garbage",
             Self::BackendRefused => "safety.backend_refused",
             Self::MeasurementMissing => "safety.measurement_missing",
+            Self::CameraStale => "safety.camera_stale",
+            Self::VisionRefused => "safety.vision_refused",
             Self::DeadlineMissed => "safety.deadline_missed",
             Self::Estop => "safety.estop",
         }
@@ -48,6 +54,10 @@ impl Trip {
             Self::BackendGarbage => "the backend sends garbage instead of replies; command set to 0 kPa and the run stopped",
             Self::BackendRefused => "the board refuses the commands; command set to 0 kPa and the run stopped",
             Self::MeasurementMissing => "no angle measurement; command set to 0 kPa and the run stopped",
+            Self::CameraStale => "no new camera frame for 3 periods (is the camera process running?); command set to 0 kPa and the run stopped",
+            Self::VisionRefused => {
+                "the vision refused the camera frames (a marker missing or too small; see status.camera.refusal); command set to 0 kPa and the run stopped"
+            }
             Self::DeadlineMissed => "the control loop missed its deadlines; command set to 0 kPa and the run stopped",
             Self::Estop => "emergency stop; command set to 0 kPa and the run stopped",
         }
@@ -151,6 +161,12 @@ mod tests {
         assert_eq!(s.backend(false), None);
         assert_eq!(s.backend(false), None);
         assert_eq!(s.backend(false), Some(Trip::BackendSilent));
+        // the trip names the fault of the period that trips
+        s.rearm();
+        assert_eq!(s.backend_result(Err(BackendError::Silent)), None);
+        assert_eq!(s.backend_result(Err(BackendError::BadChecksum)), None);
+        assert_eq!(s.backend_result(Err(BackendError::Disconnected)), Some(Trip::BackendDisconnected));
+        assert_eq!(Trip::BackendDisconnected.code(), "safety.backend_disconnected");
         // the trip names the fault of the period that trips
         s.rearm();
         assert_eq!(s.backend_result(Err(BackendError::Silent)), None);

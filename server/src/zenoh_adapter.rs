@@ -102,6 +102,7 @@ impl ZenohAdapter {
                 Command::Estop => keys.cmd_estop(),
                 Command::Lease => keys.cmd_lease(),
                 Command::Fault => keys.cmd_fault(),
+                Command::Calibrate => keys.cmd_calibrate(),
             };
             let tx = job_tx.clone();
             let q = session

@@ -12,6 +12,9 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use zenoh::Wait;
 
+pub mod corpus;
+pub mod http;
+
 /// A binary of this workspace (built by `cargo build --workspace --bins`, which the test script runs).
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable");
@@ -68,8 +71,10 @@ impl ServerProc {
     pub fn start_with_http(data: &Path, dir: &Path, rate_hz: f64, extra: &str, port: u16, http: &str) -> Self {
         let config = dir.join(format!("server-{port}.toml"));
         let http_port = free_port();
+        // the twin's own measurement unless the test asks for the camera
+        let measurement = if extra.contains("measurement") { "" } else { "measurement = \"twin\"\n" };
         let top = format!(
-            "rig = \"twin\"\nrate_hz = {rate_hz:?}\ndata_dir = {:?}\nfault_injection = true\n{extra}\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
+            "rig = \"twin\"\nrate_hz = {rate_hz:?}\ndata_dir = {:?}\nfault_injection = true\n{measurement}{extra}\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
              [http]\nlisten = \"127.0.0.1:{http_port}\"\n{http}\n",
             data.display().to_string()
         );
