@@ -3,72 +3,13 @@
 
 use std::time::Duration;
 
+use fingerlab_tests::corpus::hostile;
 use fingerlab_tests::{Collected, ServerProc, collect, query, session, settable, status, wait_for};
 use serde_json::Value;
 use zenoh::Wait;
 
 fn cmd(s: &zenoh::Session, name: &str, payload: &[u8], attachment: Option<&str>) -> Value {
     query(s, &format!("fingerlab/twin/cmd/{name}"), Some(payload), attachment)
-}
-
-/// (command, payload, expected code): each must be refused and change nothing.
-fn hostile() -> Vec<(&'static str, Vec<u8>, &'static str)> {
-    let mut v: Vec<(&'static str, Vec<u8>, &'static str)> = vec![
-        ("gains", br#"{"schema":1,"kp":NaN}"#.to_vec(), "gains.syntax"),
-        ("gains", br#"{"schema":1,"kp":Infinity}"#.to_vec(), "gains.syntax"),
-        ("gains", br#"{"schema":1,"kd":-Infinity}"#.to_vec(), "gains.syntax"),
-        ("gains", br#"{"schema":1,"lambda":1e999}"#.to_vec(), "gains.syntax"),
-        ("gains", br#"{"schema":1,"kp":-1.5}"#.to_vec(), "gain.kp_out_of_range"),
-        ("gains", br#"{"schema":1,"kp":0.2}"#.to_vec(), "gain.kp_out_of_range"),
-        ("gains", br#"{"schema":1,"kd":-0.1}"#.to_vec(), "gain.kd_out_of_range"),
-        ("gains", br#"{"schema":1,"lambda":0}"#.to_vec(), "gain.lambda_out_of_range"),
-        ("gains", br#"{"schema":1,"k":-1}"#.to_vec(), "gain.k_out_of_range"),
-        ("gains", br#"{"schema":1,"k_s":0}"#.to_vec(), "gain.k_s_out_of_range"),
-        ("gains", br#"{"schema":1,"kd":0.5,"kp":-3}"#.to_vec(), "gain.kp_out_of_range"),
-        ("gains", br#"{"schema":1,"lambda":1.0}"#.to_vec(), "gain.breaks_reference_bound"),
-        ("gains", br#"{"schema":1,"kp":"-0.5"}"#.to_vec(), "gains.wrong_type"),
-        ("gains", br#"{"schema":1,"kp":[1]}"#.to_vec(), "gains.wrong_type"),
-        ("gains", br#"{"schema":1,"gain":1}"#.to_vec(), "gains.unknown_field"),
-        ("gains", br#"{"schema":1}"#.to_vec(), "gains.empty"),
-        ("gains", br#"{"kp":-0.5}"#.to_vec(), "schema.missing"),
-        ("gains", br#"{"schema":2,"kp":-0.5}"#.to_vec(), "schema.unsupported"),
-        ("gains", br#"{"schema":"1","kp":-0.5}"#.to_vec(), "schema.unsupported"),
-        ("gains", b"[1,2]".to_vec(), "gains.not_object"),
-        ("gains", b"\xff\xfe{}".to_vec(), "gains.not_utf8"),
-        ("gains", b"".to_vec(), "gains.syntax"),
-        ("gains", vec![b' '; 70_000], "gains.too_large"),
-        ("method", br#"{"schema":1,"method":"pid"}"#.to_vec(), "method.unknown"),
-        ("method", br#"{"schema":1,"method":7}"#.to_vec(), "method.wrong_type"),
-        ("method", br#"{"schema":1}"#.to_vec(), "method.missing"),
-        ("reference", b"t_s,angle_rad\n0,0.5\n1,NaN\n".to_vec(), "trajectory.not_finite"),
-        ("reference", b"t_s,angle_rad\n0,0.5\n1,inf\n".to_vec(), "trajectory.not_finite"),
-        ("reference", b"t_s,angle_rad\n0,0.5\n0,0.6\n".to_vec(), "trajectory.time_not_increasing"),
-        ("reference", b"t_s,angle_rad\n0,0.5\n2,0.6\n1,0.7\n".to_vec(), "trajectory.time_not_increasing"),
-        ("reference", b"t_s,angle_rad\n0,3.9\n".to_vec(), "trajectory.angle_out_of_range"),
-        ("reference", b"t_s,angle_rad\n0,-0.1\n".to_vec(), "trajectory.angle_out_of_range"),
-        ("reference", b"".to_vec(), "trajectory.empty"),
-        ("reference", b"t_s,angle_rad\n".to_vec(), "trajectory.empty"),
-        ("reference", b"time,angle\n0,1\n".to_vec(), "trajectory.bad_header"),
-        ("reference", b"t_s,angle_rad\n0,abc\n".to_vec(), "trajectory.bad_number"),
-        ("reference", b"t_s,angle_rad\n-1,0.5\n".to_vec(), "trajectory.time_negative"),
-        ("reference", br#"{"schema":1,"points":[]}"#.to_vec(), "trajectory.empty"),
-        ("reference", br#"{"schema":3,"points":[{"t_s":0,"angle_rad":0.1}]}"#.to_vec(), "trajectory.wrong_schema"),
-        ("reference", br#"{"schema":1,"points":[{"t_s":"0","angle_rad":0.1}]}"#.to_vec(), "trajectory.syntax"),
-        ("reference", br#"{"schema":1,"points":[{"t_s":0}]}"#.to_vec(), "trajectory.syntax"),
-        ("reference", b"\xc3\x28".to_vec(), "trajectory.not_utf8"),
-        ("run", br#"{"schema":1,"action":"launch"}"#.to_vec(), "run.unknown_action"),
-        ("run", br#"{"schema":1}"#.to_vec(), "run.missing_action"),
-        ("run", br#"{"schema":1,"action":"stop"}"#.to_vec(), "run.not_active"),
-        ("run", br#"{"schema":1,"action":"start","seed":-4}"#.to_vec(), "run.wrong_type"),
-        ("run", br#"{"schema":1,"action":"start","duration_s":-1}"#.to_vec(), "run.duration_out_of_range"),
-        ("run", br#"{"schema":1,"action":"start","label":"a\nb"}"#.to_vec(), "run.bad_label"),
-        ("estop", br#"{"schema":1,"when":"now"}"#.to_vec(), "estop.unknown_field"),
-        ("lease", br#"{"schema":1,"action":"borrow"}"#.to_vec(), "lease.unknown_action"),
-        ("fault", br#"{"schema":1,"fault":"meteor"}"#.to_vec(), "fault.unknown"),
-    ];
-    // a huge reference: over the 64 MiB limit
-    v.push(("reference", vec![b'0'; 64 * 1024 * 1024 + 1], "trajectory.too_large"));
-    v
 }
 
 #[test]

@@ -1,0 +1,402 @@
+//! The HTTP interface of the real server (system.md, HTTP interface and
+//! Security): every route, the hostile corpus over HTTP with the same codes
+//! and sentences as over zenoh, tokens and roles (quality.md R5), the stream,
+//! /metrics, and the OpenAPI document against the routes.
+
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use fingerlab_tests::corpus::hostile;
+use fingerlab_tests::http::{Http, next_json, stream};
+use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
+use serde_json::Value;
+
+/// Every route of the router (method, OpenAPI path).
+const ROUTES: [(&str, &str); 21] = [
+    ("post", "/api/v1/reference"),
+    ("post", "/api/v1/gains"),
+    ("post", "/api/v1/method"),
+    ("post", "/api/v1/run"),
+    ("post", "/api/v1/estop"),
+    ("post", "/api/v1/lease"),
+    ("post", "/api/v1/fault"),
+    ("get", "/api/v1/status"),
+    ("get", "/api/v1/session"),
+    ("get", "/api/v1/limits"),
+    ("get", "/api/v1/presets"),
+    ("get", "/api/v1/presets/{name}"),
+    ("get", "/api/v1/runs"),
+    ("get", "/api/v1/runs/{id}"),
+    ("get", "/api/v1/runs/{id}/samples.csv"),
+    ("get", "/api/v1/runs/{id}/scores"),
+    ("get", "/api/v1/runs/{id}/files/{name}"),
+    ("get", "/api/v1/stream"),
+    ("get", "/api/v1/camera.jpg"),
+    ("get", "/metrics"),
+    ("get", "/api/v1/openapi.json"),
+];
+
+fn hash(token: &str) -> String {
+    let out = std::process::Command::new(binary("fingerlab-server")).args(["hash-token", token]).output().unwrap();
+    String::from_utf8(out.stdout).unwrap().trim().to_string()
+}
+
+fn tokens() -> String {
+    [("ada", "operator", "ada-token"), ("bob", "operator", "bob-token"), ("vic", "viewer", "vic-token"), ("root", "admin", "root-token")]
+        .iter()
+        .map(|(n, r, t)| format!("[[tokens]]\nname = \"{n}\"\nrole = \"{r}\"\nsha256 = \"{}\"\n", hash(t)))
+        .collect()
+}
+
+fn http(server: &ServerProc) -> Http {
+    Http::new(&server.http_url())
+}
+
+#[test]
+fn every_hostile_input_over_http_is_refused_like_over_zenoh_and_changes_nothing() {
+    let server = ServerProc::start(20.0, "");
+    let h = http(&server);
+    let z = session(&server.endpoint());
+    let before = settable(&h.status());
+    let corpus = hostile();
+    assert!(corpus.len() >= 50);
+    for (name, payload, code) in &corpus {
+        let r = h.cmd(name, payload, None);
+        let what = format!("POST /api/v1/{name} {:?}", String::from_utf8_lossy(&payload[..payload.len().min(60)]));
+        let body = r.json();
+        assert_eq!(body["ok"], false, "{what} was accepted");
+        assert_eq!(body["code"], *code, "{what}: {body}");
+        let want = if code.ends_with(".too_large") {
+            413
+        } else if *code == "run.not_active" {
+            409
+        } else {
+            400
+        };
+        assert_eq!(r.status, want, "{what}: {body}");
+        assert_eq!(h.status().pipe(|s| settable(&s)), before, "{what} changed the state");
+        // the same code, sentence and field as the zenoh reply
+        let zr = query(&z, &format!("fingerlab/twin/cmd/{name}"), Some(payload), None);
+        for k in ["code", "message", "field"] {
+            assert_eq!(body[k], zr[k], "{what}: {k} over HTTP {body} vs zenoh {zr}");
+        }
+    }
+    // a good command still works
+    let r = h.cmd("gains", br#"{"schema":1,"kp":-0.5}"#, None);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(h.status()["gains"]["kp"], -0.5);
+}
+
+trait Pipe: Sized {
+    fn pipe<T>(self, f: impl FnOnce(Self) -> T) -> T {
+        f(self)
+    }
+}
+impl Pipe for Value {}
+
+#[test]
+fn every_route_answers() {
+    let server = ServerProc::start(100.0, "");
+    let h = http(&server);
+    // reads
+    let st = h.status();
+    assert_eq!(st["rig"], "twin");
+    assert!(st["version"].is_string() && st["uptime_s"].is_number());
+    let s = h.get("/api/v1/session", None).json();
+    assert_eq!((s["role"].as_str(), s["can_write"].as_bool(), s["tokens_required"].as_bool()), (Some("operator"), Some(true), Some(false)));
+    let l = h.get("/api/v1/limits", None).json();
+    assert_eq!(l["gains"].as_array().unwrap().len(), 5);
+    assert!(l["methods"].as_array().unwrap().iter().any(|m| m == "proposed"));
+    assert!(l["reference_limit_rad"].as_f64().unwrap() > 1.5);
+    assert_eq!(h.get("/api/v1/presets", None).json(), serde_json::json!(["staircase", "sine", "ramp"]));
+    let preset = h.get("/api/v1/presets/staircase", None);
+    assert_eq!(preset.status, 200);
+    assert_eq!(preset.json()["points"].as_array().unwrap().len(), 7);
+    let r = h.get("/api/v1/presets/zigzag", None);
+    assert_eq!((r.status, r.json()["code"].as_str()), (404, Some("preset.unknown")));
+
+    // writes: a reference as CSV, as JSON (the preset as served), refused as something else
+    let r = h.cmd("reference", b"t_s,angle_rad\n0,0.2\n1,0.4\n2,0.4\n", None);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["data"]["points"], 3);
+    assert_eq!(h.status()["reference"]["points"], 3);
+    let r = h.cmd("reference", &preset.body, None);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(h.status()["reference"]["points"], 7);
+    let r = h.post_with("/api/v1/reference", b"t_s,angle_rad\n0,0.2\n", &[("content-type", "multipart/form-data")]);
+    assert_eq!((r.status, r.json()["code"].as_str()), (415, Some("http.unsupported_media_type")));
+    assert_eq!(h.cmd("gains", br#"{"schema":1,"kp":-0.55}"#, None).status, 200);
+    assert_eq!(h.cmd("method", br#"{"schema":1,"method":"c-rcf"}"#, None).status, 200);
+    assert_eq!(h.status()["method"], "c-rcf");
+    assert_eq!(h.cmd("lease", br#"{"schema":1,"action":"acquire"}"#, None).status, 200);
+    assert_eq!(h.status()["lease"]["holder"], "local");
+
+    // the stream: hello, then decimated telemetry (100 Hz loop, 10 samples/s asked), state and events
+    let mut ws = stream(server.http_port, "rate_hz=10&frame_hz=5");
+    let hello = next_json(&mut ws);
+    assert_eq!((hello["type"].as_str(), hello["every"].as_u64(), hello["rate_hz"].as_f64()), (Some("hello"), Some(10), Some(10.0)));
+    assert_eq!(hello["status"]["rig"], "twin");
+
+    let r = h.cmd("run", br#"{"schema":1,"action":"start","label":"http-1","duration_s":1.0}"#, None);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let run_id = r.json()["data"]["run_id"].as_str().unwrap().to_string();
+    assert_eq!(h.cmd("run", br#"{"schema":1,"action":"start"}"#, None).json()["code"], "run.already_active");
+    let (mut seqs, mut kinds, mut references) = (vec![], BTreeSet::new(), 0);
+    let mut states = 0;
+    while seqs.len() < 12 || !kinds.contains("run_stop") {
+        let m = next_json(&mut ws);
+        match m["type"].as_str().unwrap() {
+            "telemetry" => {
+                let n = m["seq"].as_array().unwrap().len();
+                for k in ["t_s", "run", "reference_rad", "angle_rad", "error_rad", "true_angle_rad", "command_kpa", "pressure_kpa"] {
+                    assert_eq!(m[k].as_array().unwrap().len(), n, "column {k}");
+                }
+                references += m["reference_rad"].as_array().unwrap().iter().filter(|v| v.is_number()).count();
+                seqs.extend(m["seq"].as_array().unwrap().iter().map(|s| s.as_u64().unwrap()));
+            }
+            "event" => {
+                kinds.insert(m["event"]["kind"].as_str().unwrap().to_string());
+            }
+            "state" => states += 1,
+            other => panic!("unexpected message {other}"),
+        }
+    }
+    assert!(seqs.windows(2).all(|w| w[1] - w[0] == 10), "decimated to every 10th step: {seqs:?}");
+    assert!(references > 0, "the reference is in the stream during a run");
+    assert!(states > 0 && kinds.contains("run_start"), "{kinds:?}");
+    drop(ws);
+
+    // runs: list, manifest, CSV, scores, the recording's files
+    assert!(wait_for(Duration::from_secs(5), || h.status()["run"]["active"] == false));
+    let runs = h.get("/api/v1/runs", None).json();
+    assert!(runs.as_array().unwrap().iter().any(|m| m["run_id"] == run_id.as_str() && m["label"] == "http-1"));
+    let m = h.get(&format!("/api/v1/runs/{run_id}"), None).json();
+    assert_eq!((m["status"].as_str(), m["samples"].as_u64()), (Some("completed"), Some(100)));
+    let csv = h.get(&format!("/api/v1/runs/{run_id}/samples.csv"), None);
+    assert_eq!((csv.status, csv.content_type.as_str()), (200, "text/csv"));
+    assert!(csv.header("content-disposition").unwrap().contains(&format!("{run_id}.csv")));
+    assert_eq!(csv.text().lines().count(), 101);
+    let sc = h.get(&format!("/api/v1/runs/{run_id}/scores"), None).json();
+    assert_eq!(sc["measured"]["samples"], 100);
+    assert!(sc["truth"]["rmse_rad"].is_number());
+    for (file, ct) in [("manifest.json", "application/json"), ("samples.csv", "text/csv"), ("events.jsonl", "application/jsonl")] {
+        let r = h.get(&format!("/api/v1/runs/{run_id}/files/{file}"), None);
+        assert_eq!((r.status, r.content_type.as_str()), (200, ct), "{file}");
+        assert!(!r.body.is_empty());
+    }
+    for (path, status, code) in [
+        (format!("/api/v1/runs/{run_id}/files/secret.key"), 404, "runs.not_found"),
+        ("/api/v1/runs/no-such-run".into(), 404, "runs.not_found"),
+        ("/api/v1/runs/no-such-run/samples.csv".into(), 404, "runs.not_found"),
+        ("/api/v1/runs/no-such-run/scores".into(), 404, "runs.not_found"),
+        ("/api/v1/runs/a.b/files/samples.csv".into(), 400, "runs.bad_id"),
+        ("/api/v1/camera.jpg".into(), 404, "camera.none"),
+        ("/api/v1/nothing-here".into(), 404, "http.not_found"),
+        ("/api/v1/stream".into(), 400, "stream.not_websocket"),
+        ("/api/v1/stream?rate_hz=fast".into(), 400, "stream.bad_rate"),
+        ("/api/v1/stream?frame_hz=0".into(), 400, "stream.bad_frame"),
+    ] {
+        let r = h.get(&path, None);
+        assert_eq!((r.status, r.json()["code"].as_str()), (status, Some(code)), "{path}");
+    }
+
+    // estop, stop, fault
+    assert_eq!(h.cmd("run", br#"{"schema":1,"action":"start","duration_s":60}"#, None).status, 200);
+    assert_eq!(h.cmd("run", br#"{"schema":1,"action":"stop"}"#, None).status, 200);
+    assert!(wait_for(Duration::from_secs(5), || h.status()["run"]["active"] == false));
+    assert_eq!(h.post_with("/api/v1/estop", b"", &[]).status, 200, "an estop needs no body and no content type");
+    assert!(wait_for(Duration::from_secs(5), || h.status()["safety"]["code"] == "safety.estop"));
+    assert_eq!(h.cmd("fault", br#"{"schema":1,"fault":"resume_backend"}"#, None).status, 200);
+
+    // /metrics
+    let m = h.get("/metrics", None);
+    assert_eq!(m.status, 200);
+    assert!(m.content_type.starts_with("text/plain"));
+    let text = m.text();
+    for name in [
+        "fingerlab_loop_lateness_seconds_bucket{le=\"+Inf\"}",
+        "fingerlab_loop_lateness_seconds_count",
+        "fingerlab_loop_deadline_misses_total",
+        "fingerlab_recorder_dropped_total",
+        "fingerlab_telemetry_dropped_total",
+        "fingerlab_safety_trips_total 1",
+        "fingerlab_http_stream_clients",
+        "fingerlab_http_stream_dropped_samples_total",
+    ] {
+        assert!(text.contains(name), "{name} missing from /metrics:\n{text}");
+    }
+    for line in text.lines().filter(|l| !l.starts_with('#')) {
+        let (_, value) = line.rsplit_once(' ').unwrap();
+        assert!(value.parse::<f64>().is_ok(), "not a sample line: {line}");
+    }
+    // the dashboard (or the page saying how to build it)
+    let root = h.get("/", None);
+    assert!(root.content_type.starts_with("text/html"), "{}", root.content_type);
+}
+
+#[test]
+fn openapi_is_openapi_3_and_lists_every_route() {
+    let server = ServerProc::start(20.0, "");
+    let h = http(&server);
+    let r = h.get("/api/v1/openapi.json", None);
+    assert_eq!(r.status, 200);
+    let doc = r.json();
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3."), "{}", doc["openapi"]);
+    assert!(doc["info"]["title"].is_string() && doc["info"]["version"].is_string());
+    assert_eq!(doc["components"]["securitySchemes"]["bearer"]["scheme"], "bearer");
+    let mut listed = BTreeSet::new();
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            assert!(op["responses"].as_object().is_some_and(|r| !r.is_empty()), "{method} {path} has no responses");
+            listed.insert((method.clone(), path.clone()));
+        }
+    }
+    let routes: BTreeSet<(String, String)> = ROUTES.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+    assert_eq!(listed, routes, "the document and the router's routes differ");
+    // every $ref resolves
+    let text = r.text();
+    for piece in text.split("\"$ref\": \"#/components/schemas/").skip(1) {
+        let name = piece.split('"').next().unwrap();
+        assert!(doc["components"]["schemas"][name].is_object(), "dangling $ref {name}");
+    }
+    // and every documented path is served (none answers the router's not-found)
+    for (method, path) in ROUTES {
+        let concrete = path.replace("{name}", "staircase").replace("{id}", "x");
+        let r = if method == "get" { h.get(&concrete, None) } else { h.cmd(path.trim_start_matches("/api/v1/"), b"{}", None) };
+        let code = serde_json::from_slice::<Value>(&r.body).ok().and_then(|v| v["code"].as_str().map(str::to_string));
+        assert_ne!(code.as_deref(), Some("http.not_found"), "{method} {path} is documented but not routed");
+    }
+}
+
+#[test]
+fn every_write_over_http_needs_an_operator_token_and_no_token_is_logged() {
+    let server = ServerProc::start(20.0, &tokens());
+    let h = http(&server);
+    let before = settable(&h.status());
+    let writes: [(&str, &[u8]); 7] = [
+        ("reference", b"t_s,angle_rad\n0,0.3\n"),
+        ("gains", br#"{"schema":1,"kp":-0.5}"#),
+        ("method", br#"{"schema":1,"method":"rcf"}"#),
+        ("run", br#"{"schema":1,"action":"start"}"#),
+        ("estop", b""),
+        ("lease", br#"{"schema":1,"action":"acquire"}"#),
+        ("fault", br#"{"schema":1,"fault":"resume_backend"}"#),
+    ];
+    for (name, payload) in writes {
+        for (auth, status, code) in [
+            (None, 401, "auth.missing_token"),
+            (Some("Bearer wrong-token"), 401, "auth.bad_token"),
+            (Some("Basic YWRhLXRva2Vu"), 401, "auth.bad_token"),
+            (Some("Bearer vic-token"), 403, "auth.forbidden"),
+        ] {
+            let mut headers = vec![("content-type", fingerlab_tests::http::content_type_for(name, payload))];
+            if let Some(a) = auth {
+                headers.push(("authorization", a));
+            }
+            let r = h.post_with(&format!("/api/v1/{name}"), payload, &headers);
+            assert_eq!((r.status, r.json()["code"].as_str()), (status, Some(code)), "{name} with {auth:?}");
+            if status == 401 {
+                assert_eq!(r.header("www-authenticate"), Some("Bearer"));
+            }
+            assert_eq!(settable(&h.status()), before, "{name} with {auth:?} changed the state");
+        }
+    }
+    // who am I
+    let who = |t: Option<&str>| h.get("/api/v1/session", t).json();
+    assert_eq!((who(None)["role"].clone(), who(None)["tokens_required"].clone()), (Value::Null, Value::Bool(true)));
+    assert_eq!(who(Some("vic-token"))["role"], "viewer");
+    assert_eq!(who(Some("vic-token"))["can_write"], false);
+    assert_eq!(who(Some("ada-token"))["client"], "ada");
+    assert_eq!(who(Some("wrong"))["refusal"], "auth.bad_token");
+    // reads stay open to a viewer, and the stream too
+    assert_eq!(h.get("/api/v1/runs", Some("vic-token")).status, 200);
+    let mut ws = stream(server.http_port, "");
+    assert_eq!(next_json(&mut ws)["type"], "hello");
+    // an operator writes and holds the lease, visible to all; another is refused, an admin takes over
+    assert_eq!(h.cmd("gains", br#"{"schema":1,"kp":-0.5}"#, Some("ada-token")).status, 200);
+    assert_eq!(h.status()["lease"]["holder"], "ada");
+    let r = h.cmd("method", br#"{"schema":1,"method":"rcf"}"#, Some("bob-token"));
+    assert_eq!((r.status, r.json()["code"].as_str()), (409, Some("lease.held")));
+    let r = h.cmd("lease", br#"{"schema":1,"action":"take"}"#, Some("bob-token"));
+    assert_eq!((r.status, r.json()["code"].as_str()), (403, Some("auth.forbidden")));
+    assert_eq!(h.cmd("estop", b"", Some("bob-token")).status, 200, "an estop is always honoured");
+    assert_eq!(h.cmd("lease", br#"{"schema":1,"action":"take"}"#, Some("root-token")).status, 200);
+    assert_eq!(h.status()["lease"]["holder"], "root");
+    assert_eq!(h.cmd("gains", br#"{"schema":1,"kp":-0.6}"#, Some("ada-token")).status, 409);
+    // R5: no token text in anything the server printed
+    drop(ws);
+    let mut printed = server.banner.join("\n") + &server.log();
+    while let Ok(line) = server.stdout.try_recv() {
+        printed.push_str(&line);
+    }
+    for t in ["ada-token", "bob-token", "vic-token", "root-token", "wrong-token", "YWRhLXRva2Vu"] {
+        assert!(!printed.contains(t), "token {t} appears in the server's output");
+    }
+}
+
+#[test]
+fn pages_of_other_sites_cannot_write_and_cors_is_closed_by_default() {
+    let server = ServerProc::start(20.0, "");
+    let h = http(&server);
+    let before = settable(&h.status());
+    let gains = br#"{"schema":1,"kp":-0.5}"#;
+    let r = h.post_with("/api/v1/gains", gains, &[("content-type", "application/json"), ("origin", "https://evil.example")]);
+    assert_eq!((r.status, r.json()["code"].as_str()), (403, Some("http.cross_origin")));
+    assert_eq!(settable(&h.status()), before);
+    let r = h.get_with("/api/v1/status", &[("origin", "https://evil.example")]);
+    assert_eq!(r.header("access-control-allow-origin"), None, "no CORS without configured origins");
+    // the server's own page may write
+    let own = server.http_url();
+    let r = h.post_with("/api/v1/gains", gains, &[("content-type", "application/json"), ("origin", &own)]);
+    assert_eq!(r.status, 200, "{}", r.text());
+    // a configured origin gets CORS headers and may write
+    let tmp = tempfile::tempdir().unwrap();
+    let other = ServerProc::start_with_http(
+        &tmp.path().join("data"),
+        tmp.path(),
+        20.0,
+        "",
+        fingerlab_tests::free_port(),
+        "cors_origins = [\"https://lab.example.org\"]\n",
+    );
+    let h2 = http(&other);
+    let r = h2.get_with("/api/v1/status", &[("origin", "https://lab.example.org")]);
+    assert_eq!(r.header("access-control-allow-origin"), Some("https://lab.example.org"));
+    let r = h2.post_with("/api/v1/gains", gains, &[("content-type", "application/json"), ("origin", "https://lab.example.org")]);
+    assert_eq!(r.status, 200, "{}", r.text());
+}
+
+#[test]
+fn without_tokens_http_binds_loopback_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(&cfg, format!("data_dir = {:?}\n[http]\nlisten = \"0.0.0.0:0\"\n", tmp.path().join("d").display().to_string())).unwrap();
+    let out = std::process::Command::new(binary("fingerlab-server")).arg("--config").arg(&cfg).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("loopback") && err.contains("http.listen"), "{err}");
+}
+
+#[test]
+fn a_stream_client_that_stops_reading_holds_up_nobody() {
+    let server = ServerProc::start(500.0, "");
+    let h = http(&server);
+    // one client never reads; another asks for every sample
+    let mut stalled = stream(server.http_port, "rate_hz=500&frame_hz=50");
+    assert_eq!(next_json(&mut stalled)["type"], "hello");
+    let mut ws = stream(server.http_port, "rate_hz=500&frame_hz=50");
+    assert_eq!(next_json(&mut ws)["type"], "hello");
+    let mut seqs: Vec<u64> = vec![];
+    while seqs.len() < 1500 {
+        let m = next_json(&mut ws);
+        if m["type"] == "telemetry" {
+            assert_eq!(m["dropped"], 0);
+            seqs.extend(m["seq"].as_array().unwrap().iter().map(|s| s.as_u64().unwrap()));
+        }
+    }
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "every loop step, in order");
+    let metrics = h.get("/metrics", None).text();
+    assert!(metrics.contains("fingerlab_http_stream_clients 2"), "{metrics}");
+    assert_eq!(h.status()["timing"]["telemetry_dropped"], 0, "the zenoh stream lost nothing");
+    drop(stalled);
+}
