@@ -9,6 +9,14 @@
 //!   run by the simulator `fingerlab-mcu-sim` and mirrored by the sketch in
 //!   deploy/firmware/fingerlab_mcu/;
 //! - [`pty`]: the pseudo-terminal the simulator speaks on.
+//!
+//! The decoder's fuzz target (quality.md R2) runs on stable as property
+//! tests in `tests/codec.rs`: arbitrary byte streams in arbitrary splits
+//! never panic it, and every valid frame embedded in garbage is recovered.
+//! `cargo test -p fingerlab-link --test codec` runs 2000 cases a property;
+//! `PROPTEST_CASES=1000000 cargo test --release -p fingerlab-link --test codec`
+//! is a long fuzzing session (a failure prints a minimal input and is stored
+//! under `tests/codec.proptest-regressions`, to commit).
 
 #![warn(missing_docs)]
 

@@ -67,7 +67,8 @@ fn any_packet() -> impl Strategy<Value = Packet> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+    // 2000 cases a property by default; PROPTEST_CASES=1000000 for a long fuzzing session
+    #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000), ..ProptestConfig::default() })]
 
     /// Fuzz on stable: any bytes at all, fed in any split, never panic, and
     /// at most one outcome per delimiter.
