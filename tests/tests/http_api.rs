@@ -12,7 +12,7 @@ use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
 /// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 21] = [
+const ROUTES: [(&str, &str); 22] = [
     ("post", "/api/v1/reference"),
     ("post", "/api/v1/gains"),
     ("post", "/api/v1/method"),
@@ -20,6 +20,7 @@ const ROUTES: [(&str, &str); 21] = [
     ("post", "/api/v1/estop"),
     ("post", "/api/v1/lease"),
     ("post", "/api/v1/fault"),
+    ("post", "/api/v1/calibrate"),
     ("get", "/api/v1/status"),
     ("get", "/api/v1/session"),
     ("get", "/api/v1/limits"),

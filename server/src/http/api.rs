@@ -53,6 +53,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(post_estop))
         .routes(routes!(post_lease))
         .routes(routes!(post_fault))
+        .routes(routes!(post_calibrate))
         .routes(routes!(get_status))
         .routes(routes!(get_session))
         .routes(routes!(get_limits))
@@ -172,6 +173,15 @@ async fn post_lease(State(app): State<AppState>, headers: HeaderMap, body: Body)
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 403, body = Reply)))]
 async fn post_fault(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
     command(app, headers, body, Command::Fault).await
+}
+
+/// Calibrate the camera's base direction from the newest frame, the finger at 0 kPa (zenoh `cmd/calibrate`).
+#[utoipa::path(post, path = "/api/v1/calibrate", tag = "commands",
+    request_body(content = Object, content_type = "application/json", description = "empty, or `{\"schema\":1}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
+async fn post_calibrate(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
+    command(app, headers, body, Command::Calibrate).await
 }
 
 /// Everything `state` holds, plus version and uptime (zenoh `status`).

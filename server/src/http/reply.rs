@@ -19,10 +19,12 @@ pub fn status_for(code: &str) -> StatusCode {
     match code {
         "auth.missing_token" | "auth.bad_token" => StatusCode::UNAUTHORIZED,
         "auth.forbidden" | "fault.disabled" | "http.cross_origin" => StatusCode::FORBIDDEN,
-        "lease.held" | "lease.not_held" | "run.already_active" | "run.not_active" => StatusCode::CONFLICT,
-        "runs.not_found" | "camera.none" | "http.not_found" | "preset.unknown" => StatusCode::NOT_FOUND,
+        "lease.held" | "lease.not_held" | "run.already_active" | "run.not_active" | "calibrate.busy" | "calibrate.pressure" => {
+            StatusCode::CONFLICT
+        }
+        "runs.not_found" | "camera.none" | "calibrate.no_camera" | "http.not_found" | "preset.unknown" => StatusCode::NOT_FOUND,
         "server.busy" | "server.stopped" | "camera.no_frame" => StatusCode::SERVICE_UNAVAILABLE,
-        "runs.corrupt" => StatusCode::INTERNAL_SERVER_ERROR,
+        "runs.corrupt" | "calibrate.io" => StatusCode::INTERNAL_SERVER_ERROR,
         "http.unsupported_media_type" => StatusCode::UNSUPPORTED_MEDIA_TYPE,
         c if c.ends_with(".too_large") => StatusCode::PAYLOAD_TOO_LARGE,
         _ => StatusCode::BAD_REQUEST,
