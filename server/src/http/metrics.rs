@@ -1,6 +1,6 @@
 //! `GET /metrics` in the Prometheus text format (system.md, HTTP interface):
 //! the loop's wake-up lateness histogram, deadline misses, dropped samples,
-//! safety trips and clients.
+//! safety trips, clients, and the serial link's counters.
 
 use std::fmt::Write as _;
 use std::sync::atomic::Ordering;
@@ -43,6 +43,23 @@ pub fn render(app: &App) -> String {
     metric(&mut out, "fingerlab_safety_tripped", "gauge", "1 while the safe state holds.", u8::from(status.state.safety.state == "tripped"));
     metric(&mut out, "fingerlab_run_active", "gauge", "1 while a run is active.", u8::from(status.state.run.active));
     metric(&mut out, "fingerlab_uptime_seconds", "gauge", "Seconds since the server started.", status.uptime_s);
+    if let Some(l) = &status.link {
+        // the serial link (deploy/firmware/PROTOCOL.md): the counters of status.link
+        for (name, help, v) in [
+            ("frames_sent", "Frames written to the board.", l.frames_sent),
+            ("frames_received", "Valid frames received from the board.", l.frames_received),
+            ("bad_checksum", "Frames from the board with a wrong checksum.", l.bad_checksum),
+            ("bad_frames", "Chunks from the board that were no frames.", l.bad_frames),
+            ("bad_bytes", "Bytes from the board thrown away as garbage.", l.bad_bytes),
+            ("timeouts", "Commands whose reply did not come in time.", l.timeouts),
+            ("board_errors", "ERROR replies from the board.", l.board_errors),
+            ("reconnects", "Times the device was opened again.", l.reconnects),
+            ("dropped", "Frames not sent.", l.dropped),
+        ] {
+            metric(&mut out, &format!("fingerlab_link_{name}_total"), "counter", help, v);
+        }
+        metric(&mut out, "fingerlab_link_connected", "gauge", "1 while the board's device is open.", u8::from(l.connected));
+    }
     let hub = &app.hub;
     metric(&mut out, "fingerlab_http_stream_clients", "gauge", "WebSocket stream clients connected now.", hub.clients.load(Ordering::Relaxed));
     metric(&mut out, "fingerlab_http_stream_connections_total", "counter", "WebSocket stream connections since start.", hub.connections.load(Ordering::Relaxed));
