@@ -10,3 +10,12 @@ python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ig
 # Building the tests also builds every binary the end-to-end tests start
 # (each binary's package has integration tests of its own).
 cargo test --workspace --all-targets --locked
+
+# The dashboard in a browser: Debian's Chromium (never a downloaded browser),
+# the dashboard's npm packages and build, then the browser tests against the
+# server binary built above (screenshots in web/test-output/).
+if [ ! -x /usr/bin/chromium ]; then
+  as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
+  $as_root apt-get update -qq && $as_root apt-get install -y -qq chromium
+fi
+(cd web && npm ci --no-audit --no-fund && npm run build && node tests/browser.mjs)
