@@ -258,7 +258,7 @@ pub struct SerialConfig {
     pub device: PathBuf,
     /// Baud rate.
     pub baud: u32,
-    /// Send a HEARTBEAT when nothing else was sent for this long (s).
+    /// Send a HEARTBEAT when nothing else was sent for this long (s), while the loop lives.
     pub heartbeat_period_s: f64,
     /// The board vents to 0 kPa after this long without a valid frame (s; sent to it in CONFIG).
     pub vent_timeout_s: f64,
@@ -313,7 +313,7 @@ impl SerialConfig {
         }
     }
 
-    fn check(&self, dt_s: f64, u_max_kpa: f64) -> Result<(), ConfigError> {
+    fn check(&self, u_max_kpa: f64) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError::Invalid(format!("serial.{m}")));
         if self.device.as_os_str().is_empty() {
             return bad("device must be a path".into());
@@ -324,9 +324,9 @@ impl SerialConfig {
         if !(self.heartbeat_period_s > 0.0 && self.heartbeat_period_s <= 1.0) {
             return bad("heartbeat_period_s must be in (0, 1]".into());
         }
-        let beat = self.heartbeat_period_s.max(dt_s);
-        if !(self.vent_timeout_s >= 2.0 * beat && self.vent_timeout_s <= 10.0) {
-            return bad(format!("vent_timeout_s must be in [{}, 10]: at least two heartbeats or loop periods", 2.0 * beat));
+        // between set-points the link thread sends heartbeats while the loop lives
+        if !(self.vent_timeout_s >= 2.0 * self.heartbeat_period_s && self.vent_timeout_s <= 10.0) {
+            return bad(format!("vent_timeout_s must be in [{}, 10]: at least two heartbeat periods", 2.0 * self.heartbeat_period_s));
         }
         if !(self.reply_timeout_s > 0.0 && self.reply_timeout_s <= 1.0) {
             return bad("reply_timeout_s must be in (0, 1]".into());
@@ -475,7 +475,7 @@ impl ServerConfig {
         }
         match self.backend.as_str() {
             "twin" => {}
-            "serial" => self.serial.check(1.0 / self.rate_hz, self.safety.u_max_kpa)?,
+            "serial" => self.serial.check(self.safety.u_max_kpa)?,
             other => return Err(ConfigError::Invalid(format!("backend '{other}' is not known; this build has: twin, serial"))),
         }
         if !matches!(self.zenoh.mode.as_str(), "peer" | "client") {

@@ -5,7 +5,9 @@
 //! Threads: a link thread owns the device. It opens it (and re-opens it
 //! after an unplug, every `reconnect_interval_s`), sends CONFIG, then writes
 //! what the loop queues and a HEARTBEAT whenever nothing was sent for
-//! `heartbeat_period_s`; a reader thread per connection decodes replies into
+//! `heartbeat_period_s` while the loop lives (it queued a frame within two
+//! loop periods: a hung loop must let the board vent, not be covered by the
+//! link thread's heartbeats); a reader thread per connection decodes replies into
 //! a bounded channel. The loop side ([`SerialBackend`]) only `try_send`s and
 //! waits for the reply to its last frame at most `min(reply_timeout, dt/2)`:
 //! no call blocks beyond the sample budget.
@@ -96,6 +98,9 @@ pub struct SerialBackend {
     stalled: bool,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
+    epoch: Instant,
+    /// When the loop last queued a frame (ns since `epoch`).
+    loop_frame_ns: Arc<AtomicU64>,
 }
 
 impl std::fmt::Debug for SerialBackend {
@@ -112,6 +117,9 @@ struct LinkSettings {
     heartbeat: Duration,
     reconnect: Duration,
     board: BoardConfig,
+    loop_period: Duration,
+    epoch: Instant,
+    loop_frame_ns: Arc<AtomicU64>,
 }
 
 impl SerialBackend {
@@ -124,12 +132,17 @@ impl SerialBackend {
         let (rep_tx, rep_rx) = crossbeam_channel::bounded::<Reply>(256);
         let seq = Arc::new(AtomicU16::new(0));
         let stop = Arc::new(AtomicBool::new(false));
+        let epoch = Instant::now();
+        let loop_frame_ns = Arc::new(AtomicU64::new(0));
         let settings = LinkSettings {
             device: cfg.device.clone(),
             baud: cfg.baud,
             heartbeat: Duration::from_secs_f64(cfg.heartbeat_period_s),
             reconnect: Duration::from_secs_f64(cfg.reconnect_interval_s),
             board: cfg.board_config(),
+            loop_period: Duration::from_secs_f64(dt_s),
+            epoch,
+            loop_frame_ns: loop_frame_ns.clone(),
         };
         let (c, s, st) = (counters.clone(), seq.clone(), stop.clone());
         let thread = std::thread::Builder::new().name("serial-link".into()).spawn(move || link_thread(settings, out_rx, rep_tx, c, s, st))?;
@@ -147,6 +160,8 @@ impl SerialBackend {
             stalled: false,
             stop,
             thread: Some(thread),
+            epoch,
+            loop_frame_ns,
         })
     }
 
@@ -166,6 +181,7 @@ impl SerialBackend {
         match self.out.try_send(msg.encode(seq)) {
             Ok(()) => {
                 self.pending = Some((seq, marks.0, marks.1));
+                self.loop_frame_ns.store(self.epoch.elapsed().as_nanos() as u64, Ordering::Release);
                 Ok(())
             }
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
@@ -356,7 +372,7 @@ fn writer(
                 write(&f)?;
                 last_sent = Instant::now();
             }
-            Err(RecvTimeoutError::Timeout) if last_sent.elapsed() >= s.heartbeat => {
+            Err(RecvTimeoutError::Timeout) if last_sent.elapsed() >= s.heartbeat && loop_alive(s) => {
                 write(&HostMsg::Heartbeat.encode(seq.fetch_add(1, Ordering::Relaxed)))?;
                 last_sent = Instant::now();
             }
@@ -364,6 +380,12 @@ fn writer(
             Err(RecvTimeoutError::Disconnected) => return Ok(()),
         }
     }
+}
+
+/// The loop queued a frame within two of its periods.
+fn loop_alive(s: &LinkSettings) -> bool {
+    let last = Duration::from_nanos(s.loop_frame_ns.load(Ordering::Acquire));
+    s.epoch.elapsed().saturating_sub(last) < 2 * s.loop_period
 }
 
 fn reader_thread(mut port: serialport::TTYPort, replies: Sender<Reply>, c: Arc<LinkCounters>, alive: Arc<AtomicBool>) {

@@ -297,15 +297,21 @@ fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
 }
 
 #[test]
-fn the_board_vents_on_its_own_when_the_server_goes_quiet() {
+fn heartbeats_keep_a_slow_loop_alive_and_the_board_vents_when_the_server_goes_quiet() {
     let _one = one_at_a_time();
     let (_dir, link) = tmp_link();
-    let mut board = Board::start(&link, 20.0);
-    let srv = server(20.0, &link);
+    let mut board = Board::start(&link, 2.0);
+    // set-points every 0.5 s, the board vents after 0.3 s without a frame: heartbeats fill the gaps
+    let srv = server(2.0, &link);
     let s = session(&srv.endpoint());
     let w = watch(&s);
     start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
     assert!(wait_for(Duration::from_secs(5), || w.pressure.lock().unwrap().last().is_some_and(|p| p["command_kpa"].as_f64().unwrap() > 1.0)));
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(board.wait_line(Duration::ZERO, |l| l.starts_with("vented")).is_none(), "vented between set-points: {:?}", board.seen);
+    assert_eq!(status(&s)["safety"]["state"], "ok");
+    let l = status(&s)["link"].clone();
+    assert!(l["frames_sent"].as_u64().unwrap() > 3 * l["timeouts"].as_u64().unwrap() + 10, "{l}");
     // SIGKILL: no last 0 kPa from the server; only the board's own rule is left
     srv.signal("KILL");
     let vented = board.wait_line(Duration::from_secs(3), |l| l.starts_with("vented"));
