@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
 # Runs every test of fingerlab. Installs what the tests need by itself:
-# the official zenoh package for Python (the Python example is a test).
+# the official zenoh package for Python (the Python example is a test) and a
+# C++ compiler (the firmware sketch's test).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2"
+
+# A C++ compiler: link/tests/sketch.rs compiles the board's firmware sketch for the host.
+if ! command -v c++ >/dev/null; then
+  as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
+  $as_root apt-get update -qq && $as_root apt-get install -y -qq g++
+fi
 
 # Unit, property and end-to-end tests, and the benchmarks once in test mode.
 # Building the tests also builds every binary the end-to-end tests start
