@@ -1,8 +1,10 @@
 // fingerlab_mcu: reference firmware for the fingerlab link protocol v1
 // (deploy/firmware/PROTOCOL.md). It mirrors link/src/board.rs rule for rule:
 // CONFIG, SETPOINT, HEARTBEAT, BEGIN in; STATUS or ERROR out, one per valid
-// frame, same seq; the vent rule. Not run by CI: the same rules run in
-// fingerlab-mcu-sim, and selftest() checks the document's test vectors.
+// frame, same seq; the vent rule. Not flashed by CI: link/tests/sketch.rs
+// compiles it for the host against a stand-in Arduino core and checks it
+// answers byte for byte like the board rules (which fingerlab-mcu-sim runs);
+// selftest() checks the document's test vectors at power-up.
 //
 // Output: OUT_PIN drives the regulator's set-point input. On an 8-bit PWM pin
 // put an RC filter (e.g. 10 kOhm + 10 uF) and, for the ITV0010's 0-10 V input,
