@@ -46,13 +46,14 @@ async function waitFor(what, f, timeoutMs = 20000) {
 
 const hash = (t) => execFileSync(serverBin, ["hash-token", t]).toString().trim();
 
-async function startServer() {
+/** The server on the twin: measured by the twin's model at 100 Hz, or (`camera`) through the camera process at its 30 frames/s. */
+async function startServer(camera = false) {
   const dir = mkdtempSync(join(tmpdir(), "fingerlab-browser-"));
   const [zport, hport] = [await freePort(), await freePort()];
   const config = join(dir, "server.toml");
   writeFileSync(
     config,
-    `rig = "twin"\nrate_hz = 100.0\nmeasurement = "twin"\ndata_dir = ${JSON.stringify(join(dir, "data"))}\n` +
+    `rig = "twin"\n${camera ? "" : 'rate_hz = 100.0\nmeasurement = "twin"\n'}data_dir = ${JSON.stringify(join(dir, "data"))}\n` +
       `[[tokens]]\nname = "ada"\nrole = "operator"\nsha256 = "${hash("ada-token")}"\n` +
       `[[tokens]]\nname = "vic"\nrole = "viewer"\nsha256 = "${hash("vic-token")}"\n` +
       `[zenoh]\nlisten = ["tcp/127.0.0.1:${zport}"]\n[http]\nlisten = "127.0.0.1:${hport}"\nweb_dir = ${JSON.stringify(join(web, "dist"))}\n`,
@@ -241,6 +242,38 @@ try {
     assert.ok(await viewer.isDisabled("[data-testid=estop]"));
     await viewer.screenshot({ path: join(out, "6-viewer.png"), fullPage: true });
     await viewer.close();
+  });
+
+  await test("the camera view shows the frames with the markers, and the twin's true angle beside the measurement", async () => {
+    const cam = await startServer(true);
+    const p = await context.newPage();
+    try {
+      await p.goto(cam.base + "/");
+      await p.waitForSelector("body[data-ready='1']");
+      await waitFor("a camera frame", () => p.evaluate(() => {
+        const img = document.querySelector("[data-testid=camera-img]");
+        return !img.hidden && img.complete && img.naturalWidth > 0;
+      }));
+      const r = await fetch(cam.base + "/api/v1/camera.jpg");
+      assert.equal(r.headers.get("content-type"), "image/jpeg");
+      await p.fill("[data-testid=token]", "ada-token");
+      await p.click("#login-btn");
+      await waitFor("operator role", async () => (await p.textContent("[data-testid=role]")).includes("operating as ada"));
+      await p.selectOption("[data-testid=preset]", "staircase");
+      await p.click("[data-testid=preset-apply]");
+      await waitFor("preset installed", async () => (await p.textContent("[data-testid=ref-info]")).includes("installed staircase"));
+      await p.click("[data-testid=start]");
+      await sleep(8000);
+      const truth = await p.textContent("#truth-now");
+      const measured = await p.textContent("#angle-now");
+      assert.ok(truth.endsWith("rad") && measured.endsWith("rad"), `${measured} / ${truth}`);
+      assert.ok(Math.abs(parseFloat(truth) - parseFloat(measured)) < 0.2, `measured ${measured}, truth ${truth}`);
+      await p.screenshot({ path: join(out, "7-camera.png") });
+    } finally {
+      await p.close();
+      cam.child.kill("SIGTERM");
+      rmSync(cam.dir, { recursive: true, force: true });
+    }
   });
 
   // no token in the server's output
