@@ -104,7 +104,7 @@ mod tests {
         let mut got = vec![];
         while got.len() < all.len() && pty.wait_readable(1000).unwrap() {
             let mut b = [0u8; 512];
-            let n = (&*pty.master()).read(&mut b).unwrap();
+            let n = pty.master().read(&mut b).unwrap();
             got.extend_from_slice(&b[..n]);
         }
         assert_eq!(got, all, "raw mode: no translation of CR, NL or control bytes");

@@ -11,8 +11,11 @@ fn hex(s: &str) -> Vec<u8> {
     s.split_whitespace().map(|b| u8::from_str_radix(b, 16).unwrap()).collect()
 }
 
-/// (name, frame on the wire, message): the table of PROTOCOL.md, "Test vectors".
-fn vectors() -> Vec<(&'static str, Vec<u8>, Result<HostMsg, BoardMsg>, u16)> {
+/// (name, frame on the wire, host message or board message, seq).
+type Vector = (&'static str, Vec<u8>, Result<HostMsg, BoardMsg>, u16);
+
+/// The table of PROTOCOL.md, "Test vectors".
+fn vectors() -> Vec<Vector> {
     let cfg = BoardConfig { vent_timeout_ms: 300, full_scale_centi_kpa: 10_000, output_max: 4095, output_zero: 0 };
     let status = Status { flags: 0x0D, setpoint_centi_kpa: 2500, pressure_centi_kpa: 2437, angle_urad: 523_599 };
     vec![
@@ -55,7 +58,7 @@ fn the_protocol_test_vectors_encode_and_decode() {
 fn status_units() {
     let s = Status { flags: 0x0D, setpoint_centi_kpa: 2500, pressure_centi_kpa: 2437, angle_urad: 523_599 };
     assert_eq!(s.pressure_pa(), Some(24_370.0));
-    assert!((s.angle_rad().unwrap() - 0.523599).abs() < 1e-12);
+    assert!((s.angle_rad().unwrap() - 523_599.0 * 1e-6).abs() < 1e-12);
     assert_eq!(Status { flags: 0x01, ..s }.angle_rad(), None);
     assert_eq!(fingerlab_link::msg::centi_kpa(25_004.0), 2500);
     assert_eq!(fingerlab_link::msg::centi_kpa(-3.0), 0);

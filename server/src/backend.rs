@@ -129,9 +129,12 @@ impl Backend for TwinBackend {
     }
 }
 
+/// A backend, and the serial link's counters when it is `serial`.
+pub type Configured = (Box<dyn Backend>, Option<Arc<LinkCounters>>);
+
 /// The configured backend for a loop of period `dt_s`, and the serial link's
 /// counters when it is `serial` (it waits up to 1 s for the board at start).
-pub fn from_config(cfg: &ServerConfig, dt_s: f64) -> anyhow::Result<(Box<dyn Backend>, Option<Arc<LinkCounters>>)> {
+pub fn from_config(cfg: &ServerConfig, dt_s: f64) -> anyhow::Result<Configured> {
     if cfg.backend == "serial" {
         let b = SerialBackend::start(&cfg.serial, dt_s, Duration::from_secs(1))
             .map_err(|e| anyhow::anyhow!("serial backend on {}: {e}", cfg.serial.device.display()))?;
