@@ -1,9 +1,12 @@
 //! Talking to a rig over zenoh: one client session to an explicit endpoint
 //! (multicast scouting off), commands as queries with the token in the
-//! attachment, replies mapped to exit codes.
+//! attachment, replies mapped to exit codes. With `--http URL` the same
+//! commands go to the rig's HTTP interface instead (docs/HTTP.md): each key
+//! maps to its route, the token travels as `Authorization: Bearer`, and the
+//! replies and codes are the same.
 //!
 //! The token comes from `--token` or `FINGERLAB_TOKEN`; it is sent only in
-//! the attachment and never printed.
+//! the attachment (or the bearer header) and never printed.
 
 use std::time::Duration;
 
@@ -26,6 +29,9 @@ pub struct RemoteArgs {
     /// Name shown as the control lease holder [default: user@host].
     #[arg(long, env = "FINGERLAB_CLIENT", value_name = "NAME")]
     pub client: Option<String>,
+    /// Talk to the rig's HTTP interface at this URL (e.g. http://127.0.0.1:8080) instead of zenoh.
+    #[arg(long, env = "FINGERLAB_HTTP", value_name = "URL")]
+    pub http: Option<String>,
     /// Seconds to wait for a reply.
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     pub timeout: f64,
@@ -33,8 +39,9 @@ pub struct RemoteArgs {
 
 /// A connected client.
 pub struct Remote {
-    /// The zenoh session.
-    pub session: zenoh::Session,
+    /// The zenoh session (`None` over HTTP).
+    pub session: Option<zenoh::Session>,
+    http: Option<HttpRemote>,
     attachment: String,
     timeout: Duration,
     endpoint: String,
@@ -54,6 +61,9 @@ pub fn rig(id: &str) -> Result<Keys, Failure> {
 impl Remote {
     /// Opens a client session to `args.connect`.
     pub fn connect(args: &RemoteArgs) -> Result<Self, Failure> {
+        if let Some(url) = &args.http {
+            return Self::connect_http(args, url);
+        }
         let unreachable = |e: String| Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {}: {e}", args.connect));
         let mut c = zenoh::Config::default();
         c.insert_json5("mode", "\"client\"").map_err(|e| unreachable(e.to_string()))?;
@@ -69,12 +79,30 @@ impl Remote {
         if !(args.timeout.is_finite() && args.timeout > 0.0) {
             return Err(Failure::refused("config.timeout_out_of_range", "--timeout must be > 0 s"));
         }
-        Ok(Self { session, attachment: att.to_string(), timeout: Duration::from_secs_f64(args.timeout), endpoint: args.connect.clone() })
+        Ok(Self { session: Some(session), http: None, attachment: att.to_string(), timeout: Duration::from_secs_f64(args.timeout), endpoint: args.connect.clone() })
+    }
+
+    fn connect_http(args: &RemoteArgs, url: &str) -> Result<Self, Failure> {
+        if !(args.timeout.is_finite() && args.timeout > 0.0) {
+            return Err(Failure::refused("config.timeout_out_of_range", "--timeout must be > 0 s"));
+        }
+        let base = url.trim_end_matches('/').to_string();
+        if !base.starts_with("http://") {
+            return Err(Failure::refused("config.bad_url", format!("--http '{url}' must be an http:// URL, e.g. http://127.0.0.1:8080")));
+        }
+        let timeout = Duration::from_secs_f64(args.timeout);
+        let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(timeout)).build().into();
+        let client = args.client.clone().unwrap_or_else(default_client);
+        let http = HttpRemote { agent, base: base.clone(), token: args.token.clone(), client };
+        Ok(Self { session: None, http: Some(http), attachment: String::new(), timeout, endpoint: base })
     }
 
     /// Sends a query and returns the payload of the first reply.
     pub fn get_raw(&self, key: &str, payload: Option<Vec<u8>>, with_token: bool) -> Result<Vec<u8>, Failure> {
-        let mut get = self.session.get(key).timeout(self.timeout);
+        let Some(session) = &self.session else {
+            return self.http.as_ref().map_or_else(|| Err(Failure::refused("rig.no_transport", "no transport")), |h| h.send(key, payload));
+        };
+        let mut get = session.get(key).timeout(self.timeout);
         if let Some(p) = payload {
             get = get.payload(p);
         }
@@ -97,6 +125,10 @@ impl Remote {
             .map_err(|e| Failure::new(Exit::Internal, "rig.bad_reply", format!("{key}: the reply is not JSON: {e}")))?;
         if v["ok"] == true {
             return Ok(v["data"].clone());
+        }
+        if v.get("ok").is_none() {
+            // an HTTP read answers with the data itself
+            return Ok(v);
         }
         let code = v["code"].as_str().unwrap_or("rig.refused");
         let message = v["message"].as_str().unwrap_or("refused").to_string();
@@ -126,8 +158,12 @@ impl Remote {
 
     /// The rig ids alive on the network (liveliness tokens).
     pub fn rigs(&self) -> Result<Vec<String>, Failure> {
-        let replies = self
-            .session
+        let Some(session) = &self.session else {
+            // an HTTP server is one rig
+            let s = self.query("fingerlab/_/status", None, false)?;
+            return Ok(s["rig"].as_str().map(|r| vec![r.to_string()]).unwrap_or_default());
+        };
+        let replies = session
             .liveliness()
             .get(Keys::all_alive())
             .timeout(self.timeout.min(Duration::from_secs(3)))
@@ -141,5 +177,63 @@ impl Remote {
         rigs.sort();
         rigs.dedup();
         Ok(rigs)
+    }
+}
+
+/// The HTTP transport: zenoh keys mapped to the routes of docs/HTTP.md.
+struct HttpRemote {
+    agent: ureq::Agent,
+    base: String,
+    token: Option<String>,
+    client: String,
+}
+
+/// The route of a zenoh key (`fingerlab/<rig>/...`): `(post, path)`.
+fn route(key: &str) -> Option<(bool, String)> {
+    let rest = key.splitn(3, '/').nth(2)?;
+    let parts: Vec<&str> = rest.split('/').collect();
+    Some(match parts.as_slice() {
+        ["cmd", name] => (true, format!("/api/v1/{name}")),
+        ["status"] => (false, "/api/v1/status".into()),
+        ["runs"] => (false, "/api/v1/runs".into()),
+        ["runs", id] => (false, format!("/api/v1/runs/{id}")),
+        ["runs", id, "samples"] => (false, format!("/api/v1/runs/{id}/samples.csv")),
+        _ => return None,
+    })
+}
+
+impl HttpRemote {
+    fn send(&self, key: &str, payload: Option<Vec<u8>>) -> Result<Vec<u8>, Failure> {
+        let (post, path) = route(key).ok_or_else(|| Failure::refused("rig.no_route", format!("{key} has no HTTP route")))?;
+        let url = format!("{}{path}", self.base);
+        let unreachable = |e: ureq::Error| Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {url}: {e}"));
+        let auth = self.token.as_ref().map(|t| format!("Bearer {t}"));
+        let result = if post {
+            let body = payload.unwrap_or_default();
+            let json = !key.ends_with("cmd/reference") || body.trim_ascii_start().starts_with(b"{");
+            let mut req = self.agent.post(&url).header("content-type", if json { "application/json" } else { "text/csv" });
+            req = req.header("x-fingerlab-client", &self.client);
+            if let Some(a) = &auth {
+                req = req.header("authorization", a);
+            }
+            req.send(&body[..])
+        } else {
+            self.agent.get(&url).call()
+        };
+        let mut resp = result.map_err(unreachable)?;
+        resp.body_mut().with_config().limit(1 << 31).read_to_vec().map_err(unreachable)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::route;
+
+    #[test]
+    fn keys_map_to_routes() {
+        assert_eq!(route("fingerlab/twin/cmd/gains"), Some((true, "/api/v1/gains".into())));
+        assert_eq!(route("fingerlab/twin/status"), Some((false, "/api/v1/status".into())));
+        assert_eq!(route("fingerlab/twin/runs/r1/samples"), Some((false, "/api/v1/runs/r1/samples.csv".into())));
+        assert_eq!(route("fingerlab/twin/alive"), None);
     }
 }

@@ -104,8 +104,10 @@ pub fn watch(args: &WatchArgs) -> Result<(), Failure> {
     let keys = rig(&args.rig)?;
     let (tx, rx) = mpsc::channel::<(bool, Value)>();
     let angle_key = keys.angle();
-    let sub = remote
-        .session
+    let session = remote.session.as_ref().ok_or_else(|| {
+        Failure::refused("watch.needs_zenoh", "watch streams over zenoh (--connect); over HTTP open ws://HOST/api/v1/stream (docs/HTTP.md)")
+    })?;
+    let sub = session
         .declare_subscriber(format!("{}/*", keys.angle().trim_end_matches("/angle")))
         .callback(move |sample| {
             let key = sample.key_expr().as_str();
