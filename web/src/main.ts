@@ -17,6 +17,7 @@ let session: Session | null = null;
 let status: any = null;
 let plots: { angle: LivePlot; pressure: LivePlot; error: LivePlot } | null = null;
 let received = 0;
+let lastSeq = -1;
 let dropped = 0;
 /** The name of the last trajectory uploaded from this page, while it is the installed one. */
 let uploaded: { name: string; points: number } | null = null;
@@ -26,6 +27,7 @@ let uploaded: { name: string; points: number } | null = null;
   plots: () => plots && { angle: plots.angle.data, pressure: plots.pressure.data, error: plots.error.data },
   status: () => status,
   received: () => received,
+  lastSeq: () => lastSeq,
 };
 
 function setText(id: string, text: string): void {
@@ -99,6 +101,7 @@ function showStatus(s: any): void {
 function onTelemetry(m: any): void {
   if (!plots) return;
   received += m.seq.length;
+  if (m.seq.length) lastSeq = m.seq[m.seq.length - 1];
   dropped += m.dropped;
   const t: number[] = m.t_s;
   plots.angle.push(t, [m.reference_rad, m.angle_rad, m.true_angle_rad]);

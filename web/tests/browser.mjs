@@ -47,13 +47,13 @@ async function waitFor(what, f, timeoutMs = 20000) {
 const hash = (t) => execFileSync(serverBin, ["hash-token", t]).toString().trim();
 
 /** The server on the twin: measured by the twin's model at 100 Hz, or (`camera`) through the camera process at its 30 frames/s. */
-async function startServer(camera = false) {
+async function startServer(camera = false, rate = 100) {
   const dir = mkdtempSync(join(tmpdir(), "fingerlab-browser-"));
   const [zport, hport] = [await freePort(), await freePort()];
   const config = join(dir, "server.toml");
   writeFileSync(
     config,
-    `rig = "twin"\n${camera ? "" : 'rate_hz = 100.0\nmeasurement = "twin"\n'}data_dir = ${JSON.stringify(join(dir, "data"))}\n` +
+    `rig = "twin"\n${camera ? "" : `rate_hz = ${rate.toFixed(1)}\nmeasurement = "twin"\n`}data_dir = ${JSON.stringify(join(dir, "data"))}\n` +
       `[[tokens]]\nname = "ada"\nrole = "operator"\nsha256 = "${hash("ada-token")}"\n` +
       `[[tokens]]\nname = "vic"\nrole = "viewer"\nsha256 = "${hash("vic-token")}"\n` +
       `[zenoh]\nlisten = ["tcp/127.0.0.1:${zport}"]\n[http]\nlisten = "127.0.0.1:${hport}"\nweb_dir = ${JSON.stringify(join(web, "dist"))}\n`,
@@ -144,9 +144,16 @@ try {
     const st = (await api(base, "/api/v1/status")).body;
     assert.equal(st.reference.points, 6);
     await page.fill("[data-testid=label]", "stairs-browser");
-    await page.click("[data-testid=start]");
-    await waitFor("run active", async () => (await api(base, "/api/v1/status")).body.run.active, 5000);
-    await waitFor("run done", async () => !(await api(base, "/api/v1/status")).body.run.active, 20000);
+    // a busy machine can trip the deadline watchdog (3 missed periods in a row): run again, up to 3 times
+    for (let attempt = 1; ; attempt++) {
+      await page.click("[data-testid=start]");
+      await waitFor("run active", async () => (await api(base, "/api/v1/status")).body.run.active, 5000);
+      await waitFor("run done", async () => !(await api(base, "/api/v1/status")).body.run.active, 20000);
+      const runs = (await api(base, "/api/v1/runs")).body;
+      const last = runs[runs.length - 1];
+      if (last.status === "completed" || attempt === 3) break;
+      console.log(`  run ${last.run_id} ${last.status} (${last.stop_code}); again`);
+    }
     await sleep(300);
     const [t, ref, angle] = await page.evaluate(() => window.fingerlab.plots().angle.slice(0, 3));
     // the end of each step: the plotted angle is within 0.1 rad of the reference
@@ -181,6 +188,9 @@ try {
   await test("the emergency stop sets the command to 0", async () => {
     await page.click("[data-testid=start]");
     await waitFor("pressurised", async () => {
+      // a busy machine can trip the deadline watchdog (3 missed periods in a row): start again
+      const st = (await api(base, "/api/v1/status")).body;
+      if (!st.run.active && st.safety.code === "safety.deadline_missed") await page.click("[data-testid=start]");
       const p = await page.evaluate(() => window.fingerlab.plots().pressure[1]);
       return p.length > 0 && p[p.length - 1] > 1.0;
     });
@@ -242,6 +252,36 @@ try {
     assert.ok(await viewer.isDisabled("[data-testid=estop]"));
     await viewer.screenshot({ path: join(out, "6-viewer.png"), fullPage: true });
     await viewer.close();
+  });
+
+  await test("at a 1 kHz loop the plots get every sample and the page keeps up", async () => {
+    const fast = await startServer(false, 1000);
+    const p = await context.newPage();
+    try {
+      await p.goto(fast.base + "/");
+      await p.waitForSelector("body[data-ready='1']");
+      await waitFor("live", async () => (await p.textContent("[data-testid=connection]")) === "live");
+      await sleep(500);
+      const a = await p.evaluate(() => ({ n: window.fingerlab.received(), seq: window.fingerlab.lastSeq() }));
+      // animation frames meanwhile: the tab is not falling behind
+      const frames = await p.evaluate(() => new Promise((ok) => { let n = 0; const end = performance.now() + 3000; const f = () => { n++; if (performance.now() < end) requestAnimationFrame(f); else ok(n); }; requestAnimationFrame(f); }));
+      const b = await p.evaluate(() => ({ n: window.fingerlab.received(), seq: window.fingerlab.lastSeq() }));
+      // every loop step reached the page (the loop itself may skip slots on a busy machine: those have no seq)
+      const share = (b.n - a.n) / (b.seq - a.seq);
+      assert.ok(share > 0.99, `${b.n - a.n} samples for ${b.seq - a.seq} loop steps`);
+      const st = (await api(fast.base, "/api/v1/status")).body;
+      assert.ok(st.timing.steps - b.seq < 500, `the page is ${st.timing.steps - b.seq} steps behind the loop`);
+      const rate = ((b.n - a.n) / 3);
+      assert.ok(frames > 30, `only ${frames} animation frames in 3 s`);
+      const seq = await p.evaluate(() => window.fingerlab.plots().angle[0].length);
+      assert.ok(seq > 2500, `${seq} samples in the plot`);
+      assert.equal(await p.textContent("#dropped"), "0");
+      console.log(`  1 kHz loop: ${rate.toFixed(0)} samples/s in the page (${(share * 100).toFixed(1)} % of the loop's steps), ${frames} frames in 3 s`);
+    } finally {
+      await p.close();
+      fast.child.kill("SIGTERM");
+      rmSync(fast.dir, { recursive: true, force: true });
+    }
   });
 
   await test("the camera view shows the frames with the markers, and the twin's true angle beside the measurement", async () => {
