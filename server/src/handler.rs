@@ -265,8 +265,14 @@ impl Handler {
         }
     }
 
-    /// Shows the serial link's counters in `status` (once, at start).
-    pub fn set_link(&self, counters: Arc<crate::serial_backend::LinkCounters>, device: String) {
+    /// Shows the serial link's counters in `status` and its events (`link`) on the events stream (once, at start).
+    pub fn set_link(self: &Arc<Self>, counters: Arc<crate::serial_backend::LinkCounters>, device: String) {
+        let weak = Arc::downgrade(self);
+        counters.notice.set(Box::new(move |code, message| {
+            if let Some(h) = weak.upgrade() {
+                h.notice("link", code, message);
+            }
+        }));
         let _ = self.link.set((counters, device));
     }
 

@@ -56,6 +56,31 @@ pub struct LinkCounters {
     pub connected: AtomicBool,
     /// The board accepted CONFIG on this connection.
     pub configured: AtomicBool,
+    /// Where link events go (`link.up`, `link.down`, `link.unavailable`).
+    pub notice: Notice,
+}
+
+/// A sink for link events: `(code, sentence)`, set once (the handler's events).
+#[derive(Default)]
+pub struct Notice(std::sync::OnceLock<Box<dyn Fn(&'static str, String) + Send + Sync>>);
+
+impl std::fmt::Debug for Notice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() { "Notice(set)" } else { "Notice(unset)" })
+    }
+}
+
+impl Notice {
+    /// Sends link events to `f` from now on.
+    pub fn set(&self, f: Box<dyn Fn(&'static str, String) + Send + Sync>) {
+        let _ = self.0.set(f);
+    }
+
+    fn send(&self, code: &'static str, message: String) {
+        if let Some(f) = self.0.get() {
+            f(code, message);
+        }
+    }
 }
 
 impl LinkCounters {
@@ -276,6 +301,7 @@ fn link_thread(s: LinkSettings, out: Receiver<Frame>, replies: Sender<Reply>, c:
                 let msg = e.to_string();
                 if msg != last_error {
                     tracing::warn!(device, "serial device cannot be opened: {msg}; retrying every {:?}", s.reconnect);
+                    c.notice.send("link.unavailable", format!("serial device {device} cannot be opened ({msg}); retrying every {:?}", s.reconnect));
                     last_error = msg;
                 }
                 sleep_unless(&stop, s.reconnect);
@@ -288,11 +314,13 @@ fn link_thread(s: LinkSettings, out: Receiver<Frame>, replies: Sender<Reply>, c:
             c.reconnects.fetch_add(1, Ordering::Relaxed);
         }
         tracing::info!(device, "serial link up (connection {connections})");
+        c.notice.send("link.up", format!("serial link up on {device} (connection {connections})"));
         let reason = connection(&s, port, &out, &replies, &c, &seq, &stop);
         c.connected.store(false, Ordering::Release);
         c.configured.store(false, Ordering::Release);
         if let Err(reason) = reason {
             tracing::warn!(device, "serial link down: {reason}");
+            c.notice.send("link.down", format!("serial link down on {device}: {reason}; the loop holds 0 kPa in the safe state until a new run"));
             sleep_unless(&stop, s.reconnect);
         }
     }

@@ -279,6 +279,7 @@ fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
     assert!(trip - last <= 3, "last answered step {last}, safe state at step {trip}");
     println!("unplugged: last answered step {last}, {code} at step {trip}");
     assert!(wait_for(Duration::from_secs(2), || status(&s)["link"]["connected"] == false));
+    assert!(wait_for(Duration::from_secs(2), || w.event("link", "link.down").is_some()), "no link.down event");
     // a run cannot go on without the board
     let r = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
     assert!(wait_for(Duration::from_secs(3), || status(&s)["run"]["active"] == false), "run {r} went on without a board");
@@ -288,6 +289,7 @@ fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
     assert!(wait_for(Duration::from_secs(5), || status(&s)["link"]["configured"] == true), "the server did not reconnect");
     let st = status(&s);
     assert!(st["link"]["reconnects"].as_u64().unwrap() >= 1, "{}", st["link"]);
+    assert!(wait_for(Duration::from_secs(2), || w.event("link", "link.up").is_some()), "no link.up event");
     let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
     std::thread::sleep(Duration::from_millis(800));
     let st = status(&s);
