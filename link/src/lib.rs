@@ -17,6 +17,9 @@
 //! `PROPTEST_CASES=1000000 cargo test --release -p fingerlab-link --test codec`
 //! is a long fuzzing session (a failure prints a minimal input and is stored
 //! under `tests/codec.proptest-regressions`, to commit).
+//! With a nightly toolchain, `link/fuzz/` is a cargo-fuzz target of the same
+//! decoder (its own workspace, no lockfile committed):
+//! `cargo install cargo-fuzz && cd link/fuzz && cargo +nightly fuzz run decoder`.
 
 #![warn(missing_docs)]
 
