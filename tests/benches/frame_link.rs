@@ -8,8 +8,8 @@
 //!     loopback) for the ratio. Both clocks are the system clock of this one
 //!     machine.
 //! P4: 640x480 RGB frames published at 1000 frames/s for 10 s (absolute
-//!     schedule) to a subscriber process that reads every frame: sent,
-//!     received, lost.
+//!     schedule) to a subscriber process that reads every frame (a buffer of
+//!     64 frames absorbs its being descheduled): sent, received, lost.
 //!
 //!     cargo bench -p fingerlab-tests --bench frame_link
 //!
@@ -23,6 +23,9 @@ use std::time::{Duration, Instant};
 
 use fingerlab_camera::link::{self, FramePublisher, FrameSubscriber, LinkConfig};
 use zenoh::Wait;
+
+/// Frames sent first to let the publisher see the new subscriber (not measured).
+const WARMUP: u64 = 50;
 
 /// Frame sizes: (label, width, height) of RGB frames.
 const SIZES: [(&str, u32, u32); 4] = [("4 KB", 64, 21), ("64 KB", 128, 171), ("921 KB (640x480)", 640, 480), ("8 MB", 1920, 1456)];
@@ -54,19 +57,29 @@ fn iox_subscriber() {
     let deadline = Instant::now() + Duration::from_secs_f64(env("TIMEOUT_S").parse().unwrap());
     let mut lat = Vec::with_capacity(frames as usize);
     let mut checksum = 0u64;
-    while sub.received < frames && Instant::now() < deadline {
+    let (mut measured, mut lost, mut last) = (0u64, 0u64, None::<u64>);
+    while measured < frames && Instant::now() < deadline {
         if let Some(f) = sub.next().unwrap() {
             let p = f.payload();
             // the vision's first and last touch of the pixels
             checksum += p[0] as u64 + p[p.len() - 1] as u64;
             let now = link::unix_ns();
-            lat.push(now.saturating_sub(f.user_header().capture_unix_ns));
+
+            let h = f.user_header();
+            // frames before WARMUP only establish the connection
+            if h.seq >= WARMUP {
+                lost += h.seq - last.map_or(WARMUP, |l| l + 1);
+                last = Some(h.seq);
+                measured += 1;
+                lat.push(now.saturating_sub(h.capture_unix_ns));
+            }
         } else {
             std::hint::spin_loop();
         }
     }
+    let lost = lost + frames.saturating_sub(measured + lost);
     let (p50, p99) = (quantile(&mut lat, 0.5), quantile(&mut lat, 0.99));
-    println!("result {} {} {} {} {}", sub.received, sub.lost, p50, p99, checksum % 7);
+    println!("result {measured} {lost} {p50} {p99} {}", checksum % 7);
 }
 
 /// Child: zenoh subscriber (peer, connects to `ENDPOINT`); the first 8 bytes carry the send time.
@@ -146,7 +159,7 @@ fn p3_iceoryx2(w: u32, h: u32, frames: u64) -> (u64, u64) {
         &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", frames.to_string()), ("BUFFER", "4".into()), ("TIMEOUT_S", "60".into())],
     );
     std::thread::sleep(Duration::from_millis(300));
-    for k in 0..frames {
+    for k in 0..WARMUP + frames {
         publ.publish(w, h, None, |out| fill(out, k));
         // one frame in flight at a time: latency, not throughput
         std::thread::sleep(Duration::from_millis(2));
@@ -188,14 +201,19 @@ fn p4(seconds: f64) -> (u64, u64, u64, f64) {
     let bytes = (w * h * 3) as usize;
     let p = prefix("p4");
     let node = link::node(&format!("bench-pub4-{}", std::process::id())).unwrap();
-    let cfg = link_cfg(&p, bytes, 16);
+    // 64 frames (64 ms) of buffer absorb the reader being descheduled
+    let cfg = link_cfg(&p, bytes, 64);
     let mut publ = FramePublisher::new(&node, &cfg).unwrap();
     let n = (seconds * 1000.0) as u64;
     let sub = Sub::start(
         "iox-sub",
-        &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", n.to_string()), ("BUFFER", "16".into()), ("TIMEOUT_S", (seconds + 10.0).to_string())],
+        &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", n.to_string()), ("BUFFER", "64".into()), ("TIMEOUT_S", (seconds + 10.0).to_string())],
     );
     std::thread::sleep(Duration::from_millis(300));
+    for k in 0..WARMUP {
+        publ.publish(w, h, None, |out| fill(out, k));
+        std::thread::sleep(Duration::from_millis(2));
+    }
     let start = Instant::now();
     for k in 0..n {
         let due = start + Duration::from_micros(1000 * k);
@@ -206,7 +224,7 @@ fn p4(seconds: f64) -> (u64, u64, u64, f64) {
     }
     let elapsed = start.elapsed().as_secs_f64();
     let (received, lost, _, _) = sub.result();
-    (publ.sent, received, lost, n as f64 / elapsed)
+    (publ.sent - WARMUP, received, lost, n as f64 / elapsed)
 }
 
 fn main() {

@@ -46,7 +46,7 @@ fn a_missing_or_occluded_marker_is_refused_with_a_reason() {
     assert_eq!(e.code(), "vision.marker_missing", "{e}");
     // partly hidden: too small
     let mut cfg = RenderConfig::default();
-    cfg.occlusion = Some((0, 0, 205, 480));
+    cfg.occlusion = Some((0, 0, 175, 480));
     let mut r = Renderer::new(cfg, 1);
     let vision = VisionConfig { min_pixels: 1500, ..VisionConfig::default() };
     let e = detect(&r.frame(0.0), w, h, &vision).unwrap_err();
