@@ -382,6 +382,27 @@ mod tests {
     }
 
     #[test]
+    fn a_subscriber_that_never_reads_blocks_nothing_and_sees_the_losses() {
+        let cfg = unique_cfg("slow");
+        let node = node("slow-test").unwrap();
+        let mut sub = FrameSubscriber::new(&node, &cfg).unwrap();
+        let mut publ = FramePublisher::new(&node, &cfg).unwrap();
+        let t0 = std::time::Instant::now();
+        for _ in 0..200 {
+            assert!(publ.publish(640, 480, None, |px| px.iter_mut().map(|b| *b.write(7)).count() > 0).is_some(), "the pool never runs dry");
+        }
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5));
+        assert_eq!((publ.sent, publ.dropped), (200, 0));
+        // the two newest are buffered; the reader knows how many it missed once it reads on
+        let _ = sub.next().unwrap().expect("frame 198");
+        let _ = sub.next().unwrap().expect("frame 199");
+        publ.publish(640, 480, None, |px| px.iter_mut().map(|b| *b.write(7)).count() > 0);
+        let f = sub.next().unwrap().expect("frame 200");
+        assert_eq!(f.user_header().seq, 200);
+        assert_eq!(sub.lost, 0, "counted from the first frame seen");
+    }
+
+    #[test]
     fn truth_arrives_newest_first() {
         let cfg = unique_cfg("truth");
         let node = node("truth-test").unwrap();

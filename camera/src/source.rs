@@ -145,3 +145,58 @@ impl FrameSource for Replay {
 
 #[cfg(feature = "v4l2")]
 pub use crate::v4l2::V4l2;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame_of(src: &mut dyn FrameSource) -> Option<Vec<u8>> {
+        let (w, h) = src.size();
+        let mut out = vec![MaybeUninit::new(0u8); (w * h * 3) as usize];
+        src.write(None, &mut out).unwrap().then(|| out.iter().map(|b| unsafe { b.assume_init() }).collect())
+    }
+
+    #[test]
+    fn replay_plays_the_folder_in_name_order_and_loops_or_ends() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, v) in [("b.png", 20u8), ("a.png", 10), ("c.jpg", 200)] {
+            let img = image::RgbImage::from_pixel(8, 4, image::Rgb([v, v, v]));
+            img.save(dir.path().join(name)).unwrap();
+        }
+        std::fs::write(dir.path().join("notes.txt"), "not a frame").unwrap();
+        let mut once = Replay::open(dir.path(), 30.0, false).unwrap();
+        assert_eq!(once.size(), (8, 4));
+        assert_eq!(once.pacing(), Pacing::Interval(Duration::from_secs_f64(1.0 / 30.0)));
+        let firsts: Vec<u8> = (0..3).map(|_| frame_of(&mut once).unwrap()[0]).collect();
+        assert_eq!(&firsts[..2], &[10, 20]);
+        assert!(firsts[2].abs_diff(200) <= 3, "jpeg {}", firsts[2]);
+        assert!(frame_of(&mut once).is_none(), "a replay without --loop ends");
+        let mut looping = Replay::open(dir.path(), 30.0, true).unwrap();
+        let v: Vec<u8> = (0..4).map(|_| frame_of(&mut looping).unwrap()[0]).collect();
+        assert_eq!((v[0], v[3]), (10, 10));
+    }
+
+    #[test]
+    fn replay_refuses_what_it_cannot_play() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = Replay::open(dir.path(), 30.0, false).err().unwrap().to_string();
+        assert!(e.contains("no .png or .jpg"), "{e}");
+        image::RgbImage::new(8, 4).save(dir.path().join("a.png")).unwrap();
+        image::RgbImage::new(9, 4).save(dir.path().join("b.png")).unwrap();
+        let e = Replay::open(dir.path(), 30.0, false).err().unwrap().to_string();
+        assert!(e.contains("one size"), "{e}");
+        assert!(Replay::open(&dir.path().join("missing"), 30.0, false).is_err());
+    }
+
+    #[test]
+    fn the_synthetic_source_draws_the_truth() {
+        let cfg = RenderConfig { noise_sigma: 0.0, ..RenderConfig::default() };
+        let mut s = Synthetic::new(cfg.clone(), 1, Duration::from_millis(33));
+        let t = TruthMsg { seq: 3, angle_rad: 1.2, unix_ns: 0 };
+        let (w, h) = s.size();
+        let mut out = vec![MaybeUninit::new(0u8); (w * h * 3) as usize];
+        assert!(s.write(Some(&t), &mut out).unwrap());
+        let got: Vec<u8> = out.iter().map(|b| unsafe { b.assume_init() }).collect();
+        assert_eq!(got, Renderer::new(cfg, 1).frame(1.2));
+    }
+}

@@ -189,3 +189,26 @@ fn the_server_restarts_the_camera_process_it_started() {
     drop(server);
     assert!(wait_for(Duration::from_secs(5), || !std::path::Path::new(&format!("/proc/{pid}")).exists()), "camera {pid} outlived the server");
 }
+
+#[test]
+fn replayed_frames_are_measured_like_live_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = fingerlab_camera::render::RenderConfig::default();
+    let (w, h) = (cfg.width as u32, cfg.height as u32);
+    let mut r = fingerlab_camera::render::Renderer::new(cfg, 4);
+    image::RgbImage::from_raw(w, h, r.frame(0.8)).unwrap().save(dir.path().join("f0.png")).unwrap();
+    let p = prefix("replay");
+    // the rendered finger's base direction is known (+x): no calibration needed
+    let server = ServerProc::start(20.0, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nbase_dir_rad = 0.0\nprefix = \"{p}\"\n"));
+    let s = session(&server.endpoint());
+    let dir_arg = dir.path().display().to_string();
+    let _camera = CameraProc::start(&p, &["--source", "replay", "--replay-dir", &dir_arg, "--fps", "20", "--loop"]);
+    assert!(wait_for(Duration::from_secs(10), || status(&s)["camera"]["angle_rad"].is_f64()), "{}", status(&s));
+    let cam = status(&s)["camera"].clone();
+    let a = cam["angle_rad"].as_f64().unwrap();
+    assert!((a - 0.8).abs() < 0.01, "replayed 0.8 rad, measured {a}: {cam}");
+    assert!(cam["truth_angle_rad"].is_null(), "a replay carries no truth: {cam}");
+    // the replay loops: frames keep arriving
+    let n = cam["frames_received"].as_u64().unwrap();
+    assert!(wait_for(Duration::from_secs(5), || status(&s)["camera"]["frames_received"].as_u64().unwrap() >= n + 10));
+}
