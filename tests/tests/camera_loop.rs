@@ -65,6 +65,13 @@ fn the_staircase_through_images_tracks_like_the_twin_with_one_frame_of_delay() {
     assert!(cam["red_pixels"].as_u64().unwrap() > 1000 && cam["blue_pixels"].as_u64().unwrap() > 1000, "{cam}");
     assert!(cam["base_dir_rad"].as_f64().unwrap().abs() < 0.01, "the rendered finger points along +x: {cam}");
 
+    // the dashboard's camera view: the newest frame with the markers drawn, as a JPEG
+    let h = fingerlab_tests::http::Http::new(&server.http_url());
+    let jpeg = h.get("/api/v1/camera.jpg", None);
+    assert_eq!((jpeg.status, jpeg.content_type.as_str()), (200, "image/jpeg"), "{}", jpeg.text());
+    let img = image::load_from_memory(&jpeg.body).expect("a JPEG");
+    assert_eq!((img.width(), img.height()), (640, 480));
+
     let (angles, _sub) = collect(&s, "fingerlab/twin/angle");
     let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","label":"through-images","seed":9}"#), None);
     assert_eq!(r["ok"], true, "{r}");
