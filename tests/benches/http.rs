@@ -12,8 +12,10 @@
 //!
 //!     cargo bench -p fingerlab-tests --bench http
 //!
-//! `BENCH_SECONDS` (default 60) sets each loop phase's length. Under
-//! `cargo test` (no `--bench` argument) it runs a 2 s smoke version.
+//! `BENCH_SECONDS` (default 60) sets each loop phase's length;
+//! `BENCH_REALTIME=1` runs every server with `[realtime] priority = 50, cpu = 1`
+//! (SCHED_FIFO and locked memory). Under `cargo test` (no `--bench` argument)
+//! it runs a 2 s smoke version.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -56,8 +58,13 @@ fn ws_clients(port: u16, n: usize, query: &str, stop: Arc<AtomicBool>) -> Vec<st
         .collect()
 }
 
+/// The servers' extra config: real-time scheduling when `BENCH_REALTIME=1`.
+fn extra() -> &'static str {
+    if std::env::var("BENCH_REALTIME").is_ok_and(|v| v == "1") { "[realtime]\npriority = 50\ncpu = 1\n" } else { "" }
+}
+
 fn loop_phase(seconds: f64, clients: usize, query: &str) -> Value {
-    let server = ServerProc::start(1000.0, "");
+    let server = ServerProc::start(1000.0, extra());
     let z = session(&server.endpoint());
     let subs: Vec<_> = (0..2).map(|_| collect(&z, "fingerlab/twin/angle")).collect();
     let stop = Arc::new(AtomicBool::new(false));
@@ -90,7 +97,7 @@ fn query_run(z: &zenoh::Session, payload: &str) -> Value {
 
 /// `GET /api/v1/status` at `rate` requests/s for `seconds`, over `workers` keep-alive connections.
 fn status_load(rate: f64, seconds: f64, workers: usize) -> Value {
-    let server = ServerProc::start(1000.0, "");
+    let server = ServerProc::start(1000.0, extra());
     let base = server.http_url();
     let lat: Arc<Mutex<Vec<f64>>> = Arc::default();
     let errors = Arc::new(AtomicU64::new(0));
@@ -132,7 +139,7 @@ fn status_load(rate: f64, seconds: f64, workers: usize) -> Value {
 
 /// P9 over HTTP: `points`-point CSV uploads, time to the reply.
 fn upload(points: usize, repeats: usize) -> Value {
-    let server = ServerProc::start(1000.0, "");
+    let server = ServerProc::start(1000.0, extra());
     let h = Http::new(&server.http_url());
     let mut csv = String::with_capacity(points * 24 + 16);
     csv.push_str("t_s,angle_rad\n");
@@ -166,7 +173,7 @@ fn main() {
     let status = status_load(500.0, if bench { 20.0 } else { 1.0 }, 4);
     let p9 = upload(if bench { 1_000_000 } else { 10_000 }, if bench { 5 } else { 1 });
     let report = json!({
-        "loop_no_ws": base, "p6_20_ws_clients": p6, "p6_p99_ratio": ratio(&p6), "p8_100_ws_clients_50hz": p8, "p8_p99_ratio": ratio(&p8),
+        "realtime": extra(), "loop_no_ws": base, "p6_20_ws_clients": p6, "p6_p99_ratio": ratio(&p6), "p8_100_ws_clients_50hz": p8, "p8_p99_ratio": ratio(&p8),
         "p8_status_500_rps": status, "p9_http_upload": p9,
     });
     println!("{}", serde_json::to_string_pretty(&report).unwrap());
