@@ -4,7 +4,8 @@
 //!
 //! Threads: a link thread owns the device. It opens it (and re-opens it
 //! after an unplug, every `reconnect_interval_s`), sends CONFIG, then writes
-//! what the loop queues and a HEARTBEAT whenever nothing was sent for
+//! what the loop queues (CONFIG again if the board restarted and answers
+//! NOT_CONFIGURED) and a HEARTBEAT whenever nothing was sent for
 //! `heartbeat_period_s` while the loop lives (it queued a frame within two
 //! loop periods: a hung loop must let the board vent, not be covered by the
 //! link thread's heartbeats); a reader thread per connection decodes replies into
@@ -58,6 +59,8 @@ pub struct LinkCounters {
     pub configured: AtomicBool,
     /// Where link events go (`link.up`, `link.down`, `link.unavailable`).
     pub notice: Notice,
+    /// The board answered NOT_CONFIGURED (it restarted): send CONFIG again.
+    reconfigure: AtomicBool,
 }
 
 /// A sink for link events: `(code, sentence)`, set once (the handler's events).
@@ -380,12 +383,17 @@ fn writer(
             Err(e) => Err(format!("write failed: {e}")),
         }
     };
-    write(&HostMsg::Config(s.board).encode(seq.fetch_add(1, Ordering::Relaxed)))?;
+    let config = |seq: &AtomicU16| HostMsg::Config(s.board).encode(seq.fetch_add(1, Ordering::Relaxed));
+    write(&config(seq))?;
     c.connected.store(true, Ordering::Release);
     let mut last_sent = Instant::now();
     loop {
         if !alive.load(Ordering::Acquire) {
             return Err("the device closed (unplugged?)".into());
+        }
+        if c.reconfigure.swap(false, Ordering::AcqRel) {
+            tracing::warn!("the board lost its configuration (it restarted?): sending CONFIG again");
+            write(&config(seq))?;
         }
         if stop.load(Ordering::Acquire) {
             while let Ok(f) = out.try_recv() {
@@ -443,8 +451,12 @@ fn reader_thread(mut port: serialport::TTYPort, replies: Sender<Reply>, c: Arc<L
             c.frames_received.fetch_add(1, Ordering::Relaxed);
             match msg {
                 BoardMsg::Status(st) if st.flags & flags::CONFIGURED != 0 => c.configured.store(true, Ordering::Release),
-                BoardMsg::Error { .. } => {
+                BoardMsg::Error { code, .. } => {
                     c.board_errors.fetch_add(1, Ordering::Relaxed);
+                    if code == fingerlab_link::ErrorCode::NotConfigured as u8 {
+                        c.configured.store(false, Ordering::Release);
+                        c.reconfigure.store(true, Ordering::Release);
+                    }
                 }
                 BoardMsg::Status(_) => {}
             }

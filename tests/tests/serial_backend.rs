@@ -243,7 +243,7 @@ fn each_link_fault_trips_the_safe_state_within_three_periods() {
 }
 
 #[test]
-fn line_noise_and_single_lost_replies_are_counted_and_survived() {
+fn line_noise_single_lost_replies_and_a_board_restart_are_survived() {
     let _one = one_at_a_time();
     let (_dir, link) = tmp_link();
     let mut board = Board::start(&link, 20.0);
@@ -258,6 +258,15 @@ fn line_noise_and_single_lost_replies_are_counted_and_survived() {
     assert_eq!(st["safety"]["state"], "ok");
     assert!(st["link"]["bad_frames"].as_u64().unwrap() > 0, "{}", st["link"]);
     assert!(st["link"]["timeouts"].as_u64().unwrap() > 0, "{}", st["link"]);
+    // the board restarts (configuration lost): the server configures it again and the run goes on
+    board.fault("normal");
+    board.fault("reboot");
+    assert!(board.wait_line(Duration::from_secs(2), |l| l == "configured").is_some(), "not configured again: {:?}", board.seen);
+    std::thread::sleep(Duration::from_millis(500));
+    let st = status(&s);
+    assert_eq!(st["run"]["active"], true, "{st}");
+    assert!(st["link"]["board_errors"].as_u64().unwrap() > 0, "{}", st["link"]);
+    assert_eq!(st["link"]["configured"], true);
 }
 
 #[test]

@@ -11,7 +11,8 @@
 //! `garbage on|off` (garbage instead of replies), `checksum on|off` (replies
 //! with a wrong CRC), `drop N` (lose every N-th reply; 0 = none, 1 = all),
 //! `silent on|off` (a hung board: reads nothing, answers nothing, never
-//! vents), `exit` (unplug: the device goes away). End of input exits too.
+//! vents), `reboot` (the board restarts: configuration lost, 0 kPa),
+//! `exit` (unplug: the device goes away). End of input exits too.
 
 use std::io::{BufRead, Read, Write};
 use std::path::PathBuf;
@@ -53,6 +54,7 @@ struct Faults {
     checksum: bool,
     drop_every: u64,
     silent: bool,
+    reboot: bool,
 }
 
 impl Faults {
@@ -71,6 +73,7 @@ impl Faults {
             ["silent", v] => self.silent = on(v)?,
             ["drop", n] => self.drop_every = n.parse().map_err(|_| format!("drop N: '{n}' is not a number"))?,
             ["normal"] => *self = Self::default(),
+            ["reboot"] => self.reboot = true,
             ["exit"] => return Ok(false),
             _ => return Err(format!("unknown command '{line}'")),
         }
@@ -166,6 +169,10 @@ fn main() -> anyhow::Result<()> {
                 Ok(false) => return finish(&args),
                 Err(e) => println!("error {e}"),
             }
+        }
+        if std::mem::take(&mut faults.reboot) {
+            board = Board::new();
+            println!("rebooted: not configured, 0 kPa");
         }
         let now_ms = start.elapsed().as_millis() as u64;
         if !faults.silent && board.tick(now_ms) {
