@@ -346,6 +346,9 @@ fn pages_of_other_sites_cannot_write_and_cors_is_closed_by_default() {
     assert_eq!(settable(&h.status()), before);
     let r = h.get_with("/api/v1/status", &[("origin", "https://evil.example")]);
     assert_eq!(r.header("access-control-allow-origin"), None, "no CORS without configured origins");
+    // nor may its page open the stream (WebSockets are not covered by CORS)
+    let r = h.get_with("/api/v1/stream", &[("origin", "https://evil.example")]);
+    assert_eq!((r.status, r.json()["code"].as_str()), (403, Some("http.cross_origin")));
     // the server's own page may write
     let own = server.http_url();
     let r = h.post_with("/api/v1/gains", gains, &[("content-type", "application/json"), ("origin", &own)]);

@@ -406,9 +406,14 @@ async fn get_run_file(State(app): State<AppState>, Path((id, name)): Path<(Strin
     responses((status = 101, description = "WebSocket"), (status = 400, body = Reply)))]
 async fn get_stream(
     State(app): State<AppState>,
+    headers: HeaderMap,
     Query(params): Query<stream::StreamParams>,
     ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Response {
+    // a WebSocket is not covered by CORS: another site's page must not read the rig either
+    if let Err(e) = check_origin(&headers, &app.config.http) {
+        return error(&e);
+    }
     let p = match params.check(app.config.rate_hz) {
         Ok(p) => p,
         Err(e) => return error(&e),

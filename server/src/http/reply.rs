@@ -74,8 +74,8 @@ pub fn attachment(headers: &HeaderMap) -> Option<Vec<u8>> {
     Some(serde_json::json!({"token": token, "client": client}).to_string().into_bytes())
 }
 
-/// Refuses a write from another site's page (CSRF): a browser names the page's
-/// origin, which must be this server's own or a configured CORS origin.
+/// Refuses a write (or a stream) from another site's page (CSRF): a browser
+/// names the page's origin, which must be this server's own or a configured CORS origin.
 pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoError> {
     let Some(origin) = headers.get(header::ORIGIN).map(|o| o.to_str().unwrap_or("null")) else {
         return Ok(()); // not a browser page
@@ -87,7 +87,7 @@ pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoEr
     }
     Err(ProtoError::new(
         "http.cross_origin",
-        format!("writes from a page at {origin} are refused; add the origin to http.cors_origins to allow it"),
+        format!("requests from a page at {origin} are refused; add the origin to http.cors_origins to allow it"),
     ))
 }
 
