@@ -211,6 +211,14 @@ impl Decoder {
         }
     }
 
+    /// Every outcome of a whole byte string, from a fresh decoder (tests, tools).
+    pub fn decode_all(bytes: &[u8]) -> Vec<Result<Packet, DecodeError>> {
+        let mut d = Self::new();
+        let mut out = vec![];
+        d.feed(bytes, |r| out.push(r));
+        out
+    }
+
     /// Bytes held since the last delimiter (a partial frame, or garbage).
     pub fn pending(&self) -> usize {
         self.len
@@ -228,10 +236,7 @@ mod tests {
     use super::*;
 
     fn decode_all(bytes: &[u8]) -> Vec<Result<Packet, DecodeError>> {
-        let mut d = Decoder::new();
-        let mut out = vec![];
-        d.feed(bytes, |r| out.push(r));
-        out
+        Decoder::decode_all(bytes)
     }
 
     #[test]

@@ -29,10 +29,7 @@ fn vectors() -> Vec<Vector> {
 }
 
 fn decode_all(bytes: &[u8]) -> Vec<Result<Packet, DecodeError>> {
-    let mut d = Decoder::new();
-    let mut out = vec![];
-    d.feed(bytes, |r| out.push(r));
-    out
+    Decoder::decode_all(bytes)
 }
 
 #[test]
