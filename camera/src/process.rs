@@ -124,6 +124,9 @@ impl CameraArgs {
     }
 }
 
+/// Without truth for this long, the synthetic camera free-runs at `--fps`.
+const TRUTH_SILENCE: Duration = Duration::from_secs(1);
+
 /// What a camera run did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CameraReport {
@@ -153,17 +156,22 @@ pub fn run(args: &CameraArgs, stop: Arc<AtomicBool>, on_start: impl FnOnce(Strin
         }
     ));
     let mut last_truth: Option<TruthMsg> = None;
+    let mut truth_at: Option<Instant> = None;
     let mut next_due = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         let newest = truth.latest()?;
         let fresh = newest.is_some_and(|t| last_truth.is_none_or(|l| l.seq != t.seq));
+        let now = Instant::now();
         if newest.is_some() {
             last_truth = newest;
         }
-        let now = Instant::now();
+        if fresh {
+            truth_at = Some(now);
+        }
         let due = match pacing {
-            Pacing::Truth { .. } if fresh => true,
-            _ => now >= next_due,
+            // a frame per truth sample; free-running only while the server sends none
+            Pacing::Truth { .. } => fresh || (truth_at.is_none_or(|t| now.duration_since(t) > TRUTH_SILENCE) && now >= next_due),
+            Pacing::Interval(_) => now >= next_due,
         };
         if !due {
             std::thread::sleep(Duration::from_micros(200).min(next_due.saturating_duration_since(now)));

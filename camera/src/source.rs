@@ -17,7 +17,7 @@ use crate::render::{RenderConfig, Renderer};
 pub enum Pacing {
     /// One frame per truth sample from the server (the synthetic camera of
     /// the twin: it "captures" when the simulated finger has moved), and at
-    /// `idle` intervals when no truth comes.
+    /// `idle` intervals while no truth has come for a second.
     Truth {
         /// Frame interval while no truth arrives.
         idle: Duration,

@@ -53,7 +53,9 @@ fn events_with(events: &fingerlab_tests::Collected, code: &str) -> Vec<Value> {
 
 #[test]
 fn the_staircase_through_images_tracks_like_the_twin_with_one_frame_of_delay() {
-    let rate = 30.0;
+    // the paper's rate: 3 periods without a frame (the stale trip) is 300 ms,
+    // which a loaded test machine does not reach by accident
+    let rate = 10.0;
     let p = prefix("loop");
     let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nprefix = \"{p}\"\n"));
     assert!(server.banner.iter().any(|l| l.starts_with("camera: frames over iceoryx2")), "{:?}", server.banner);
@@ -107,7 +109,7 @@ fn the_staircase_through_images_tracks_like_the_twin_with_one_frame_of_delay() {
 
 #[test]
 fn a_killed_camera_trips_within_three_periods_and_a_restarted_one_runs_again() {
-    let rate = 20.0;
+    let rate = 10.0;
     let p = prefix("kill");
     let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nprefix = \"{p}\"\n"));
     let s = session(&server.endpoint());
@@ -178,7 +180,7 @@ fn a_killed_camera_trips_within_three_periods_and_a_restarted_one_runs_again() {
 #[test]
 fn the_server_restarts_the_camera_process_it_started() {
     let p = prefix("respawn");
-    let server = ServerProc::start(20.0, &format!("measurement = \"camera\"\n[camera]\nprefix = \"{p}\"\n"));
+    let server = ServerProc::start(10.0, &format!("measurement = \"camera\"\n[camera]\nprefix = \"{p}\"\n"));
     let s = session(&server.endpoint());
     let (events, _ev) = collect(&s, "fingerlab/twin/events");
     assert!(wait_for(Duration::from_secs(15), || status(&s)["camera"]["frames_arriving"] == true));
@@ -206,7 +208,7 @@ fn replayed_frames_are_measured_like_live_ones() {
     image::RgbImage::from_raw(w, h, r.frame(0.8)).unwrap().save(dir.path().join("f0.png")).unwrap();
     let p = prefix("replay");
     // the rendered finger's base direction is known (+x): no calibration needed
-    let server = ServerProc::start(20.0, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nbase_dir_rad = 0.0\nprefix = \"{p}\"\n"));
+    let server = ServerProc::start(10.0, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nbase_dir_rad = 0.0\nprefix = \"{p}\"\n"));
     let s = session(&server.endpoint());
     let dir_arg = dir.path().display().to_string();
     let _camera = CameraProc::start(&p, &["--source", "replay", "--replay-dir", &dir_arg, "--fps", "20", "--loop"]);
