@@ -144,35 +144,33 @@ fn tmp_link() -> (tempfile::TempDir, PathBuf) {
     (dir, link)
 }
 
-/// Steps of 0.8 s up and down (a short staircase, so the test takes seconds).
-const STAIRS: &str = "t_s,angle_rad\n0,0.4\n0.79,0.4\n0.8,0.9\n1.59,0.9\n1.6,1.4\n2.39,1.4\n2.4,0.9\n3.19,0.9\n3.2,0.4\n4,0.4\n";
-
 #[test]
 fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_counted() {
+    // the paper's staircase (the server's default reference, 60 s) at the paper's 10 Hz
+    let rate = 10.0;
     let _one = one_at_a_time();
     let (_dir, link) = tmp_link();
-    let _board = Board::start(&link, 50.0);
-    let srv = server(50.0, &link);
+    let _board = Board::start(&link, rate);
+    let srv = server(rate, &link);
     assert!(srv.banner.iter().any(|l| l.contains("serial link on") && l.contains("board answering")), "{:?}", srv.banner);
     let s = session(&srv.endpoint());
     let w = watch(&s);
-    let r = query(&s, "fingerlab/twin/cmd/reference", Some(STAIRS.as_bytes()), None);
-    assert_eq!(r["ok"], true, "{r}");
+    assert_eq!(status(&s)["reference"]["duration_s"], 60.0, "the staircase preset is installed at start");
     let run = start_run(&s, r#"{"schema":1,"action":"start","label":"serial","seed":11}"#);
-    assert!(wait_for(Duration::from_secs(20), || status(&s)["run"]["active"] == false), "run did not end");
+    assert!(wait_for(Duration::from_secs(90), || status(&s)["run"]["active"] == false), "run did not end");
     std::thread::sleep(Duration::from_millis(300));
     let st = status(&s);
     assert_eq!(st["backend"], "serial");
     assert_eq!(st["safety"]["state"], "ok", "{st}");
 
     let samples: Vec<Value> = w.angle.lock().unwrap().iter().filter(|m| m["run"] == run).cloned().collect();
-    assert_eq!(samples.len(), 200, "every sample of the run");
+    assert_eq!(samples.len(), 600, "every sample of the run");
     let rmse = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
     let board: Vec<f64> = samples.iter().map(|m| m["error_rad"].as_f64().unwrap()).collect();
-    let tr = Trajectory::parse(STAIRS, std::f64::consts::PI).unwrap();
+    let tr = Trajectory::preset("staircase").unwrap();
     let mut cfg = ControllerConfig::paper(Method::Proposed);
-    cfg.dt_s = 0.02;
-    let twin: Vec<f64> = simulate(&cfg, &TwinParams::default(), &tr, 4.0, 11).unwrap().iter().map(|s| s.error_rad).collect();
+    cfg.dt_s = 1.0 / rate;
+    let twin: Vec<f64> = simulate(&cfg, &TwinParams::default(), &tr, 60.0, 11).unwrap().iter().map(|s| s.error_rad).collect();
     let (rb, rt) = (rmse(&board), rmse(&twin));
     println!("RMSE on the simulated board {rb:.5} rad, twin run {rt:.5} rad ({:+.2} %)", 100.0 * (rb - rt) / rt);
     assert!((rb - rt).abs() <= 0.1 * rt, "board {rb} vs twin {rt}");
@@ -184,8 +182,8 @@ fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_count
     assert_eq!(l["device"], link.display().to_string());
     assert_eq!(l["connected"], true);
     assert_eq!(l["configured"], true);
-    assert!(l["frames_sent"].as_u64().unwrap() >= 200, "{l}");
-    assert!(l["frames_received"].as_u64().unwrap() >= 200, "{l}");
+    assert!(l["frames_sent"].as_u64().unwrap() >= 600, "{l}");
+    assert!(l["frames_received"].as_u64().unwrap() >= 600, "{l}");
     println!("link: {l}");
     for k in ["bad_checksum", "bad_frames", "bad_bytes", "board_errors", "reconnects"] {
         assert_eq!(l[k], 0, "{k}: {l}");
