@@ -279,9 +279,8 @@ impl FrameSubscriber {
     pub fn latest(&mut self) -> anyhow::Result<Option<Frame>> {
         let mut newest = None;
         while let Some(f) = self.subscriber.receive().map_err(ipc("receive frame"))? {
-            if let Some(old) = newest.replace(f) {
-                drop(old);
-            }
+            // the older one goes back to the pool unread
+            newest = Some(f);
         }
         if let Some(f) = &newest {
             let h = *f.user_header();

@@ -3,9 +3,6 @@
 //! iceoryx2 frame link until SIGINT/SIGTERM; or, with `--snapshot FILE`,
 //! writes one synthetic frame as a PNG and exits.
 
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
-
 use clap::Parser;
 use fingerlab_camera::process::{self, CameraArgs};
 use fingerlab_camera::render::Renderer;
@@ -40,11 +37,5 @@ fn main() -> anyhow::Result<()> {
         println!("wrote {} ({w}x{h}, angle {} rad)", out.display(), cli.angle);
         return Ok(());
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone())?;
-    }
-    let report = process::run(&cli.camera, stop, |line| eprintln!("{line}"))?;
-    eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", report.sent, report.dropped);
-    Ok(())
+    process::run_until_signalled(&cli.camera)
 }

@@ -136,6 +136,19 @@ pub struct CameraReport {
     pub dropped: u64,
 }
 
+/// The camera process's main: publishes until SIGINT or SIGTERM and says
+/// what it did on stderr (the `fingerlab-camera` binary and
+/// `fingerlab-server camera` both run this).
+pub fn run_until_signalled(args: &CameraArgs) -> anyhow::Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let report = run(args, stop, |line| eprintln!("{line}"))?;
+    eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", report.sent, report.dropped);
+    Ok(())
+}
+
 /// Publishes frames until `stop` is set, the source ends, or `--frames` were sent.
 /// `on_start` gets one line describing what runs.
 pub fn run(args: &CameraArgs, stop: Arc<AtomicBool>, on_start: impl FnOnce(String)) -> anyhow::Result<CameraReport> {

@@ -74,10 +74,10 @@ impl Outcome {
     }
 
     fn of(e: &VisionError) -> Self {
-        match e.code() {
-            "vision.marker_missing" => Self::MarkerMissing,
-            "vision.marker_too_small" => Self::MarkerTooSmall,
-            _ => Self::BadFrame,
+        match e {
+            VisionError::Marker { pixels: 0, .. } => Self::MarkerMissing,
+            VisionError::Marker { .. } => Self::MarkerTooSmall,
+            VisionError::BadFrame { .. } => Self::BadFrame,
         }
     }
 }

@@ -69,16 +69,9 @@ fn main() {
             return;
         }
         Some(Sub::Camera(args)) => {
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-                let _ = signal_hook::flag::register(sig, stop.clone());
-            }
-            match fingerlab_camera::process::run(args, stop, |line| eprintln!("{line}")) {
-                Ok(r) => eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", r.sent, r.dropped),
-                Err(e) => {
-                    eprintln!("fingerlab-camera: error: {e:#}");
-                    std::process::exit(1);
-                }
+            if let Err(e) = fingerlab_camera::process::run_until_signalled(args) {
+                eprintln!("fingerlab-camera: error: {e:#}");
+                std::process::exit(1);
             }
             return;
         }
