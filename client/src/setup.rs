@@ -104,7 +104,7 @@ pub fn reference(args: &ReferenceArgs, gains: &Gains) -> Result<(Trajectory, f64
                 ));
             }
             let text = read_text(path)?;
-            Trajectory::parse(&text, gains.reference_limit()).map_err(|e| Failure::bad_file(path, e.code(), &e))?
+            fingerlab_proto::trajectory::parse(&text, gains.reference_limit()).map_err(|e| Failure::bad_file(path, e.code(), &e))?
         }
     };
     if trajectory.max_angle() > gains.reference_limit() {

@@ -41,5 +41,5 @@ pub use finger::{Finger, FingerParams};
 pub use gains::{GainError, GainUpdate, Gains};
 pub use hysteresis::{PiModel, PiParams};
 pub use method::Method;
-pub use trajectory::{Interpolation, Trajectory, TrajectoryError};
+pub use trajectory::{Interpolation, Trajectory, TrajectoryBuilder, TrajectoryError};
 pub use twin::{Twin, TwinParams};

@@ -1,20 +1,21 @@
-//! Reference trajectories: validated points, presets, and the CSV and JSON
-//! file forms (parsed from text; reading files is the caller's job).
+//! Reference trajectories: the validated type and the presets (the CSV and
+//! JSON file forms are `fingerlab_proto::trajectory`).
 //!
-//! A [`Trajectory`] cannot hold a NaN, a non-increasing time or an angle
-//! outside `[0, limit]`, where the limit is `min(pi, convergence bound)`
-//! (control.md sections 2 and 4, eq. 16).
-//!
-//! CSV form: header `t_s,angle_rad`, one point a line, linear interpolation.
-//! JSON form: `{"schema": 1, "interpolation": "linear" | "step",
-//! "points": [{"t_s": 0, "angle_rad": 0.5}, ...]}`.
+//! A [`Trajectory`] cannot hold a NaN, a negative or non-increasing time, a
+//! time beyond [`MAX_T_S`], or an angle outside `[0, limit]`, where the limit
+//! is `min(pi, convergence bound)` (control.md sections 2 and 4, eq. 16).
+//! Points are checked one at a time by a [`TrajectoryBuilder`], so that a
+//! parser can say on which line a point was refused.
 
 use serde::{Deserialize, Serialize};
-use serde_json::value::RawValue;
 use thiserror::Error;
 
 /// Most points a trajectory may hold.
 pub const MAX_POINTS: usize = 10_000_000;
+
+/// Latest time a point may have (s): a day, the longest run a server accepts.
+/// It keeps a run's planned sample count far from overflow at any loop rate.
+pub const MAX_T_S: f64 = 86_400.0;
 
 /// How the reference moves between points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -36,24 +37,26 @@ pub struct Trajectory {
     interpolation: Interpolation,
 }
 
-/// What is wrong with a trajectory.
-#[derive(Debug, Clone, PartialEq)]
-pub enum TrajectoryErrorKind {
+/// What is wrong with a point, or with the set of points.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TrajectoryError {
     /// No points.
+    #[error("the trajectory has no points; give at least one point (t_s, angle_rad)")]
     Empty,
     /// More than [`MAX_POINTS`] points.
+    #[error("{0} points is more than the {MAX_POINTS} allowed")]
     TooManyPoints(usize),
-    /// The CSV header is not `t_s,angle_rad`.
-    BadHeader(String),
-    /// A CSV line does not have exactly two fields.
-    FieldCount(usize),
-    /// A field is not a number.
-    BadNumber(String),
     /// A value is NaN or infinite.
-    NotFinite(String),
+    #[error("'{0}' is not finite; NaN and infinities are not allowed")]
+    NotFinite(f64),
     /// Time below zero.
+    #[error("time {0} s is negative; times start at 0 or later")]
     TimeNegative(f64),
+    /// Time after [`MAX_T_S`].
+    #[error("time {0} s is beyond {MAX_T_S} s (a day, the longest run); split longer experiments into runs")]
+    TimeOutOfRange(f64),
     /// Time not strictly above the previous point's.
+    #[error("time {t_s} s does not come after the previous point's {previous_t_s} s; times must strictly increase")]
     TimeNotIncreasing {
         /// This point's time.
         t_s: f64,
@@ -61,122 +64,114 @@ pub enum TrajectoryErrorKind {
         previous_t_s: f64,
     },
     /// Angle outside `[0, limit]`.
+    #[error("angle {angle_rad} rad is outside [0, {limit_rad:.4}] rad (the finger's range and the convergence bound of eq. 16)")]
     AngleOutOfRange {
         /// The angle.
         angle_rad: f64,
         /// The limit.
         limit_rad: f64,
     },
-    /// JSON that does not parse or has the wrong shape.
-    Syntax(String),
-    /// A `schema` other than 1.
-    WrongSchema(String),
-}
-
-/// A refused trajectory, with where (1-based line and column) when known.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{}{}", location(*line, *column), message(kind))]
-pub struct TrajectoryError {
-    /// What is wrong.
-    pub kind: TrajectoryErrorKind,
-    /// 1-based line.
-    pub line: Option<usize>,
-    /// 1-based column.
-    pub column: Option<usize>,
-}
-
-fn location(line: Option<usize>, column: Option<usize>) -> String {
-    match (line, column) {
-        (Some(l), Some(c)) => format!("line {l}, column {c}: "),
-        (Some(l), None) => format!("line {l}: "),
-        _ => String::new(),
-    }
-}
-
-fn message(kind: &TrajectoryErrorKind) -> String {
-    use TrajectoryErrorKind::*;
-    match kind {
-        Empty => "the trajectory has no points; give at least one point (t_s, angle_rad)".into(),
-        TooManyPoints(n) => format!("{n} points is more than the {MAX_POINTS} allowed"),
-        BadHeader(h) => format!("the header is '{h}'; it must be 't_s,angle_rad'"),
-        FieldCount(n) => format!("{n} fields; each line must be 't_s,angle_rad' (two numbers)"),
-        BadNumber(s) => format!("'{s}' is not a number"),
-        NotFinite(s) => format!("'{s}' is not finite; NaN and infinities are not allowed"),
-        TimeNegative(t) => format!("time {t} s is negative; times start at 0 or later"),
-        TimeNotIncreasing { t_s, previous_t_s } => {
-            format!("time {t_s} s does not come after the previous point's {previous_t_s} s; times must strictly increase")
-        }
-        AngleOutOfRange { angle_rad, limit_rad } => format!(
-            "angle {angle_rad} rad is outside [0, {limit_rad:.4}] rad (the finger's range and the convergence bound of eq. 16)"
-        ),
-        Syntax(s) => format!("not a valid trajectory JSON document: {s}"),
-        WrongSchema(s) => format!("schema {s} is not supported; this version reads schema 1"),
-    }
 }
 
 impl TrajectoryError {
-    fn at(kind: TrajectoryErrorKind, line: usize, column: usize) -> Self {
-        Self { kind, line: Some(line), column: Some(column) }
-    }
-
     /// Stable machine-readable code.
     pub fn code(&self) -> &'static str {
-        use TrajectoryErrorKind::*;
-        match self.kind {
-            Empty => "trajectory.empty",
-            TooManyPoints(_) => "trajectory.too_many_points",
-            BadHeader(_) => "trajectory.bad_header",
-            FieldCount(_) => "trajectory.field_count",
-            BadNumber(_) => "trajectory.bad_number",
-            NotFinite(_) => "trajectory.not_finite",
-            TimeNegative(_) => "trajectory.time_negative",
-            TimeNotIncreasing { .. } => "trajectory.time_not_increasing",
-            AngleOutOfRange { .. } => "trajectory.angle_out_of_range",
-            Syntax(_) => "trajectory.syntax",
-            WrongSchema(_) => "trajectory.wrong_schema",
+        match self {
+            Self::Empty => "trajectory.empty",
+            Self::TooManyPoints(_) => "trajectory.too_many_points",
+            Self::NotFinite(_) => "trajectory.not_finite",
+            Self::TimeNegative(_) => "trajectory.time_negative",
+            Self::TimeOutOfRange(_) => "trajectory.time_out_of_range",
+            Self::TimeNotIncreasing { .. } => "trajectory.time_not_increasing",
+            Self::AngleOutOfRange { .. } => "trajectory.angle_out_of_range",
         }
+    }
+
+    /// Whether the error is about the point's angle (rather than its time):
+    /// a parser points at that column.
+    pub fn is_about_angle(&self) -> bool {
+        matches!(self, Self::AngleOutOfRange { .. })
     }
 }
 
-/// Checks one point against the previous one and the limit.
-fn check_point(t: f64, angle: f64, previous_t: Option<f64>, limit: f64) -> Result<(), TrajectoryErrorKind> {
-    if !t.is_finite() {
-        return Err(TrajectoryErrorKind::NotFinite(t.to_string()));
+/// Checks points one at a time, in order, and builds the [`Trajectory`].
+#[derive(Debug, Clone)]
+pub struct TrajectoryBuilder {
+    t: Vec<f64>,
+    angle: Vec<f64>,
+    limit_rad: f64,
+}
+
+impl TrajectoryBuilder {
+    /// A builder for angles within `[0, limit_rad]` (usually
+    /// [`crate::gains::Gains::reference_limit`]), with room for `capacity` points.
+    pub fn new(limit_rad: f64, capacity: usize) -> Self {
+        let capacity = capacity.min(MAX_POINTS);
+        Self { t: Vec::with_capacity(capacity), angle: Vec::with_capacity(capacity), limit_rad }
     }
-    if !angle.is_finite() {
-        return Err(TrajectoryErrorKind::NotFinite(angle.to_string()));
-    }
-    if t < 0.0 {
-        return Err(TrajectoryErrorKind::TimeNegative(t));
-    }
-    if let Some(p) = previous_t {
-        if t <= p {
-            return Err(TrajectoryErrorKind::TimeNotIncreasing { t_s: t, previous_t_s: p });
+
+    /// Adds a point after checking it against the previous one and the limit;
+    /// a refused point is not added.
+    pub fn push(&mut self, t: f64, angle: f64) -> Result<(), TrajectoryError> {
+        if self.t.len() >= MAX_POINTS {
+            return Err(TrajectoryError::TooManyPoints(self.t.len() + 1));
         }
+        if !t.is_finite() {
+            return Err(TrajectoryError::NotFinite(t));
+        }
+        if !angle.is_finite() {
+            return Err(TrajectoryError::NotFinite(angle));
+        }
+        if t < 0.0 {
+            return Err(TrajectoryError::TimeNegative(t));
+        }
+        if t > MAX_T_S {
+            return Err(TrajectoryError::TimeOutOfRange(t));
+        }
+        if let Some(&previous_t_s) = self.t.last() {
+            if t <= previous_t_s {
+                return Err(TrajectoryError::TimeNotIncreasing { t_s: t, previous_t_s });
+            }
+        }
+        if !(0.0..=self.limit_rad).contains(&angle) {
+            return Err(TrajectoryError::AngleOutOfRange { angle_rad: angle, limit_rad: self.limit_rad });
+        }
+        self.t.push(t);
+        self.angle.push(angle);
+        Ok(())
     }
-    if !(0.0..=limit).contains(&angle) {
-        return Err(TrajectoryErrorKind::AngleOutOfRange { angle_rad: angle, limit_rad: limit });
+
+    /// The points so far.
+    pub fn len(&self) -> usize {
+        self.t.len()
     }
-    Ok(())
+
+    /// Whether no point was added yet.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// The trajectory of the points added; refused when there are none.
+    pub fn finish(self, interpolation: Interpolation) -> Result<Trajectory, TrajectoryError> {
+        if self.t.is_empty() {
+            return Err(TrajectoryError::Empty);
+        }
+        Ok(Trajectory { t: self.t, angle: self.angle, interpolation })
+    }
 }
 
 impl Trajectory {
-    /// A trajectory from `(t_s, angle_rad)` points, each checked; `limit_rad`
-    /// is usually [`crate::gains::Gains::reference_limit`].
+    /// A trajectory from `(t_s, angle_rad)` points, each checked (a parser
+    /// that reports where a point was refused uses [`TrajectoryBuilder`]).
     pub fn new(points: &[(f64, f64)], interpolation: Interpolation, limit_rad: f64) -> Result<Self, TrajectoryError> {
-        if points.is_empty() {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::Empty, line: None, column: None });
-        }
         if points.len() > MAX_POINTS {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::TooManyPoints(points.len()), line: None, column: None });
+            return Err(TrajectoryError::TooManyPoints(points.len()));
         }
-        let mut previous = None;
-        for (i, &(t, a)) in points.iter().enumerate() {
-            check_point(t, a, previous, limit_rad)
-                .map_err(|kind| TrajectoryError { kind, line: Some(i + 1), column: None })?;
-            previous = Some(t);
+        let mut b = TrajectoryBuilder::new(limit_rad, points.len());
+        for &(t, a) in points {
+            b.push(t, a)?;
         }
-        Ok(Self { t: points.iter().map(|p| p.0).collect(), angle: points.iter().map(|p| p.1).collect(), interpolation })
+        b.finish(interpolation)
     }
 
     /// The number of points.
@@ -268,178 +263,6 @@ impl Trajectory {
         }
     }
 
-    /// Parses the CSV or the JSON form, told apart by the first character
-    /// that is not white space (`{` for JSON).
-    pub fn parse(text: &str, limit_rad: f64) -> Result<Self, TrajectoryError> {
-        if text.trim_start().starts_with('{') { Self::parse_json(text, limit_rad) } else { Self::parse_csv(text, limit_rad) }
-    }
-
-    /// Parses the CSV form (header `t_s,angle_rad`; linear interpolation).
-    /// Blank lines and lines starting with `#` are skipped.
-    pub fn parse_csv(text: &str, limit_rad: f64) -> Result<Self, TrajectoryError> {
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut lines = text.lines().enumerate().filter(|(_, l)| {
-            let l = l.trim();
-            !l.is_empty() && !l.starts_with('#')
-        });
-        let Some((header_index, header)) = lines.next() else {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::Empty, line: None, column: None });
-        };
-        let fields: Vec<&str> = header.split(',').map(str::trim).collect();
-        if fields != ["t_s", "angle_rad"] {
-            return Err(TrajectoryError::at(TrajectoryErrorKind::BadHeader(header.trim().to_string()), header_index + 1, 1));
-        }
-        let mut t = Vec::new();
-        let mut angle = Vec::new();
-        for (index, line) in lines {
-            let line_no = index + 1;
-            let line = line.strip_suffix('\r').unwrap_or(line);
-            let Some((a, b)) = line.split_once(',') else {
-                return Err(TrajectoryError::at(TrajectoryErrorKind::FieldCount(1), line_no, 1));
-            };
-            if b.contains(',') {
-                return Err(TrajectoryError::at(TrajectoryErrorKind::FieldCount(line.split(',').count()), line_no, 1));
-            }
-            let col_b = a.len() + 2;
-            let tv = parse_number(a).map_err(|k| TrajectoryError::at(k, line_no, 1 + leading_ws(a)))?;
-            let av = parse_number(b).map_err(|k| TrajectoryError::at(k, line_no, col_b + leading_ws(b)))?;
-            if t.len() >= MAX_POINTS {
-                return Err(TrajectoryError::at(TrajectoryErrorKind::TooManyPoints(t.len() + 1), line_no, 1));
-            }
-            check_point(tv, av, t.last().copied(), limit_rad).map_err(|kind| {
-                let column = match kind {
-                    TrajectoryErrorKind::AngleOutOfRange { .. } => col_b + leading_ws(b),
-                    TrajectoryErrorKind::NotFinite(_) if tv.is_finite() => col_b + leading_ws(b),
-                    _ => 1 + leading_ws(a),
-                };
-                TrajectoryError::at(kind, line_no, column)
-            })?;
-            t.push(tv);
-            angle.push(av);
-        }
-        if t.is_empty() {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::Empty, line: None, column: None });
-        }
-        Ok(Self { t, angle, interpolation: Interpolation::Linear })
-    }
-
-    /// Parses the JSON form; errors carry the line and column of the point.
-    pub fn parse_json(text: &str, limit_rad: f64) -> Result<Self, TrajectoryError> {
-        #[derive(Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Doc<'a> {
-            schema: serde_json::Value,
-            #[serde(default)]
-            interpolation: Interpolation,
-            #[serde(borrow)]
-            points: Vec<&'a RawValue>,
-        }
-        #[derive(Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Point {
-            t_s: f64,
-            angle_rad: f64,
-        }
-        let syntax = |e: serde_json::Error| {
-            TrajectoryError::at(TrajectoryErrorKind::Syntax(strip_position(&e.to_string())), e.line(), e.column())
-        };
-        let doc: Doc = serde_json::from_str(text).map_err(syntax)?;
-        if doc.schema != serde_json::json!(1) {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::WrongSchema(doc.schema.to_string()), line: None, column: None });
-        }
-        if doc.points.is_empty() {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::Empty, line: None, column: None });
-        }
-        if doc.points.len() > MAX_POINTS {
-            return Err(TrajectoryError { kind: TrajectoryErrorKind::TooManyPoints(doc.points.len()), line: None, column: None });
-        }
-        let mut t = Vec::with_capacity(doc.points.len());
-        let mut angle = Vec::with_capacity(doc.points.len());
-        let mut cursor = LineCursor::new(text);
-        for raw in &doc.points {
-            // a borrowed RawValue is a slice of `text`: its offset gives the position
-            let offset = raw.get().as_ptr() as usize - text.as_ptr() as usize;
-            let (line, column) = cursor.position(offset);
-            let p: Point = serde_json::from_str(raw.get()).map_err(|e| {
-                TrajectoryError::at(TrajectoryErrorKind::Syntax(strip_position(&e.to_string())), line, column)
-            })?;
-            check_point(p.t_s, p.angle_rad, t.last().copied(), limit_rad)
-                .map_err(|kind| TrajectoryError::at(kind, line, column))?;
-            t.push(p.t_s);
-            angle.push(p.angle_rad);
-        }
-        Ok(Self { t, angle, interpolation: doc.interpolation })
-    }
-
-    /// The JSON form of this trajectory.
-    pub fn to_json(&self) -> String {
-        let points: Vec<serde_json::Value> =
-            self.points().map(|(t, a)| serde_json::json!({"t_s": t, "angle_rad": a})).collect();
-        serde_json::json!({"schema": 1, "interpolation": self.interpolation, "points": points}).to_string()
-    }
-
-    /// The CSV form (linear interpolation only: a step trajectory is written
-    /// with each jump 1 ms before the next point).
-    pub fn to_csv(&self) -> String {
-        let mut out = String::from("t_s,angle_rad\n");
-        let mut previous: Option<(f64, f64)> = None;
-        for (t, a) in self.points() {
-            if let (Interpolation::Step, Some((pt, pa))) = (self.interpolation, previous) {
-                let hold = (t - 1e-3).max((pt + t) / 2.0);
-                out.push_str(&format!("{hold},{pa}\n"));
-            }
-            out.push_str(&format!("{t},{a}\n"));
-            previous = Some((t, a));
-        }
-        out
-    }
-}
-
-fn leading_ws(s: &str) -> usize {
-    s.len() - s.trim_start().len()
-}
-
-fn parse_number(field: &str) -> Result<f64, TrajectoryErrorKind> {
-    let s = field.trim();
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err(TrajectoryErrorKind::NotFinite(s.to_string())),
-        Err(_) => Err(TrajectoryErrorKind::BadNumber(s.to_string())),
-    }
-}
-
-/// serde_json appends " at line L column C"; we report the position ourselves.
-fn strip_position(message: &str) -> String {
-    match message.rfind(" at line ") {
-        Some(i) => message[..i].to_string(),
-        None => message.to_string(),
-    }
-}
-
-/// Turns increasing byte offsets into 1-based (line, column) in one pass.
-struct LineCursor<'a> {
-    text: &'a str,
-    offset: usize,
-    line: usize,
-    line_start: usize,
-}
-
-impl<'a> LineCursor<'a> {
-    fn new(text: &'a str) -> Self {
-        Self { text, offset: 0, line: 1, line_start: 0 }
-    }
-
-    fn position(&mut self, offset: usize) -> (usize, usize) {
-        let bytes = self.text.as_bytes();
-        while self.offset < offset {
-            if bytes[self.offset] == b'\n' {
-                self.line += 1;
-                self.line_start = self.offset + 1;
-            }
-            self.offset += 1;
-        }
-        (self.line, self.text[self.line_start..offset].chars().count() + 1)
-    }
 }
 
 #[cfg(test)]
@@ -459,61 +282,45 @@ mod tests {
 
     #[test]
     fn linear_interpolation_and_holds() {
-        let tr = Trajectory::parse("t_s,angle_rad\n1,0.2\n3,0.6\n", PI).unwrap();
+        let tr = Trajectory::new(&[(1.0, 0.2), (3.0, 0.6)], Interpolation::Linear, PI).unwrap();
         assert_eq!(tr.sample(0.0), 0.2);
         assert!((tr.sample(2.0) - 0.4).abs() < 1e-15);
         assert_eq!(tr.sample(5.0), 0.6);
     }
 
-    #[test]
-    fn json_and_csv_forms_round_trip() {
-        for tr in [Trajectory::staircase(), Trajectory::sine(), Trajectory::ramp()] {
-            let back = Trajectory::parse(&tr.to_json(), PI).unwrap();
-            assert_eq!(back, tr);
-            let csv = Trajectory::parse(&tr.to_csv(), PI).unwrap();
-            for k in 0..600 {
-                let t = k as f64 * 0.1;
-                assert!((csv.sample(t) - tr.sample(t)).abs() < 1e-9, "t {t}");
+    /// The index and code of the first refused point.
+    fn err(points: &[(f64, f64)]) -> (Option<usize>, &'static str) {
+        let mut b = TrajectoryBuilder::new(3.0, points.len());
+        for (i, &(t, a)) in points.iter().enumerate() {
+            if let Err(e) = b.push(t, a) {
+                return (Some(i), e.code());
             }
         }
-    }
-
-    fn err(text: &str) -> TrajectoryError {
-        Trajectory::parse(text, 3.0).unwrap_err()
+        (None, b.finish(Interpolation::Linear).unwrap_err().code())
     }
 
     #[test]
-    fn bad_csv_is_refused_with_line_and_column() {
-        let e = err("t_s,angle_rad\n0,0.1\n1,nan\n");
-        assert_eq!((e.code(), e.line, e.column), ("trajectory.not_finite", Some(3), Some(3)));
-        let e = err("t_s,angle_rad\n0,0.1\n0,0.2\n");
-        assert_eq!((e.code(), e.line, e.column), ("trajectory.time_not_increasing", Some(3), Some(1)));
-        let e = err("t_s,angle_rad\n0, 3.5\n");
-        assert_eq!((e.code(), e.line, e.column), ("trajectory.angle_out_of_range", Some(2), Some(4)));
+    fn bad_points_are_refused_with_their_index() {
+        assert_eq!(err(&[(0.0, 0.1), (1.0, f64::NAN)]), (Some(1), "trajectory.not_finite"));
+        assert_eq!(err(&[(0.0, 0.1), (0.0, 0.2)]), (Some(1), "trajectory.time_not_increasing"));
+        assert_eq!(err(&[(0.0, 3.5)]), (Some(0), "trajectory.angle_out_of_range"));
+        assert_eq!(err(&[(-1.0, 1.0)]), (Some(0), "trajectory.time_negative"));
+        assert_eq!(err(&[(0.0, -0.1)]), (Some(0), "trajectory.angle_out_of_range"));
+        assert_eq!(err(&[]), (None, "trajectory.empty"));
+        // a day is the longest: 1e300 s would plan more samples than a u64 holds
+        assert_eq!(err(&[(0.0, 0.0), (1e300, 0.5)]), (Some(1), "trajectory.time_out_of_range"));
+        assert!(Trajectory::new(&[(0.0, 0.0), (MAX_T_S, 0.5)], Interpolation::Linear, 3.0).is_ok());
+        let e = Trajectory::new(&[(0.0, 3.5)], Interpolation::Linear, 3.0).unwrap_err();
         assert!(e.to_string().contains("outside [0, 3.0000] rad"), "{e}");
-        assert_eq!(err("").code(), "trajectory.empty");
-        assert_eq!(err("t_s,angle_rad\n").code(), "trajectory.empty");
-        assert_eq!(err("time,angle\n0,1\n").code(), "trajectory.bad_header");
-        assert_eq!(err("t_s,angle_rad\n0,1,2\n").code(), "trajectory.field_count");
-        assert_eq!(err("t_s,angle_rad\n0\n").code(), "trajectory.field_count");
-        assert_eq!(err("t_s,angle_rad\nzero,1\n").code(), "trajectory.bad_number");
-        assert_eq!(err("t_s,angle_rad\ninf,1\n").code(), "trajectory.not_finite");
-        assert_eq!(err("t_s,angle_rad\n-1,1\n").code(), "trajectory.time_negative");
-        assert_eq!(err("t_s,angle_rad\n0,-0.1\n").code(), "trajectory.angle_out_of_range");
     }
 
     #[test]
-    fn bad_json_is_refused_with_line_and_column() {
-        let text = "{\"schema\": 1, \"points\": [\n  {\"t_s\": 0, \"angle_rad\": 0.1},\n  {\"t_s\": 0, \"angle_rad\": 0.2}\n]}";
-        let e = err(text);
-        assert_eq!((e.code(), e.line, e.column), ("trajectory.time_not_increasing", Some(3), Some(3)));
-        assert_eq!(err("{\"schema\": 2, \"points\": [{\"t_s\": 0, \"angle_rad\": 0.1}]}").code(), "trajectory.wrong_schema");
-        assert_eq!(err("{\"schema\": 1, \"points\": []}").code(), "trajectory.empty");
-        assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": NaN, \"angle_rad\": 0.1}]}").code(), "trajectory.syntax");
-        assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": \"0\", \"angle_rad\": 0.1}]}").code(), "trajectory.syntax");
-        assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": 1e999, \"angle_rad\": 0.1}]}").code(), "trajectory.syntax");
-        assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": 0, \"angle_rad\": 9}]}").code(), "trajectory.angle_out_of_range");
-        let e = err("{\"schema\": 1,\n \"points\": [");
-        assert_eq!((e.code(), e.line), ("trajectory.syntax", Some(2)));
+    fn a_refused_point_is_not_added() {
+        let mut b = TrajectoryBuilder::new(PI, 4);
+        b.push(0.0, 0.5).unwrap();
+        assert!(b.push(0.0, 0.6).is_err());
+        b.push(1.0, 0.7).unwrap();
+        let t = b.finish(Interpolation::Step).unwrap();
+        assert_eq!(t.points().collect::<Vec<_>>(), vec![(0.0, 0.5), (1.0, 0.7)]);
     }
 }

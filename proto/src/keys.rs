@@ -69,37 +69,13 @@ impl Keys {
     pub fn events(&self) -> String {
         self.key("events")
     }
-    /// Query: install a reference trajectory.
-    pub fn cmd_reference(&self) -> String {
-        self.key("cmd/reference")
+    /// Query: the write command `name` (see [`crate::Command::key`]).
+    pub fn cmd(&self, name: &str) -> String {
+        self.key(&format!("cmd/{name}"))
     }
-    /// Query: change gains (atomic).
-    pub fn cmd_gains(&self) -> String {
-        self.key("cmd/gains")
-    }
-    /// Query: switch method.
-    pub fn cmd_method(&self) -> String {
-        self.key("cmd/method")
-    }
-    /// Query: start or stop a run.
-    pub fn cmd_run(&self) -> String {
-        self.key("cmd/run")
-    }
-    /// Query: emergency stop.
-    pub fn cmd_estop(&self) -> String {
-        self.key("cmd/estop")
-    }
-    /// Query: acquire, renew, release or take over the control lease.
-    pub fn cmd_lease(&self) -> String {
-        self.key("cmd/lease")
-    }
-    /// Query: fault injection for tests (only when the server enables it).
-    pub fn cmd_fault(&self) -> String {
-        self.key("cmd/fault")
-    }
-    /// Query: calibrate the camera's base direction on the newest frame at 0 kPa.
-    pub fn cmd_calibrate(&self) -> String {
-        self.key("cmd/calibrate")
+    /// The queryable's key expression for every command.
+    pub fn cmd_all(&self) -> String {
+        self.key("cmd/**")
     }
     /// Query: the server's status.
     pub fn status(&self) -> String {
@@ -140,7 +116,7 @@ mod tests {
         let rig = RigId::new("twin").unwrap();
         let k = Keys::new(&rig);
         assert_eq!(k.angle(), "fingerlab/twin/angle");
-        assert_eq!(k.cmd_gains(), "fingerlab/twin/cmd/gains");
+        assert_eq!(k.cmd("gains"), "fingerlab/twin/cmd/gains");
         assert_eq!(k.run_samples("r1"), "fingerlab/twin/runs/r1/samples");
         for bad in ["", "Twin", "a/b", "*", "a$", &"x".repeat(65)] {
             assert_eq!(RigId::new(bad).unwrap_err().code, "rig.invalid_id", "{bad}");

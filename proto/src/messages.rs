@@ -158,8 +158,17 @@ pub struct SafetyState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LeaseState {
-    /// The holder's client name.
+    /// The holder's name: the token's configured name, or the name the caller
+    /// gave (`<interface>-client` when it gave none).
     pub holder: String,
+    /// Whether a token proved that name.
+    pub authenticated: bool,
+    /// The interface the holder came through.
+    pub via: crate::Interface,
+    /// Where from, when known (the peer address over HTTP; the host a zenoh client names).
+    pub host: Option<String>,
+    /// The holder as a person reads it: `ada (lab-pc) via zenoh from vm`.
+    pub description: String,
     /// The holder's role.
     pub role: String,
     /// Seconds until the lease expires without news from the holder.

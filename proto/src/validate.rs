@@ -6,6 +6,7 @@ use fingerlab_control::{GainUpdate, Gains, Method, Trajectory};
 use serde_json::{Map, Value};
 
 use crate::error::ProtoError;
+use crate::json::{self, StrictError};
 use crate::messages::SCHEMA;
 
 /// Largest reference payload (bytes): room for 1 000 000 CSV points and more.
@@ -14,8 +15,14 @@ pub const MAX_REFERENCE_BYTES: usize = 64 * 1024 * 1024;
 pub const MAX_COMMAND_BYTES: usize = 64 * 1024;
 /// Longest run label (characters).
 pub const MAX_LABEL_CHARS: usize = 64;
-/// Longest run a command may ask for (s).
-pub const MAX_RUN_S: f64 = 86_400.0;
+/// Longest run a command may ask for (s): a day, as long as a reference may be.
+pub const MAX_RUN_S: f64 = crate::trajectory::MAX_T_S;
+/// Longest client name (characters).
+pub const MAX_CLIENT_CHARS: usize = 64;
+/// The characters besides letters and digits a run label may hold.
+pub const LABEL_PUNCTUATION: &str = " -_.,:;()[]#+/@=%~";
+/// The characters besides ASCII letters and digits a client name may hold.
+pub const CLIENT_PUNCTUATION: &str = "-_.@:";
 
 /// `<kind>.too_large`: a payload of `len` bytes (`None`: unknown, over `max`) is refused.
 /// Also used by adapters that stop reading a body at the limit (HTTP).
@@ -42,8 +49,9 @@ fn object(kind: &str, payload: &[u8], allow_empty: bool) -> Result<Map<String, V
     if allow_empty && text.trim().is_empty() {
         return Ok(Map::new());
     }
-    let value: Value = serde_json::from_str(text).map_err(|e| {
-        ProtoError::new(format!("{kind}.syntax"), format!("not valid JSON at line {}, column {}: {e}", e.line(), e.column()))
+    let value = json::parse(text).map_err(|e| match e {
+        StrictError::Syntax { .. } => ProtoError::new(format!("{kind}.syntax"), e.to_string()),
+        StrictError::DuplicateKey { ref key, .. } => ProtoError::new(format!("{kind}.duplicate_field"), e.to_string()).field(key.as_str()),
     })?;
     let Value::Object(map) = value else {
         return Err(ProtoError::new(format!("{kind}.not_object"), "the payload must be a JSON object"));
@@ -101,7 +109,7 @@ fn type_name(v: &Value) -> &'static str {
 /// text (`t_s,angle_rad`), each angle within `limit_rad`.
 pub fn reference(payload: &[u8], limit_rad: f64) -> Result<Trajectory, ProtoError> {
     let text = text("trajectory", payload, MAX_REFERENCE_BYTES)?;
-    Trajectory::parse(text, limit_rad).map_err(|e| {
+    crate::trajectory::parse(text, limit_rad).map_err(|e| {
         let field = match (e.line, e.column) {
             (Some(l), Some(c)) => Some(format!("line {l}, column {c}")),
             (Some(l), None) => Some(format!("line {l}")),
@@ -156,7 +164,7 @@ pub fn method(payload: &[u8]) -> Result<Method, ProtoError> {
 pub enum RunCmd {
     /// Start a run.
     Start {
-        /// Label (printable, at most 64 characters).
+        /// Label (see [`label`]).
         label: Option<String>,
         /// Seed for the twin (the server's default when absent).
         seed: Option<u64>,
@@ -174,16 +182,7 @@ pub fn run(payload: &[u8]) -> Result<RunCmd, ProtoError> {
     let action = string("run", &map, "action")?;
     match action {
         Some("start") => {
-            let label = string("run", &map, "label")?;
-            if let Some(l) = label {
-                if l.chars().count() > MAX_LABEL_CHARS || l.chars().any(char::is_control) {
-                    return Err(ProtoError::new(
-                        "run.bad_label",
-                        format!("the label must be at most {MAX_LABEL_CHARS} printable characters"),
-                    )
-                    .field("label"));
-                }
-            }
+            let label = string("run", &map, "label")?.map(label).transpose()?;
             let seed = match map.get("seed") {
                 None => None,
                 Some(v) => Some(v.as_u64().ok_or_else(|| {
@@ -196,12 +195,57 @@ pub fn run(payload: &[u8]) -> Result<RunCmd, ProtoError> {
                     return Err(ProtoError::new("run.duration_out_of_range", format!("duration_s must be in (0, {MAX_RUN_S}] s")).field("duration_s"));
                 }
             }
-            Ok(RunCmd::Start { label: label.map(str::to_string), seed, duration_s })
+            Ok(RunCmd::Start { label, seed, duration_s })
         }
         Some("stop") => Ok(RunCmd::Stop),
         Some(other) => Err(ProtoError::new("run.unknown_action", format!("action '{other}' is not start or stop")).field("action")),
         None => Err(ProtoError::new("run.missing_action", "give \"action\": \"start\" or \"stop\"").field("action")),
     }
+}
+
+/// A run label: 1 to [`MAX_LABEL_CHARS`] characters, each a letter or digit
+/// (any script) or one of [`LABEL_PUNCTUATION`], with no space at either end.
+///
+/// **decision**: labels end up in file listings, CSV exports, terminals and
+/// web pages; markup characters (`<>&"'`), backslashes, back-ticks and
+/// control or formatting characters (bidirectional overrides among them)
+/// are refused, so a label reads the same wherever it is shown. Pages must
+/// still treat labels as text: recordings made elsewhere may hold anything.
+pub fn label(text: &str) -> Result<String, ProtoError> {
+    let allowed = |c: char| c.is_alphanumeric() || LABEL_PUNCTUATION.contains(c);
+    let n = text.chars().count();
+    let bad = text.chars().find(|&c| !allowed(c));
+    if n == 0 || n > MAX_LABEL_CHARS || bad.is_some() || text.trim() != text {
+        let why = match bad {
+            Some(c) => format!("'{}' is not allowed", c.escape_default()),
+            None if n == 0 => "it is empty".into(),
+            None if n > MAX_LABEL_CHARS => format!("it has {n} characters"),
+            None => "it starts or ends with a space".into(),
+        };
+        return Err(ProtoError::new(
+            "run.bad_label",
+            format!("the label is refused: {why}; a label is 1 to {MAX_LABEL_CHARS} letters, digits, spaces and {LABEL_PUNCTUATION:?}, with no space at either end"),
+        )
+        .field("label"));
+    }
+    Ok(text.to_string())
+}
+
+/// A client name (who a caller says it is, shown as the lease holder when no
+/// token names it): 1 to [`MAX_CLIENT_CHARS`] ASCII letters, digits and
+/// [`CLIENT_PUNCTUATION`], e.g. `ada@lab-pc`.
+pub fn client_name(text: &str) -> Result<String, ProtoError> {
+    let ok = !text.is_empty()
+        && text.len() <= MAX_CLIENT_CHARS
+        && text.bytes().all(|b| b.is_ascii_alphanumeric() || CLIENT_PUNCTUATION.as_bytes().contains(&b));
+    if !ok {
+        return Err(ProtoError::new(
+            "client.bad_name",
+            format!("a client name is 1 to {MAX_CLIENT_CHARS} ASCII letters, digits and {CLIENT_PUNCTUATION:?} (e.g. ada@lab-pc)"),
+        )
+        .field("client"));
+    }
+    Ok(text.to_string())
 }
 
 /// `cmd/estop`: an empty payload or `{"schema":1}` (an emergency stop needs no more).
@@ -316,10 +360,36 @@ mod tests {
         assert_eq!(code(run(br#"{"schema":1,"action":"start","duration_s":0}"#)), "run.duration_out_of_range");
         let long = format!(r#"{{"schema":1,"action":"start","label":"{}"}}"#, "x".repeat(65));
         assert_eq!(code(run(long.as_bytes())), "run.bad_label");
+        for bad in ["<img src=x onerror=alert(1)>", "a\"b", "tab\there", "", " lead", "rtl\u{202e}override", "back`tick", "a&b"] {
+            let p = serde_json::json!({"schema": 1, "action": "start", "label": bad}).to_string();
+            assert_eq!(code(run(p.as_bytes())), "run.bad_label", "{bad:?}");
+        }
+        for good in ["trial-1", "Kp -0.5 (run #3)", "essai été", "staircase/proposed@10Hz"] {
+            let p = serde_json::json!({"schema": 1, "action": "start", "label": good}).to_string();
+            assert!(run(p.as_bytes()).is_ok(), "{good:?}");
+        }
         assert!(estop(b"").is_ok());
         assert!(estop(br#"{"schema":1}"#).is_ok());
         assert_eq!(code(estop(br#"{"schema":1,"x":1}"#)), "estop.unknown_field");
         assert_eq!(lease(br#"{"schema":1,"action":"take"}"#).unwrap(), LeaseCmd::Take);
+    }
+
+    #[test]
+    fn repeated_keys_are_refused_as_ambiguous() {
+        let g = Gains::default();
+        let e = gains(br#"{"schema":1,"kp":-0.5,"kp":0.9}"#, &g, 1.5).unwrap_err();
+        assert_eq!((e.code.as_str(), e.field.as_deref()), ("gains.duplicate_field", Some("kp")));
+        assert_eq!(code(run(br#"{"schema":1,"action":"start","action":"stop"}"#)), "run.duplicate_field");
+        assert_eq!(code(method(br#"{"schema":1,"schema":1,"method":"rcf"}"#)), "method.duplicate_field");
+        assert_eq!(code(reference(br#"{"schema":1,"points":[{"t_s":0,"angle_rad":0.1,"angle_rad":3}]}"#, 3.0)), "trajectory.duplicate_field");
+    }
+
+    #[test]
+    fn client_names() {
+        assert_eq!(client_name("ada@lab-pc").unwrap(), "ada@lab-pc");
+        for bad in ["", "a b", "<svg onload=x>", "ünï", &"x".repeat(65)] {
+            assert_eq!(client_name(bad).unwrap_err().code, "client.bad_name", "{bad:?}");
+        }
     }
 
     #[test]
@@ -330,5 +400,7 @@ mod tests {
         assert_eq!((e.code.as_str(), e.field.as_deref()), ("trajectory.time_not_increasing", Some("line 3, column 1")));
         assert_eq!(code(reference(br#"{"schema":1,"points":[{"t_s":0,"angle_rad":3.9}]}"#, 3.0)), "trajectory.angle_out_of_range");
         assert_eq!(code(reference(b"\xfe\xff", 3.0)), "trajectory.not_utf8");
+        let e = reference(b"t_s,angle_rad\n0,0\n1e300,0.5\n", 3.0).unwrap_err();
+        assert_eq!((e.code.as_str(), e.field.as_deref()), ("trajectory.time_out_of_range", Some("line 3, column 1")));
     }
 }

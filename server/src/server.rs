@@ -91,7 +91,7 @@ fn start_reference(cfg: &ServerConfig, limit: f64) -> anyhow::Result<Trajectory>
         return Ok(t);
     }
     let text = std::fs::read_to_string(&cfg.reference).with_context(|| format!("reference '{}' is neither a preset nor a readable file", cfg.reference))?;
-    Trajectory::parse(&text, limit).map_err(|e| anyhow::anyhow!("{}: {e}", cfg.reference))
+    fingerlab_proto::trajectory::parse(&text, limit).map_err(|e| anyhow::anyhow!("{}: {e}", cfg.reference))
 }
 
 impl Server {

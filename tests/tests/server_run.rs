@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use fingerlab_control::sim::simulate;
-use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
+use fingerlab_control::{ControllerConfig, Method, TwinParams};
 use fingerlab_tests::{ServerProc, collect, query, session, status, wait_for};
 use serde_json::{Value, json};
 
@@ -42,7 +42,7 @@ fn run_streams_every_sample_records_it_and_matches_sim() {
     let streamed_rmse = rmse(run.iter().map(|v| v["error_rad"].as_f64().unwrap()));
 
     // the same loop offline: `fingerlab sim --dt 0.01 --seed 5` with this reference
-    let tr = Trajectory::parse(FAST_STAIRCASE, std::f64::consts::PI).unwrap();
+    let tr = fingerlab_proto::trajectory::parse(FAST_STAIRCASE, std::f64::consts::PI).unwrap();
     let mut cfg = ControllerConfig::paper(Method::Proposed);
     cfg.dt_s = 0.01;
     let offline = simulate(&cfg, &TwinParams::default(), &tr, 6.0, 5).unwrap();

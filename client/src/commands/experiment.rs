@@ -50,10 +50,10 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
     let mut entries = vec![];
     let many_refs = payloads.len() > 1;
     for (reference, payload) in &payloads {
-        remote.command(&keys, "reference", payload.clone())?;
+        remote.command(&keys, fingerlab_proto::Command::Reference, payload.clone())?;
         let ref_name: String = Path::new(reference).file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| reference.clone());
         for &m in &methods {
-            remote.command(&keys, "method", serde_json::json!({"schema": 1, "method": m}).to_string().into_bytes())?;
+            remote.command(&keys, fingerlab_proto::Command::Method, serde_json::json!({"schema": 1, "method": m}).to_string().into_bytes())?;
             let label = format!("{prefix}-{m}-{ref_name}");
             let d = start_run(&remote, &keys, Some(&label), plan.seed, plan.duration_s)?;
             let run_id = d["run_id"].as_str().unwrap_or_default().to_string();
