@@ -62,6 +62,9 @@ pub enum Command {
     /// Emergency stop: command 0 kPa and the run stopped, now.
     #[command(after_help = "Example:\n  fingerlab estop twin")]
     Estop(RigArgs),
+    /// Acquire, renew, release or take over a rig's control lease (take: an admin, or anyone on a rig without tokens).
+    #[command(after_help = "Example:\n  fingerlab lease twin acquire\n  FINGERLAB_TOKEN=... fingerlab lease twin take")]
+    Lease(LeaseArgs),
     /// List a rig's recorded runs.
     #[command(after_help = "Example:\n  fingerlab runs twin --json")]
     Runs(RigArgs),
@@ -354,6 +357,19 @@ pub struct RunArgs {
     /// Wait until the run ends and report how.
     #[arg(long)]
     pub wait: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab lease`.
+#[derive(Debug, Clone, Args)]
+pub struct LeaseArgs {
+    /// Rig id.
+    pub rig: String,
+    /// What to do.
+    #[arg(value_parser = ["acquire", "renew", "release", "take"])]
+    pub action: String,
     /// Connection.
     #[command(flatten, next_help_heading = "Connection")]
     pub remote: crate::remote::RemoteArgs,

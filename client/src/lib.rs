@@ -38,6 +38,7 @@ pub fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Method(a) => commands::remote::method(a),
         Command::Run(a) => commands::remote::run(a),
         Command::Estop(a) => commands::remote::estop(a),
+        Command::Lease(a) => commands::lease::run(a),
         Command::Runs(a) => commands::remote::runs(a),
         Command::Fetch(a) => commands::remote::fetch(a),
         Command::Experiment(a) => commands::experiment::run(a),

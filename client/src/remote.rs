@@ -11,7 +11,7 @@
 use std::time::Duration;
 
 use clap::Args;
-use fingerlab_proto::{Keys, RigId};
+use fingerlab_proto::{Command, Keys, RigId};
 use serde_json::Value;
 use zenoh::Wait;
 
@@ -47,10 +47,28 @@ pub struct Remote {
     endpoint: String,
 }
 
+/// The name this client gives itself when `--client` is not set: the user's
+/// login name, kept to the characters a client name may hold.
 fn default_client() -> String {
     let user = std::env::var("USER").unwrap_or_else(|_| "user".into());
-    let host = std::fs::read_to_string("/etc/hostname").map(|h| h.trim().to_string()).unwrap_or_else(|_| "host".into());
-    format!("{user}@{host}")
+    let name: String = user.chars().filter(|c| c.is_ascii_alphanumeric() || "-_.".contains(*c)).take(32).collect();
+    if name.is_empty() { "user".into() } else { name }
+}
+
+/// This machine's name, as the rig is told where a command comes from (over
+/// zenoh the rig cannot see the address), kept to the allowed characters.
+fn host_name() -> Option<String> {
+    let h = std::fs::read_to_string("/etc/hostname").ok()?;
+    let h: String = h.trim().chars().filter(|c| c.is_ascii_alphanumeric() || "-_.".contains(*c)).take(64).collect();
+    (!h.is_empty()).then_some(h)
+}
+
+/// Checks `--client` before anything is sent, with the rig's own rule.
+fn client_of(args: &RemoteArgs) -> Result<String, Failure> {
+    match &args.client {
+        Some(c) => fingerlab_proto::validate::client_name(c).map_err(|e| Failure::refused(&e.code, e.message)),
+        None => Ok(default_client()),
+    }
 }
 
 /// Checks a rig id.
@@ -70,9 +88,9 @@ impl Remote {
         c.insert_json5("connect/endpoints", &serde_json::to_string(&[&args.connect]).unwrap_or_default())
             .map_err(|e| unreachable(format!("bad endpoint: {e}")))?;
         c.insert_json5("scouting/multicast/enabled", "false").map_err(|e| unreachable(e.to_string()))?;
+        let client = client_of(args)?;
         let session = zenoh::open(c).wait().map_err(|e| unreachable(e.to_string()))?;
-        let client = args.client.clone().unwrap_or_else(default_client);
-        let mut att = serde_json::json!({ "client": client });
+        let mut att = serde_json::json!({ "client": client, "host": host_name() });
         if let Some(t) = &args.token {
             att["token"] = Value::String(t.clone());
         }
@@ -92,7 +110,7 @@ impl Remote {
         }
         let timeout = Duration::from_secs_f64(args.timeout);
         let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(timeout)).build().into();
-        let client = args.client.clone().unwrap_or_else(default_client);
+        let client = client_of(args)?;
         let http = HttpRemote { agent, base: base.clone(), token: args.token.clone(), client };
         Ok(Self { session: None, http: Some(http), attachment: String::new(), timeout, endpoint: base })
     }
@@ -137,18 +155,9 @@ impl Remote {
         Err(Failure::new(exit, code, format!("{key}: {message}{at}")))
     }
 
-    /// A write command `cmd/<name>` to `keys`'s rig.
-    pub fn command(&self, keys: &Keys, name: &str, payload: Vec<u8>) -> Result<Value, Failure> {
-        let key = match name {
-            "reference" => keys.cmd_reference(),
-            "gains" => keys.cmd_gains(),
-            "method" => keys.cmd_method(),
-            "run" => keys.cmd_run(),
-            "estop" => keys.cmd_estop(),
-            "lease" => keys.cmd_lease(),
-            _ => keys.cmd_fault(),
-        };
-        self.query(&key, Some(payload), true)
+    /// A write command to `keys`'s rig.
+    pub fn command(&self, keys: &Keys, cmd: Command, payload: Vec<u8>) -> Result<Value, Failure> {
+        self.query(&cmd.key(keys), Some(payload), true)
     }
 
     /// The rig's status.
@@ -193,7 +202,7 @@ fn route(key: &str) -> Option<(bool, String)> {
     let rest = key.splitn(3, '/').nth(2)?;
     let parts: Vec<&str> = rest.split('/').collect();
     Some(match parts.as_slice() {
-        ["cmd", name] => (true, format!("/api/v1/{name}")),
+        ["cmd", name] => (true, Command::from_name(name)?.route()),
         ["status"] => (false, "/api/v1/status".into()),
         ["runs"] => (false, "/api/v1/runs".into()),
         ["runs", id] => (false, format!("/api/v1/runs/{id}")),
@@ -235,5 +244,6 @@ mod tests {
         assert_eq!(route("fingerlab/twin/status"), Some((false, "/api/v1/status".into())));
         assert_eq!(route("fingerlab/twin/runs/r1/samples"), Some((false, "/api/v1/runs/r1/samples.csv".into())));
         assert_eq!(route("fingerlab/twin/alive"), None);
+        assert_eq!(route("fingerlab/twin/cmd/nope"), None);
     }
 }

@@ -417,8 +417,9 @@ impl Default for RecorderConfig {
 pub struct TokenConfig {
     /// Who holds it (shown as the lease holder; never the token).
     pub name: String,
-    /// `viewer`, `operator` or `admin`.
-    pub role: String,
+    /// `viewer`, `operator` or `admin` (any other word is refused when the
+    /// file is read, with its line and the allowed roles).
+    pub role: fingerlab_proto::Role,
     /// Hex SHA-256 of the token (`fingerlab-server hash-token`).
     pub sha256: String,
 }
@@ -501,7 +502,6 @@ impl ServerConfig {
             return Err(ConfigError::Invalid("realtime.priority must be 0 (off) or 1-99".into()));
         }
         for t in &self.tokens {
-            crate::auth::Role::parse(&t.role).map_err(ConfigError::Invalid)?;
             if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
                 return Err(ConfigError::Invalid(format!("token '{}': sha256 must be 64 hex digits", t.name)));
             }
@@ -583,6 +583,22 @@ mod tests {
         let mut c = loaded;
         c.serial.scaling.full_scale_kpa = 50.0;
         assert!(c.check().unwrap_err().to_string().contains("u_max_kpa"));
+    }
+
+    #[test]
+    fn an_unknown_role_is_refused_naming_the_file_the_entry_and_the_roles() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("lab.toml");
+        let hash = crate::auth::hash_token("secret");
+        std::fs::write(
+            &path,
+            format!("[[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{hash}\"\n\n[[tokens]]\nname = \"bob\"\nrole = \"superuser\"\nsha256 = \"{hash}\"\n"),
+        )
+        .unwrap();
+        let e = ServerConfig::load(&path).unwrap_err().to_string();
+        for part in [path.display().to_string().as_str(), "line 8", "role = \"superuser\"", "viewer", "operator", "admin"] {
+            assert!(e.contains(part), "'{part}' missing from: {e}");
+        }
     }
 
     #[test]

@@ -13,57 +13,17 @@ use std::time::{Instant, SystemTime};
 use crossbeam_channel::Sender;
 use fingerlab_control::{Gains, Method, Trajectory};
 use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
+pub use fingerlab_proto::Command;
 use fingerlab_proto::{
-    EventMsg, GainsMsg, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, RunState, SCHEMA, SafetyState, StateMsg,
-    StatusMsg,
+    EventMsg, GainsMsg, Interface, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, Role, RunState, SCHEMA, SafetyState,
+    StateMsg, StatusMsg,
 };
 
-use crate::auth::{Auth, Caller, Role};
+use crate::auth::{Auth, Caller, Credentials};
 use crate::config::ServerConfig;
 use crate::recorder::{RecorderMsg, RunManifest};
 use crate::rt_loop::{LoopCmd, LoopEvent, LoopShared, StopReason};
 use crate::runs::Runs;
-
-/// The write commands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Command {
-    /// `cmd/reference`.
-    Reference,
-    /// `cmd/gains`.
-    Gains,
-    /// `cmd/method`.
-    Method,
-    /// `cmd/run`.
-    Run,
-    /// `cmd/estop`.
-    Estop,
-    /// `cmd/lease`.
-    Lease,
-    /// `cmd/fault` (tests).
-    Fault,
-    /// `cmd/calibrate`: the camera's base direction from the newest frame at 0 kPa.
-    Calibrate,
-}
-
-impl Command {
-    /// Every command.
-    pub const ALL: [Command; 8] =
-        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault, Command::Calibrate];
-
-    /// The name (last key chunk).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Reference => "reference",
-            Self::Gains => "gains",
-            Self::Method => "method",
-            Self::Run => "run",
-            Self::Estop => "estop",
-            Self::Lease => "lease",
-            Self::Fault => "fault",
-            Self::Calibrate => "calibrate",
-        }
-    }
-}
 
 /// Where the handler's events and state go (each adapter registers one).
 pub trait Outlet: Send + Sync {
@@ -74,7 +34,7 @@ pub trait Outlet: Send + Sync {
 }
 
 struct Lease {
-    holder: String,
+    holder: Caller,
     role: Role,
     last_seen: Instant,
 }
@@ -184,10 +144,9 @@ impl Handler {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Who a caller is, from its token (an attachment or a bearer token): for
-    /// an adapter's read-only "who am I" answer; commands check it themselves.
-    pub fn caller(&self, attachment: Option<&[u8]>) -> Caller {
-        self.auth.caller(attachment)
+    /// Who a caller is, from what its adapter read.
+    pub fn caller(&self, credentials: &Credentials, interface: Interface) -> Caller {
+        self.auth.identify(credentials, interface)
     }
 
     /// Whether writes need tokens.
@@ -236,7 +195,11 @@ impl Handler {
             reference: s.reference.clone(),
             safety: s.safety.clone(),
             lease: s.lease.as_ref().filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout).map(|l| LeaseState {
-                holder: l.holder.clone(),
+                holder: l.holder.name.clone(),
+                authenticated: l.holder.token,
+                via: l.holder.interface,
+                host: l.holder.host.clone(),
+                description: l.holder.describe(),
                 role: l.role.as_str().into(),
                 expires_in_s: (timeout - l.last_seen.elapsed().as_secs_f64()).max(0.0),
             }),
@@ -308,9 +271,8 @@ impl Handler {
         }
     }
 
-    /// Runs a write command from a caller identified by `attachment`.
-    pub fn command(&self, cmd: Command, payload: &[u8], attachment: Option<&[u8]>) -> Reply {
-        let caller = self.auth.caller(attachment);
+    /// Runs a write command from `caller` (see [`Handler::caller`]).
+    pub fn command(&self, cmd: Command, payload: &[u8], caller: &Caller) -> Reply {
         // a large reference is parsed without holding the state (status
         // queries and loop events go on meanwhile), but only for callers who
         // may write at all
@@ -319,13 +281,13 @@ impl Handler {
             validate::reference(payload, limit)
         });
         let mut state = self.lock();
-        match self.apply(cmd, payload, parsed, &caller, &mut state) {
+        match self.apply(cmd, payload, parsed, caller, &mut state) {
             Ok(data) => {
                 self.publish_state(&state);
                 Reply::accepted(data)
             }
             Err(e) => {
-                self.emit("rejected", Some(&e.code), format!("cmd/{} from {}: {}", cmd.name(), caller.client, e.message), None, &state);
+                self.emit("rejected", Some(&e.code), format!("{cmd} from {}: {}", caller.describe(), e.message), None, &state);
                 Reply::rejected(&e)
             }
         }
@@ -346,11 +308,11 @@ impl Handler {
         // 1. rights
         let role = match (caller.role, caller.refusal) {
             (Some(r), _) => r,
-            (None, Some("auth.bad_token")) => return Err(reject("auth.bad_token", "the token is not valid for this rig")),
-            (None, _) => return Err(reject("auth.missing_token", "this rig needs a token in the query attachment for writes")),
+            (None, Some(refusal)) => return Err(reject(refusal.code(), refusal.message())),
+            (None, None) => return Err(reject("auth.missing_token", "this rig needs a token for writes")),
         };
-        if role < Role::Operator {
-            return Err(reject("auth.forbidden", format!("a {} token cannot change the rig; writes need operator", role.as_str())));
+        if role < cmd.required_role() {
+            return Err(reject("auth.forbidden", format!("a {role} token cannot change the rig; writes need {}", cmd.required_role())));
         }
         if cmd == Command::Fault && !self.config.fault_injection {
             return Err(reject("fault.disabled", "fault injection is off on this server (fault_injection = false)"));
@@ -360,17 +322,27 @@ impl Handler {
         let held_by_other = state
             .lease
             .as_ref()
-            .filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout && l.holder != caller.client)
-            .map(|l| (l.holder.clone(), timeout - l.last_seen.elapsed().as_secs_f64()));
+            .filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout && !l.holder.same_holder(caller))
+            .map(|l| (l.holder.describe(), timeout - l.last_seen.elapsed().as_secs_f64()));
         let lease_cmd = if cmd == Command::Lease { Some(validate::lease(payload)?) } else { None };
-        let admin_take = lease_cmd == Some(LeaseCmd::Take) && role == Role::Admin;
+        // without tokens every caller is a local operator of equal standing: any may take over
+        let may_take = role == Role::Admin || !self.auth.enabled();
+        let take = lease_cmd == Some(LeaseCmd::Take) && may_take;
         if let Some((holder, left)) = &held_by_other {
             // an emergency stop is always honoured; an admin may take over
-            if cmd != Command::Estop && !admin_take {
+            if cmd != Command::Estop && !take {
                 if lease_cmd == Some(LeaseCmd::Take) {
                     return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
                 }
-                return Err(reject("lease.held", format!("{holder} holds the control lease (expires in {left:.0} s without news)")));
+                let how = if self.auth.enabled() {
+                    "or ask an admin to take it over (cmd/lease with action \"take\")"
+                } else {
+                    "or take it over yourself: cmd/lease with action \"take\" (`fingerlab lease <rig> take`)"
+                };
+                return Err(reject(
+                    "lease.held",
+                    format!("the control lease is held by {holder}; it expires in {left:.0} s without news from them: wait, {how}"),
+                ));
             }
         }
         // 3. validate and apply
@@ -392,14 +364,14 @@ impl Handler {
                 self.send(LoopCmd::SetReference(Box::new(t)))?;
                 state.reference_max = i.max_angle_rad;
                 state.reference = i.clone();
-                self.emit("reference_installed", None, format!("{} points, {} s, from {}", i.points, i.duration_s, caller.client), seq, state);
+                self.emit("reference_installed", None, format!("{} points, {} s, from {}", i.points, i.duration_s, caller.describe()), seq, state);
                 Some(serde_json::to_value(i).unwrap_or_default())
             }
             Command::Gains => {
                 let g = validate::gains(payload, &state.gains, state.reference_max)?;
                 self.send(LoopCmd::SetGains(g))?;
                 state.gains = g;
-                self.emit("gains_changed", None, format!("gains set by {}", caller.client), seq, state);
+                self.emit("gains_changed", None, format!("gains set by {}", caller.describe()), seq, state);
                 Some(serde_json::to_value(GainsMsg::from(g)).unwrap_or_default())
             }
             Command::Method => {
@@ -424,28 +396,28 @@ impl Handler {
                 // blocking send: an emergency stop must never be dropped
                 self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject("server.stopped", "the control loop has ended"))?;
                 state.stopping = state.run.active;
-                self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.client), seq, state);
+                self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.describe()), seq, state);
                 None
             }
             Command::Lease => {
                 match lease_cmd.unwrap_or(LeaseCmd::Acquire) {
                     LeaseCmd::Release => {
-                        if state.lease.as_ref().is_some_and(|l| l.holder == caller.client) {
+                        if state.lease.as_ref().is_some_and(|l| l.holder.same_holder(caller)) {
                             state.lease = None;
                         }
-                        self.emit("lease", None, format!("{} released the lease", caller.client), seq, state);
+                        self.emit("lease", None, format!("{} released the lease", caller.describe()), seq, state);
                         return Ok(None);
                     }
-                    LeaseCmd::Take if role != Role::Admin => {
+                    LeaseCmd::Take if !may_take => {
                         return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
                     }
-                    LeaseCmd::Renew if state.lease.as_ref().is_none_or(|l| l.holder != caller.client) => {
+                    LeaseCmd::Renew if state.lease.as_ref().is_none_or(|l| !l.holder.same_holder(caller)) => {
                         return Err(reject("lease.not_held", "you do not hold the lease; acquire it first"));
                     }
                     _ => {}
                 }
                 if held_by_other.is_some() {
-                    self.emit("lease", None, format!("{} took the lease over", caller.client), seq, state);
+                    self.emit("lease", None, format!("{} took the lease over", caller.describe()), seq, state);
                 }
                 None
             }
@@ -462,7 +434,7 @@ impl Handler {
                     return Err(reject("calibrate.pressure", format!("the command is {:.2} kPa: calibration needs the finger at 0 kPa", u / 1e3)));
                 }
                 let base = camera.calibrate_from_latest(self.stale_after())?;
-                self.emit("camera", Some("camera.calibrated"), format!("base direction {base:.5} rad, calibrated by {}", caller.client), seq, state);
+                self.emit("camera", Some("camera.calibrated"), format!("base direction {base:.5} rad, calibrated by {}", caller.describe()), seq, state);
                 Some(serde_json::json!({ "base_dir_rad": base }))
             }
             Command::Fault => {
@@ -474,7 +446,7 @@ impl Handler {
         };
         // 4. the caller now holds (or renews) the lease
         if cmd != Command::Estop {
-            state.lease = Some(Lease { holder: caller.client.clone(), role, last_seen: Instant::now() });
+            state.lease = Some(Lease { holder: caller.clone(), role, last_seen: Instant::now() });
         }
         Ok(data)
     }
@@ -501,6 +473,11 @@ impl Handler {
         }
         let dt = 1.0 / self.config.rate_hz;
         let duration = duration_s.unwrap_or(state.reference.duration_s);
+        // a reference is at most a day long, and so is duration_s; checked
+        // again here so that no planned length can ever overflow
+        if !(duration.is_finite() && duration <= validate::MAX_RUN_S) {
+            return Err(reject("run.duration_out_of_range", format!("a run lasts at most {} s; give a shorter duration_s", validate::MAX_RUN_S)));
+        }
         let samples = fingerlab_control::sim::sample_count(duration, dt);
         if samples == 0 {
             return Err(reject("run.duration_out_of_range", "the run would have no samples; give duration_s or a longer reference"));
@@ -515,7 +492,7 @@ impl Handler {
             run_number: number,
             rig: self.config.rig.clone(),
             label: label.clone(),
-            started_by: caller.client.clone(),
+            started_by: caller.describe(),
             method: state.method,
             gains: GainsMsg::from(state.gains),
             reference: state.reference.clone(),

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use crossbeam_channel::Receiver;
-use fingerlab_proto::{AngleMsg, EventMsg, Keys, PressureMsg, ProtoError, Reply, SCHEMA, StateMsg};
+use fingerlab_proto::{AngleMsg, EventMsg, Interface, Keys, PressureMsg, ProtoError, Reply, SCHEMA, StateMsg};
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
 use zenoh::liveliness::LivelinessToken;
@@ -17,6 +17,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{Query, Queryable};
 
+use crate::auth::zenoh_credentials;
 use crate::config::ZenohConfig;
 use crate::handler::{Command, Handler, Outlet};
 use crate::rt_loop::{Telemetry, TelemetryTap};
@@ -94,16 +95,7 @@ impl ZenohAdapter {
         let (job_tx, job_rx) = crossbeam_channel::bounded::<Job>(256);
         let mut queryables = Vec::new();
         for cmd in Command::ALL {
-            let key = match cmd {
-                Command::Reference => keys.cmd_reference(),
-                Command::Gains => keys.cmd_gains(),
-                Command::Method => keys.cmd_method(),
-                Command::Run => keys.cmd_run(),
-                Command::Estop => keys.cmd_estop(),
-                Command::Lease => keys.cmd_lease(),
-                Command::Fault => keys.cmd_fault(),
-                Command::Calibrate => keys.cmd_calibrate(),
-            };
+            let key = cmd.key(&keys);
             let tx = job_tx.clone();
             let q = session
                 .declare_queryable(key)
@@ -143,7 +135,8 @@ impl ZenohAdapter {
                     Job::Command(cmd, query) => {
                         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
                         let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
-                        let reply = h.command(cmd, &payload, attachment.as_deref());
+                        let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh);
+                        let reply = h.command(cmd, &payload, &caller);
                         send_reply(&query, &reply);
                     }
                     Job::Status(query) => {

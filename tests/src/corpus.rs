@@ -55,6 +55,20 @@ pub fn hostile() -> Vec<(&'static str, Vec<u8>, &'static str)> {
         ("estop", br#"{"schema":1,"when":"now"}"#.to_vec(), "estop.unknown_field"),
         ("lease", br#"{"schema":1,"action":"borrow"}"#.to_vec(), "lease.unknown_action"),
         ("fault", br#"{"schema":1,"fault":"meteor"}"#.to_vec(), "fault.unknown"),
+        // a reference without a bound on its length (issue 11): a day at most
+        ("reference", b"t_s,angle_rad\n0,0\n1e300,0.5\n".to_vec(), "trajectory.time_out_of_range"),
+        ("reference", br#"{"schema":1,"points":[{"t_s":0,"angle_rad":0},{"t_s":86400.5,"angle_rad":0.5}]}"#.to_vec(), "trajectory.time_out_of_range"),
+        // a repeated key is ambiguous, not its last value
+        ("gains", br#"{"schema":1,"kp":-0.5,"kp":0.9}"#.to_vec(), "gains.duplicate_field"),
+        ("method", br#"{"schema":1,"method":"rcf","method":"proposed"}"#.to_vec(), "method.duplicate_field"),
+        ("run", br#"{"schema":1,"action":"start","action":"stop"}"#.to_vec(), "run.duplicate_field"),
+        ("lease", br#"{"schema":1,"action":"acquire","action":"take"}"#.to_vec(), "lease.duplicate_field"),
+        ("reference", br#"{"schema":1,"points":[{"t_s":0,"angle_rad":0.1,"angle_rad":9}]}"#.to_vec(), "trajectory.duplicate_field"),
+        // labels that would be markup, or hide what they say
+        ("run", br#"{"schema":1,"action":"start","label":"<img src=x onerror=alert(1)>"}"#.to_vec(), "run.bad_label"),
+        ("run", br#"{"schema":1,"action":"start","label":"\"><script>alert(1)</script>"}"#.to_vec(), "run.bad_label"),
+        ("run", "{\"schema\":1,\"action\":\"start\",\"label\":\"abc\u{202e}gpj.exe\"}".as_bytes().to_vec(), "run.bad_label"),
+        ("run", br#"{"schema":1,"action":"start","duration_s":1e300}"#.to_vec(), "run.duration_out_of_range"),
     ];
     // a huge reference: over the 64 MiB limit
     v.push(("reference", vec![b'0'; 64 * 1024 * 1024 + 1], "trajectory.too_large"));

@@ -101,10 +101,12 @@ fn error_paths_return_their_exit_codes() {
     let out = fl(&server, &["status", "other-rig", "--timeout", "1"]);
     assert_eq!(out.status.code(), Some(6));
     // a run ended by a safety trip: exit 7
-    let r = fingerlab_tests::query(&fingerlab_tests::session(&server.endpoint()), "fingerlab/twin/cmd/fault", Some(br#"{"schema":1,"fault":"stall_backend"}"#), None);
+    // (the fault comes from the name and host the CLI gives below, which then holds the lease)
+    let host = std::fs::read_to_string("/etc/hostname").unwrap().trim().to_string();
+    let me = serde_json::json!({"client": "ci", "host": host}).to_string();
+    let r = fingerlab_tests::query(&fingerlab_tests::session(&server.endpoint()), "fingerlab/twin/cmd/fault", Some(br#"{"schema":1,"fault":"stall_backend"}"#), Some(&me));
     assert_eq!(r["ok"], true);
-    // (the fault came from client "local", which now holds the lease)
-    fails(&server, &["run", "twin", "start", "--duration", "5", "--wait", "--client", "local"], 7, "safety.backend_silent");
+    fails(&server, &["run", "twin", "start", "--duration", "5", "--wait", "--client", "ci"], 7, "safety.backend_silent");
 }
 
 #[test]
@@ -114,9 +116,11 @@ fn auth_failures_exit_5_and_tokens_are_never_echoed() {
         String::from_utf8(out.stdout).unwrap().trim().to_string()
     };
     let tokens = format!(
-        "[[tokens]]\nname = \"op\"\nrole = \"operator\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"view\"\nrole = \"viewer\"\nsha256 = \"{}\"\n",
+        "[[tokens]]\nname = \"op\"\nrole = \"operator\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"view\"\nrole = \"viewer\"\nsha256 = \"{}\"\n\
+         [[tokens]]\nname = \"op2\"\nrole = \"operator\"\nsha256 = \"{}\"\n",
         hash("s3cret-op"),
-        hash("s3cret-view")
+        hash("s3cret-view"),
+        hash("s3cret-op2")
     );
     let server = ServerProc::start(20.0, &tokens);
     let e = fails(&server, &["method", "twin", "rcf"], 5, "auth.missing_token");
@@ -131,8 +135,8 @@ fn auth_failures_exit_5_and_tokens_are_never_echoed() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(!String::from_utf8_lossy(&out.stdout).contains("s3cret"));
-    // another operator while "lab" holds the lease
-    fails(&server, &["method", "twin", "proposed", "--token", "s3cret-op", "--client", "other"], 5, "lease.held");
+    // another operator while "op" holds the lease (the same token under another client name is the same person)
+    fails(&server, &["method", "twin", "proposed", "--token", "s3cret-op2", "--client", "other"], 5, "lease.held");
     // --help never shows the token's value from the environment
     let out = Command::new(binary("fingerlab")).args(["status", "--help"]).env("FINGERLAB_TOKEN", "s3cret-op").output().unwrap();
     assert!(!String::from_utf8_lossy(&out.stdout).contains("s3cret"));

@@ -130,7 +130,8 @@ fn every_route_answers() {
     assert_eq!(h.cmd("method", br#"{"schema":1,"method":"c-rcf"}"#, None).status, 200);
     assert_eq!(h.status()["method"], "c-rcf");
     assert_eq!(h.cmd("lease", br#"{"schema":1,"action":"acquire"}"#, None).status, 200);
-    assert_eq!(h.status()["lease"]["holder"], "local");
+    // no token, no client name: named after the interface, with the peer's address
+    assert_eq!(h.status()["lease"]["description"], "http-client via http from 127.0.0.1 (no token)");
 
     // the stream: hello, then decimated telemetry (100 Hz loop, 10 samples/s asked), state and events
     let mut ws = stream(server.http_port, "rate_hz=10&frame_hz=5");

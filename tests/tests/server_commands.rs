@@ -70,13 +70,15 @@ fn writes_need_an_operator_token_and_the_lease() {
     // ada writes and so holds the lease; bob is refused, except for an emergency stop
     let ada = r#"{"token":"ada-token","client":"ada-laptop"}"#;
     assert_eq!(cmd(&s, "gains", gains, Some(ada))["ok"], true);
-    assert_eq!(status(&s)["lease"]["holder"], "ada-laptop");
+    // the token names the holder; the client name says through what
+    assert_eq!(status(&s)["lease"]["holder"], "ada");
+    assert_eq!(status(&s)["lease"]["description"], "ada (ada-laptop) via zenoh");
     let r = cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some("bob-token"));
     assert_eq!(r["code"], "lease.held", "{r}");
-    assert!(r["message"].as_str().unwrap().contains("ada-laptop"));
+    assert!(r["message"].as_str().unwrap().contains("ada (ada-laptop) via zenoh"), "{r}");
     assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("bob-token"))["code"], "auth.forbidden");
     assert_eq!(cmd(&s, "estop", b"", Some("bob-token"))["ok"], true, "estop is always honoured");
-    assert_eq!(status(&s)["lease"]["holder"], "ada-laptop", "estop does not take the lease");
+    assert_eq!(status(&s)["lease"]["holder"], "ada", "estop does not take the lease");
     // an admin takes over
     assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("root-token"))["ok"], true);
     assert_eq!(status(&s)["lease"]["holder"], "root");

@@ -4,6 +4,7 @@
 pub mod compare;
 pub mod experiment;
 pub mod identify;
+pub mod lease;
 pub mod remote;
 pub mod sim;
 pub mod sweep;

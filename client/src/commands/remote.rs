@@ -7,7 +7,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fingerlab_control::{GainUpdate, Gains, Trajectory};
-use fingerlab_proto::Keys;
+use fingerlab_proto::{Command, Keys};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 use zenoh::Wait;
@@ -46,7 +46,7 @@ fn one_line_status(rig: &str, s: &Value) -> String {
     } else {
         "idle".to_string()
     };
-    let lease = s["lease"]["holder"].as_str().map(|h| format!(", control: {h}")).unwrap_or_default();
+    let lease = s["lease"]["description"].as_str().map(|h| format!(", control: {h}")).unwrap_or_default();
     let safety = match s["safety"]["state"].as_str() {
         Some("ok") => "safe: ok".to_string(),
         _ => format!("safety TRIPPED ({})", s["safety"]["code"].as_str().unwrap_or("?")),
@@ -183,7 +183,7 @@ pub fn upload(args: &UploadArgs) -> Result<(), Failure> {
     let limit = gains_of(&remote.status(&keys)?)?.reference_limit();
     let (payload, points) = reference_payload(&args.reference, limit)?;
     let bar = spinner(format!("uploading {points} points to {}", args.rig));
-    let reply = remote.command(&keys, "reference", payload);
+    let reply = remote.command(&keys, Command::Reference, payload);
     bar.finish_and_clear();
     let data = reply?;
     println!("{}: reference installed, {} points, {} s, up to {} rad", args.rig, data["points"], data["duration_s"], data["max_angle_rad"]);
@@ -193,7 +193,7 @@ pub fn upload(args: &UploadArgs) -> Result<(), Failure> {
 /// A preset or file as a reference payload, validated against `limit` first.
 pub fn reference_payload(reference: &str, limit: f64) -> Result<(Vec<u8>, usize), Failure> {
     if let Some(t) = Trajectory::preset(reference) {
-        return Ok((t.to_json().into_bytes(), t.len()));
+        return Ok((fingerlab_proto::trajectory::to_json(&t).into_bytes(), t.len()));
     }
     let path = Path::new(reference);
     if !path.exists() {
@@ -203,7 +203,7 @@ pub fn reference_payload(reference: &str, limit: f64) -> Result<(Vec<u8>, usize)
         ));
     }
     let text = read_text(path)?;
-    let t = Trajectory::parse(&text, limit).map_err(|e| Failure::bad_file(path, e.code(), &e))?;
+    let t = fingerlab_proto::trajectory::parse(&text, limit).map_err(|e| Failure::bad_file(path, e.code(), &e))?;
     Ok((text.into_bytes(), t.len()))
 }
 
@@ -221,7 +221,7 @@ pub fn gains(args: &GainsArgs) -> Result<(), Failure> {
     if let Some(m) = payload.as_object_mut() {
         m.retain(|_, v| !v.is_null());
     }
-    let g = remote.command(&rig(&args.rig)?, "gains", payload.to_string().into_bytes())?;
+    let g = remote.command(&rig(&args.rig)?, Command::Gains, payload.to_string().into_bytes())?;
     println!("{}: gains K {} lambda {} Kp {} Kd {} K_s {}", args.rig, g["k"], g["lambda"], g["kp"], g["kd"], g["k_s"]);
     Ok(())
 }
@@ -230,7 +230,7 @@ pub fn gains(args: &GainsArgs) -> Result<(), Failure> {
 pub fn method(args: &MethodArgs) -> Result<(), Failure> {
     let m = crate::setup::method(&args.method)?;
     let remote = Remote::connect(&args.remote)?;
-    remote.command(&rig(&args.rig)?, "method", json!({"schema": 1, "method": m}).to_string().into_bytes())?;
+    remote.command(&rig(&args.rig)?, Command::Method, json!({"schema": 1, "method": m}).to_string().into_bytes())?;
     println!("{}: method {m}", args.rig);
     Ok(())
 }
@@ -271,7 +271,7 @@ pub fn start_run(remote: &Remote, keys: &Keys, label: Option<&str>, seed: Option
     if let Some(d) = duration {
         p["duration_s"] = json!(d);
     }
-    remote.command(keys, "run", p.to_string().into_bytes())
+    remote.command(keys, Command::Run, p.to_string().into_bytes())
 }
 
 /// Maps how a run ended to the command's result.
@@ -291,7 +291,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let remote = Remote::connect(&args.remote)?;
     let keys = rig(&args.rig)?;
     if args.action == "stop" {
-        remote.command(&keys, "run", br#"{"schema":1,"action":"stop"}"#.to_vec())?;
+        remote.command(&keys, Command::Run, br#"{"schema":1,"action":"stop"}"#.to_vec())?;
         println!("{}: run stopped", args.rig);
         return Ok(());
     }
@@ -309,7 +309,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
 /// `fingerlab estop`.
 pub fn estop(args: &RigArgs) -> Result<(), Failure> {
     let remote = Remote::connect(&args.remote)?;
-    remote.command(&rig(&args.rig)?, "estop", br#"{"schema":1}"#.to_vec())?;
+    remote.command(&rig(&args.rig)?, Command::Estop, br#"{"schema":1}"#.to_vec())?;
     println!("{}: EMERGENCY STOP sent: command 0 kPa, run stopped", args.rig);
     Ok(())
 }

@@ -6,7 +6,9 @@
 //! router and the document together.
 
 use axum::body::Body;
-use axum::extract::{Path, Query, State, WebSocketUpgrade};
+use std::net::SocketAddr;
+
+use axum::extract::{ConnectInfo, Path, Query, State, WebSocketUpgrade};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use fingerlab_control::{Gains, Method, Trajectory};
@@ -17,10 +19,9 @@ use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::reply::{self, attachment, check_origin, error, ok_json, read_body};
+use super::reply::{self, check_origin, credentials, error, ok_json, read_body};
 use super::{AppState, metrics, stream};
-use crate::auth::Role;
-use crate::handler::Command;
+use fingerlab_proto::{Command, Interface, Role};
 use crate::recorder::RunManifest;
 
 /// The API's OpenAPI description (paths are added by [`routes`]).
@@ -70,16 +71,8 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_openapi))
 }
 
-/// The protocol kind of a command's payload (the prefix of its codes).
-fn kind(cmd: Command) -> &'static str {
-    match cmd {
-        Command::Reference => "trajectory",
-        other => other.name(),
-    }
-}
-
 /// A write: origin, body under its limit, then the handler.
-async fn command(app: AppState, headers: HeaderMap, body: Body, cmd: Command) -> Response {
+async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body, cmd: Command) -> Response {
     if let Err(e) = check_origin(&headers, &app.config.http) {
         return error(&e);
     }
@@ -94,14 +87,14 @@ async fn command(app: AppState, headers: HeaderMap, body: Body, cmd: Command) ->
         }
     }
     let max = if cmd == Command::Reference { app.config.http.body_limit_bytes } else { MAX_COMMAND_BYTES };
-    let payload = match read_body(body, kind(cmd), max).await {
+    let payload = match read_body(body, cmd.payload_kind(), max).await {
         Ok(p) => p,
         Err(e) => return error(&e),
     };
-    let att = attachment(&headers);
+    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http);
     let handler = app.handler.clone();
     // a million-point reference is parsed off the async threads
-    let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, att.as_deref())).await;
+    let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, &caller)).await;
     match r {
         Ok(r) => reply::reply(&r),
         Err(_) => error(&ProtoError::new("server.busy", "the command could not be run; try again")),
@@ -116,8 +109,8 @@ async fn command(app: AppState, headers: HeaderMap, body: Body, cmd: Command) ->
     responses((status = 200, body = Reply, description = "installed: points, duration, largest angle"),
         (status = 400, body = Reply, description = "refused with its code; nothing changed"),
         (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply), (status = 413, body = Reply), (status = 415, body = Reply)))]
-async fn post_reference(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Reference).await
+async fn post_reference(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Reference).await
 }
 
 /// Change any subset of k, lambda, kp, kd, k_s, all or none (zenoh `cmd/gains`).
@@ -125,8 +118,8 @@ async fn post_reference(State(app): State<AppState>, headers: HeaderMap, body: B
     request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"kp\":-0.5}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
-async fn post_gains(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Gains).await
+async fn post_gains(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Gains).await
 }
 
 /// Switch the method, bumpless (zenoh `cmd/method`).
@@ -134,8 +127,8 @@ async fn post_gains(State(app): State<AppState>, headers: HeaderMap, body: Body)
     request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"method\":\"proposed\"}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
-async fn post_method(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Method).await
+async fn post_method(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Method).await
 }
 
 /// Start or stop a run (zenoh `cmd/run`).
@@ -144,8 +137,8 @@ async fn post_method(State(app): State<AppState>, headers: HeaderMap, body: Body
         description = "`{\"schema\":1,\"action\":\"start\",\"label\":\"trial-1\",\"seed\":1,\"duration_s\":60}` or `{\"schema\":1,\"action\":\"stop\"}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
-async fn post_run(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Run).await
+async fn post_run(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Run).await
 }
 
 /// Emergency stop: command 0 kPa, safe state; always honoured for an operator (zenoh `cmd/estop`).
@@ -153,8 +146,8 @@ async fn post_run(State(app): State<AppState>, headers: HeaderMap, body: Body) -
     request_body(content = Object, content_type = "application/json", description = "empty, or `{\"schema\":1}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply)))]
-async fn post_estop(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Estop).await
+async fn post_estop(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Estop).await
 }
 
 /// Acquire, renew, release, or (admin) take over the control lease (zenoh `cmd/lease`).
@@ -162,8 +155,8 @@ async fn post_estop(State(app): State<AppState>, headers: HeaderMap, body: Body)
     request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"action\":\"acquire\"|\"renew\"|\"release\"|\"take\"}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
-async fn post_lease(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Lease).await
+async fn post_lease(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Lease).await
 }
 
 /// Fault injection, for tests; refused unless the server enables it (zenoh `cmd/fault`).
@@ -171,8 +164,8 @@ async fn post_lease(State(app): State<AppState>, headers: HeaderMap, body: Body)
     request_body(content = Object, content_type = "application/json", description = "`{\"schema\":1,\"fault\":\"stall_backend\"|\"resume_backend\"|\"overrun\",\"samples\":5}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 403, body = Reply)))]
-async fn post_fault(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Fault).await
+async fn post_fault(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Fault).await
 }
 
 /// Calibrate the camera's base direction from the newest frame, the finger at 0 kPa (zenoh `cmd/calibrate`).
@@ -180,8 +173,8 @@ async fn post_fault(State(app): State<AppState>, headers: HeaderMap, body: Body)
     request_body(content = Object, content_type = "application/json", description = "empty, or `{\"schema\":1}`"),
     security(("bearer" = [])),
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 409, body = Reply)))]
-async fn post_calibrate(State(app): State<AppState>, headers: HeaderMap, body: Body) -> Response {
-    command(app, headers, body, Command::Calibrate).await
+async fn post_calibrate(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Calibrate).await
 }
 
 /// Everything `state` holds, plus version and uptime (zenoh `status`).
@@ -193,28 +186,32 @@ async fn get_status(State(app): State<AppState>) -> Response {
 /// Who the caller is for this server.
 #[derive(Serialize, utoipa::ToSchema)]
 struct SessionInfo {
-    /// The client name (the lease holder's name when it writes).
+    /// The caller's name (the lease holder's name when it writes): the token's
+    /// configured name, or the `X-Fingerlab-Client` header, or `http-client`.
     client: String,
+    /// The caller as the lease holder is shown: `ada via http from 10.0.0.7`.
+    description: String,
     /// `viewer`, `operator`, `admin`, or null for a missing or wrong token.
     role: Option<&'static str>,
     /// Whether writes may be sent (operator or admin).
     can_write: bool,
     /// Whether the server has tokens at all (without, it binds loopback only and local writes are accepted).
     tokens_required: bool,
-    /// Why there is no role: `auth.missing_token` or `auth.bad_token`.
+    /// Why there is no role: `auth.missing_token`, `auth.bad_token`, `client.bad_name`.
     refusal: Option<&'static str>,
 }
 
 /// The caller's role from its bearer token (never echoes the token).
 #[utoipa::path(get, path = "/api/v1/session", tag = "queries", security((), ("bearer" = [])), responses((status = 200, body = SessionInfo)))]
-async fn get_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
-    let c = app.handler.caller(attachment(&headers).as_deref());
+async fn get_session(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap) -> Response {
+    let c = app.handler.caller(&credentials(&headers, peer), Interface::Http);
     ok_json(&SessionInfo {
-        client: c.client,
+        description: c.describe(),
+        client: c.name,
         role: c.role.map(Role::as_str),
         can_write: c.role >= Some(Role::Operator),
         tokens_required: app.handler.tokens_required(),
-        refusal: c.refusal,
+        refusal: c.refusal.map(|r| r.code()),
     })
 }
 
@@ -294,7 +291,7 @@ async fn get_presets() -> Response {
     responses((status = 200, body = Object, content_type = "application/json"), (status = 404, body = Reply)))]
 async fn get_preset(Path(name): Path<String>) -> Response {
     match Trajectory::preset(&name) {
-        Some(t) => reply::json(StatusCode::OK, t.to_json()),
+        Some(t) => reply::json(StatusCode::OK, fingerlab_proto::trajectory::to_json(&t)),
         None => error(
             &ProtoError::new("preset.unknown", format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"),
         ),

@@ -130,7 +130,7 @@ impl HttpAdapter {
             tokio::net::TcpListener::from_std(listener)?
         };
         runtime.spawn(async move {
-            let serve = axum::serve(listener, router).with_graceful_shutdown(async {
+            let serve = axum::serve(listener, router.into_make_service_with_connect_info::<std::net::SocketAddr>()).with_graceful_shutdown(async {
                 let _ = stopped.await;
             });
             if let Err(e) = serve.await {

@@ -1,5 +1,5 @@
 //! What HTTP adds around the handler's replies (system.md, Security): the
-//! bearer token and client name as the handler's attachment, the body read
+//! bearer token, client name and peer address as the caller's credentials, the body read
 //! under its limit, the page origin check, and error codes mapped to HTTP
 //! statuses. Bodies are the zenoh [`Reply`] itself, so an error is
 //! `{schema, ok: false, code, message, field}` over both interfaces.
@@ -8,6 +8,8 @@ use axum::body::Body;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use fingerlab_proto::{ProtoError, Reply};
+
+use crate::auth::Credentials;
 
 use crate::config::HttpConfig;
 
@@ -56,9 +58,10 @@ pub fn ok_json<T: serde::Serialize>(v: &T) -> Response {
     json(StatusCode::OK, serde_json::to_string(v).unwrap_or_default())
 }
 
-/// The handler's attachment from `Authorization: Bearer <token>` and the client header.
-/// The token is only passed on (hashed by [`crate::auth`]), never logged.
-pub fn attachment(headers: &HeaderMap) -> Option<Vec<u8>> {
+/// The caller's credentials from `Authorization: Bearer <token>`, the client
+/// header and the peer's address. The token is only passed on (hashed by
+/// [`crate::auth`]), never logged.
+pub fn credentials(headers: &HeaderMap, peer: std::net::SocketAddr) -> Credentials {
     let token = headers.get(header::AUTHORIZATION).map(|v| {
         let s = v.to_str().unwrap_or("").trim();
         match s.split_once(' ') {
@@ -67,11 +70,12 @@ pub fn attachment(headers: &HeaderMap) -> Option<Vec<u8>> {
             _ => format!("not-a-bearer-token:{s}"),
         }
     });
-    let client = headers.get(CLIENT_HEADER).and_then(|v| v.to_str().ok()).map(str::trim).filter(|c| !c.is_empty());
-    if token.is_none() && client.is_none() {
-        return None;
-    }
-    Some(serde_json::json!({"token": token, "client": client}).to_string().into_bytes())
+    let (client, malformed) = match headers.get(CLIENT_HEADER).map(|v| v.to_str().map(str::trim)) {
+        None => (None, false),
+        Some(Ok(c)) => (Some(c.to_string()), false),
+        Some(Err(_)) => (None, true),
+    };
+    Credentials { token, client, host: Some(peer.ip().to_string()), malformed }
 }
 
 /// Refuses a write (or a stream) from another site's page (CSRF): a browser
@@ -132,15 +136,16 @@ mod tests {
     }
 
     #[test]
-    fn bearer_tokens_become_attachments() {
+    fn bearer_tokens_become_credentials() {
+        let peer: std::net::SocketAddr = "10.0.0.7:5000".parse().unwrap();
         let mut h = HeaderMap::new();
-        assert_eq!(attachment(&h), None);
+        assert_eq!(credentials(&h, peer), Credentials { host: Some("10.0.0.7".into()), ..Credentials::default() });
         h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer abc"));
-        let a: serde_json::Value = serde_json::from_slice(&attachment(&h).unwrap()).unwrap();
-        assert_eq!(a["token"], "abc");
+        h.insert(CLIENT_HEADER, HeaderValue::from_static("dashboard"));
+        let c = credentials(&h, peer);
+        assert_eq!((c.token.as_deref(), c.client.as_deref()), (Some("abc"), Some("dashboard")));
         h.insert(header::AUTHORIZATION, HeaderValue::from_static("Basic abc"));
-        let a: serde_json::Value = serde_json::from_slice(&attachment(&h).unwrap()).unwrap();
-        assert_ne!(a["token"], "abc");
+        assert_ne!(credentials(&h, peer).token.as_deref(), Some("abc"));
     }
 
     #[test]
