@@ -66,14 +66,14 @@ fn host_name() -> Option<String> {
 /// Checks `--client` before anything is sent, with the rig's own rule.
 fn client_of(args: &RemoteArgs) -> Result<String, Failure> {
     match &args.client {
-        Some(c) => fingerlab_proto::validate::client_name(c).map_err(|e| Failure::refused(&e.code, e.message)),
+        Some(c) => fingerlab_proto::validate::client_name(c).map_err(|e| Failure::refused(&e.code.to_string(), e.message)),
         None => Ok(default_client()),
     }
 }
 
 /// Checks a rig id.
 pub fn rig(id: &str) -> Result<Keys, Failure> {
-    RigId::new(id).map(|r| Keys::new(&r)).map_err(|e| Failure::refused(&e.code, e.message))
+    RigId::new(id).map(|r| Keys::new(&r)).map_err(|e| Failure::refused(&e.code.to_string(), e.message))
 }
 
 impl Remote {

@@ -71,6 +71,44 @@ impl GainError {
     }
 }
 
+/// One gain's admissible range (control.md section 4) as data: the one place
+/// the bounds are written, read by [`Gains::new`] and shown to users (the
+/// dashboard checks a field against it before it sends anything).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GainBound {
+    /// The gain's field name (as in [`GainUpdate`]).
+    pub field: &'static str,
+    /// Lower bound.
+    pub min: Option<f64>,
+    /// Whether `min` itself is admissible.
+    pub min_inclusive: bool,
+    /// Upper bound (never admissible itself).
+    pub max: Option<f64>,
+    /// The rule as written in control.md section 4.
+    pub rule: &'static str,
+}
+
+impl GainBound {
+    /// Whether `v` lies within the bound (a NaN never does).
+    pub fn admits(&self, v: f64) -> bool {
+        let above = match self.min {
+            Some(m) if self.min_inclusive => v >= m,
+            Some(m) => v > m,
+            None => !v.is_nan(),
+        };
+        above && self.max.is_none_or(|m| v < m)
+    }
+}
+
+/// The bounds of control.md section 4, in the order of [`Gains::new`]'s arguments.
+pub const BOUNDS: [GainBound; 5] = [
+    GainBound { field: "k", min: Some(0.0), min_inclusive: false, max: None, rule: "K > 0" },
+    GainBound { field: "lambda", min: Some(0.0), min_inclusive: false, max: None, rule: "lambda > 0" },
+    GainBound { field: "kp", min: Some(-1.0), min_inclusive: false, max: Some(0.0), rule: "-1 < Kp < 0" },
+    GainBound { field: "kd", min: Some(0.0), min_inclusive: true, max: None, rule: "Kd >= 0" },
+    GainBound { field: "k_s", min: Some(0.0), min_inclusive: false, max: None, rule: "K_s > 0" },
+];
+
 impl Default for Gains {
     /// Table 1's design parameters, with `K_s = 0.75` equal to the twin's
     /// default (control.md section 7) so that the default controller matches
@@ -88,20 +126,11 @@ impl Gains {
                 return Err(GainError::NotFinite { name, value });
             }
         }
-        if k <= 0.0 {
-            return Err(GainError::K(k));
-        }
-        if lambda <= 0.0 {
-            return Err(GainError::Lambda(lambda));
-        }
-        if !(kp > -1.0 && kp < 0.0) {
-            return Err(GainError::Kp(kp));
-        }
-        if kd < 0.0 {
-            return Err(GainError::Kd(kd));
-        }
-        if k_s <= 0.0 {
-            return Err(GainError::Ks(k_s));
+        let errors = [GainError::K(k), GainError::Lambda(lambda), GainError::Kp(kp), GainError::Kd(kd), GainError::Ks(k_s)];
+        for ((bound, value), error) in BOUNDS.iter().zip([k, lambda, kp, kd, k_s]).zip(errors) {
+            if !bound.admits(value) {
+                return Err(error);
+            }
         }
         Ok(Self { k, lambda, kp, kd, k_s })
     }
@@ -172,6 +201,28 @@ impl GainUpdate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bounds_as_data_are_the_bounds_new_checks() {
+        let d = Gains::default();
+        let with = |field: &str, v: f64| {
+            let mut g = [d.k(), d.lambda(), d.kp(), d.kd(), d.k_s()];
+            g[BOUNDS.iter().position(|b| b.field == field).unwrap()] = v;
+            Gains::new(g[0], g[1], g[2], g[3], g[4]).is_ok()
+        };
+        for b in BOUNDS {
+            if let Some(min) = b.min {
+                assert_eq!(with(b.field, min), b.min_inclusive, "{} at its min", b.field);
+                assert!(!with(b.field, min - 1e-9), "{} below its min", b.field);
+                assert!(with(b.field, min + 1e-9), "{} above its min", b.field);
+            }
+            if let Some(max) = b.max {
+                assert!(!with(b.field, max), "{} at its max", b.field);
+                assert!(with(b.field, max - 1e-9), "{} below its max", b.field);
+            }
+            assert!(!b.admits(f64::NAN));
+        }
+    }
 
     #[test]
     fn table_1_convergence_bound() {

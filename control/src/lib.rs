@@ -38,7 +38,7 @@ pub mod twin;
 
 pub use controller::{Controller, ControllerConfig, StepOutput, U_MAX_PA};
 pub use finger::{Finger, FingerParams};
-pub use gains::{GainError, GainUpdate, Gains};
+pub use gains::{GainBound, GainError, GainUpdate, Gains};
 pub use hysteresis::{PiModel, PiParams};
 pub use method::Method;
 pub use trajectory::{Interpolation, Trajectory, TrajectoryBuilder, TrajectoryError};

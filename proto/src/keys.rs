@@ -3,6 +3,7 @@
 //! Everything lives under `fingerlab/<rig>/`. A rig id is 1-64 characters of
 //! `a-z`, `0-9`, `-` and `_`, so it can never carry a zenoh wildcard.
 
+use crate::ErrorCode;
 use crate::error::ProtoError;
 
 /// The root of every key.
@@ -21,7 +22,7 @@ impl RigId {
         if ok {
             Ok(Self(id.to_string()))
         } else {
-            Err(ProtoError::new("rig.invalid_id", format!("rig id '{id}' must be 1-64 characters of a-z, 0-9, '-' and '_'")).field("rig"))
+            Err(ProtoError::new(ErrorCode::RigInvalidId, format!("rig id '{id}' must be 1-64 characters of a-z, 0-9, '-' and '_'")).field("rig"))
         }
     }
 

@@ -15,12 +15,14 @@ pub mod command;
 pub mod error;
 pub mod json;
 pub mod keys;
+pub mod manifest;
 pub mod messages;
 pub mod run_csv;
 pub mod trajectory;
 pub mod validate;
 
 pub use command::{Command, Interface, Role};
-pub use error::ProtoError;
+pub use error::{ErrorCode, PayloadFault, ProtoError};
 pub use keys::{Keys, RigId};
+pub use manifest::RunManifest;
 pub use messages::*;

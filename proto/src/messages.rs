@@ -34,12 +34,16 @@ pub struct Reply {
     /// What an accepted command or query returns.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub data: Option<serde_json::Value>,
+    /// The HTTP status of this reply (200, or the refusal's code's): for the
+    /// HTTP adapter, never sent.
+    #[serde(skip)]
+    pub http_status: u16,
 }
 
 impl Reply {
     /// Accepted, with optional data.
     pub fn accepted(data: Option<serde_json::Value>) -> Self {
-        Self { schema: SCHEMA, ok: true, code: None, message: None, field: None, data }
+        Self { schema: SCHEMA, ok: true, code: None, message: None, field: None, data, http_status: 200 }
     }
 
     /// Rejected.
@@ -47,10 +51,11 @@ impl Reply {
         Self {
             schema: SCHEMA,
             ok: false,
-            code: Some(e.code.clone()),
+            code: Some(e.code.to_string()),
             message: Some(e.message.clone()),
             field: e.field.clone(),
             data: None,
+            http_status: e.code.http_status(),
         }
     }
 

@@ -5,7 +5,8 @@
 use fingerlab_control::{GainUpdate, Gains, Method, Trajectory};
 use serde_json::{Map, Value};
 
-use crate::error::ProtoError;
+use crate::command::Command;
+use crate::error::{ErrorCode, PayloadFault, ProtoError};
 use crate::json::{self, StrictError};
 use crate::messages::SCHEMA;
 
@@ -24,50 +25,50 @@ pub const LABEL_PUNCTUATION: &str = " -_.,:;()[]#+/@=%~";
 /// The characters besides ASCII letters and digits a client name may hold.
 pub const CLIENT_PUNCTUATION: &str = "-_.@:";
 
-/// `<kind>.too_large`: a payload of `len` bytes (`None`: unknown, over `max`) is refused.
+/// `<kind>.too_large`: a payload of `cmd` of `len` bytes (`None`: unknown, over `max`) is refused.
 /// Also used by adapters that stop reading a body at the limit (HTTP).
-pub fn too_large(kind: &str, len: Option<usize>, max: usize) -> ProtoError {
+pub fn too_large(kind: Command, len: Option<usize>, max: usize) -> ProtoError {
     let size = match len {
         Some(n) => format!("{n} bytes"),
         None => format!("over {max} bytes"),
     };
-    ProtoError::new(format!("{kind}.too_large"), format!("the payload is {size}; at most {max} bytes are accepted"))
+    ProtoError::new(ErrorCode::Payload(kind, PayloadFault::TooLarge), format!("the payload is {size}; at most {max} bytes are accepted"))
 }
 
-fn text<'a>(kind: &str, payload: &'a [u8], max: usize) -> Result<&'a str, ProtoError> {
+fn text<'a>(kind: Command, payload: &'a [u8], max: usize) -> Result<&'a str, ProtoError> {
     if payload.len() > max {
         return Err(too_large(kind, Some(payload.len()), max));
     }
     std::str::from_utf8(payload).map_err(|e| {
-        ProtoError::new(format!("{kind}.not_utf8"), format!("byte {} is not valid UTF-8; payloads are UTF-8 JSON", e.valid_up_to()))
+        ProtoError::new(ErrorCode::Payload(kind, PayloadFault::NotUtf8), format!("byte {} is not valid UTF-8; payloads are UTF-8 JSON", e.valid_up_to()))
     })
 }
 
 /// Parses a JSON object with `"schema": 1`; `allow_empty` accepts an empty payload as `{}`.
-fn object(kind: &str, payload: &[u8], allow_empty: bool) -> Result<Map<String, Value>, ProtoError> {
+fn object(kind: Command, payload: &[u8], allow_empty: bool) -> Result<Map<String, Value>, ProtoError> {
     let text = text(kind, payload, MAX_COMMAND_BYTES)?;
     if allow_empty && text.trim().is_empty() {
         return Ok(Map::new());
     }
     let value = json::parse(text).map_err(|e| match e {
-        StrictError::Syntax { .. } => ProtoError::new(format!("{kind}.syntax"), e.to_string()),
-        StrictError::DuplicateKey { ref key, .. } => ProtoError::new(format!("{kind}.duplicate_field"), e.to_string()).field(key.as_str()),
+        StrictError::Syntax { .. } => ProtoError::new(ErrorCode::Payload(kind, PayloadFault::Syntax), e.to_string()),
+        StrictError::DuplicateKey { ref key, .. } => ProtoError::new(ErrorCode::Payload(kind, PayloadFault::DuplicateField), e.to_string()).field(key.as_str()),
     })?;
     let Value::Object(map) = value else {
-        return Err(ProtoError::new(format!("{kind}.not_object"), "the payload must be a JSON object"));
+        return Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::NotObject), "the payload must be a JSON object"));
     };
     match map.get("schema") {
         Some(v) if v.as_u64() == Some(SCHEMA as u64) => Ok(map),
-        Some(v) => Err(ProtoError::new("schema.unsupported", format!("schema {v} is not supported; this server speaks schema 1")).field("schema")),
+        Some(v) => Err(ProtoError::new(ErrorCode::SchemaUnsupported, format!("schema {v} is not supported; this server speaks schema 1")).field("schema")),
         None if allow_empty && map.is_empty() => Ok(map),
-        None => Err(ProtoError::new("schema.missing", "the payload needs \"schema\": 1").field("schema")),
+        None => Err(ProtoError::new(ErrorCode::SchemaMissing, "the payload needs \"schema\": 1").field("schema")),
     }
 }
 
-fn only_fields(kind: &str, map: &Map<String, Value>, allowed: &[&str]) -> Result<(), ProtoError> {
+fn only_fields(kind: Command, map: &Map<String, Value>, allowed: &[&str]) -> Result<(), ProtoError> {
     match map.keys().find(|k| k.as_str() != "schema" && !allowed.contains(&k.as_str())) {
         Some(k) => Err(ProtoError::new(
-            format!("{kind}.unknown_field"),
+            ErrorCode::Payload(kind, PayloadFault::UnknownField),
             format!("unknown field '{k}'; the fields are {}", allowed.join(", ")),
         )
         .field(k.as_str())),
@@ -75,22 +76,22 @@ fn only_fields(kind: &str, map: &Map<String, Value>, allowed: &[&str]) -> Result
     }
 }
 
-fn number(kind: &str, map: &Map<String, Value>, name: &str) -> Result<Option<f64>, ProtoError> {
+fn number(kind: Command, map: &Map<String, Value>, name: &str) -> Result<Option<f64>, ProtoError> {
     match map.get(name) {
         None => Ok(None),
         Some(Value::Number(n)) => match n.as_f64() {
             Some(v) if v.is_finite() => Ok(Some(v)),
-            _ => Err(ProtoError::new(format!("{kind}.not_finite"), format!("{name} must be a finite number")).field(name)),
+            _ => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::NotFinite), format!("{name} must be a finite number")).field(name)),
         },
-        Some(other) => Err(ProtoError::new(format!("{kind}.wrong_type"), format!("{name} must be a number, not {}", type_name(other))).field(name)),
+        Some(other) => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a number, not {}", type_name(other))).field(name)),
     }
 }
 
-fn string<'a>(kind: &str, map: &'a Map<String, Value>, name: &str) -> Result<Option<&'a str>, ProtoError> {
+fn string<'a>(kind: Command, map: &'a Map<String, Value>, name: &str) -> Result<Option<&'a str>, ProtoError> {
     match map.get(name) {
         None => Ok(None),
         Some(Value::String(s)) => Ok(Some(s)),
-        Some(other) => Err(ProtoError::new(format!("{kind}.wrong_type"), format!("{name} must be a string, not {}", type_name(other))).field(name)),
+        Some(other) => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a string, not {}", type_name(other))).field(name)),
     }
 }
 
@@ -108,14 +109,14 @@ fn type_name(v: &Value) -> &'static str {
 /// `cmd/reference`: a trajectory as JSON (`{"schema":1,"points":[..]}`) or CSV
 /// text (`t_s,angle_rad`), each angle within `limit_rad`.
 pub fn reference(payload: &[u8], limit_rad: f64) -> Result<Trajectory, ProtoError> {
-    let text = text("trajectory", payload, MAX_REFERENCE_BYTES)?;
+    let text = text(Command::Reference, payload, MAX_REFERENCE_BYTES)?;
     crate::trajectory::parse(text, limit_rad).map_err(|e| {
         let field = match (e.line, e.column) {
             (Some(l), Some(c)) => Some(format!("line {l}, column {c}")),
             (Some(l), None) => Some(format!("line {l}")),
             _ => None,
         };
-        ProtoError { code: e.code().to_string(), message: e.to_string(), field }
+        ProtoError { code: ErrorCode::Invalid(e.code()), message: e.to_string(), field }
     })
 }
 
@@ -123,23 +124,23 @@ pub fn reference(payload: &[u8], limit_rad: f64) -> Result<Trajectory, ProtoErro
 /// `current` all or none; the result must also keep the installed reference
 /// (largest angle `reference_max_rad`) within the new convergence bound.
 pub fn gains(payload: &[u8], current: &Gains, reference_max_rad: f64) -> Result<Gains, ProtoError> {
-    let map = object("gains", payload, false)?;
+    let map = object(Command::Gains, payload, false)?;
     const FIELDS: [&str; 5] = ["k", "lambda", "kp", "kd", "k_s"];
-    only_fields("gains", &map, &FIELDS)?;
+    only_fields(Command::Gains, &map, &FIELDS)?;
     let update = GainUpdate {
-        k: number("gains", &map, "k")?,
-        lambda: number("gains", &map, "lambda")?,
-        kp: number("gains", &map, "kp")?,
-        kd: number("gains", &map, "kd")?,
-        k_s: number("gains", &map, "k_s")?,
+        k: number(Command::Gains, &map, "k")?,
+        lambda: number(Command::Gains, &map, "lambda")?,
+        kp: number(Command::Gains, &map, "kp")?,
+        kd: number(Command::Gains, &map, "kd")?,
+        k_s: number(Command::Gains, &map, "k_s")?,
     };
     if update == GainUpdate::default() {
-        return Err(ProtoError::new("gains.empty", "give at least one of k, lambda, kp, kd, k_s"));
+        return Err(ProtoError::new(ErrorCode::GainsEmpty, "give at least one of k, lambda, kp, kd, k_s"));
     }
-    let new = update.apply(current).map_err(|e| ProtoError::new(e.code(), e.to_string()).field(e.field()))?;
+    let new = update.apply(current).map_err(|e| ProtoError::new(ErrorCode::Invalid(e.code()), e.to_string()).field(e.field()))?;
     if reference_max_rad > new.reference_limit() {
         return Err(ProtoError::new(
-            "gain.breaks_reference_bound",
+            ErrorCode::GainBreaksReferenceBound,
             format!(
                 "with these gains the convergence bound of eq. 16 is {:.4} rad, below the installed reference's {reference_max_rad} rad",
                 new.convergence_bound()
@@ -152,11 +153,11 @@ pub fn gains(payload: &[u8], current: &Gains, reference_max_rad: f64) -> Result<
 
 /// `cmd/method`: `{"schema":1,"method":"proposed"}`.
 pub fn method(payload: &[u8]) -> Result<Method, ProtoError> {
-    let map = object("method", payload, false)?;
-    only_fields("method", &map, &["method"])?;
-    let id = string("method", &map, "method")?
-        .ok_or_else(|| ProtoError::new("method.missing", "give \"method\": one of the method ids").field("method"))?;
-    id.parse::<Method>().map_err(|e| ProtoError::new(e.code(), e.to_string()).field("method"))
+    let map = object(Command::Method, payload, false)?;
+    only_fields(Command::Method, &map, &["method"])?;
+    let id = string(Command::Method, &map, "method")?
+        .ok_or_else(|| ProtoError::new(ErrorCode::MethodMissing, "give \"method\": one of the method ids").field("method"))?;
+    id.parse::<Method>().map_err(|e| ProtoError::new(ErrorCode::Invalid(e.code()), e.to_string()).field("method"))
 }
 
 /// A validated `cmd/run`.
@@ -177,29 +178,29 @@ pub enum RunCmd {
 
 /// `cmd/run`: `{"schema":1,"action":"start","label":"..","seed":N,"duration_s":S}` or `{"schema":1,"action":"stop"}`.
 pub fn run(payload: &[u8]) -> Result<RunCmd, ProtoError> {
-    let map = object("run", payload, false)?;
-    only_fields("run", &map, &["action", "label", "seed", "duration_s"])?;
-    let action = string("run", &map, "action")?;
+    let map = object(Command::Run, payload, false)?;
+    only_fields(Command::Run, &map, &["action", "label", "seed", "duration_s"])?;
+    let action = string(Command::Run, &map, "action")?;
     match action {
         Some("start") => {
-            let label = string("run", &map, "label")?.map(label).transpose()?;
+            let label = string(Command::Run, &map, "label")?.map(label).transpose()?;
             let seed = match map.get("seed") {
                 None => None,
                 Some(v) => Some(v.as_u64().ok_or_else(|| {
-                    ProtoError::new("run.wrong_type", "seed must be a whole number from 0 to 2^64-1").field("seed")
+                    ProtoError::new(ErrorCode::Payload(Command::Run, PayloadFault::WrongType), "seed must be a whole number from 0 to 2^64-1").field("seed")
                 })?),
             };
-            let duration_s = number("run", &map, "duration_s")?;
+            let duration_s = number(Command::Run, &map, "duration_s")?;
             if let Some(d) = duration_s {
                 if !(d > 0.0 && d <= MAX_RUN_S) {
-                    return Err(ProtoError::new("run.duration_out_of_range", format!("duration_s must be in (0, {MAX_RUN_S}] s")).field("duration_s"));
+                    return Err(ProtoError::new(ErrorCode::RunDurationOutOfRange, format!("duration_s must be in (0, {MAX_RUN_S}] s")).field("duration_s"));
                 }
             }
             Ok(RunCmd::Start { label, seed, duration_s })
         }
         Some("stop") => Ok(RunCmd::Stop),
-        Some(other) => Err(ProtoError::new("run.unknown_action", format!("action '{other}' is not start or stop")).field("action")),
-        None => Err(ProtoError::new("run.missing_action", "give \"action\": \"start\" or \"stop\"").field("action")),
+        Some(other) => Err(ProtoError::new(ErrorCode::RunUnknownAction, format!("action '{other}' is not start or stop")).field("action")),
+        None => Err(ProtoError::new(ErrorCode::RunMissingAction, "give \"action\": \"start\" or \"stop\"").field("action")),
     }
 }
 
@@ -223,7 +224,7 @@ pub fn label(text: &str) -> Result<String, ProtoError> {
             None => "it starts or ends with a space".into(),
         };
         return Err(ProtoError::new(
-            "run.bad_label",
+            ErrorCode::RunBadLabel,
             format!("the label is refused: {why}; a label is 1 to {MAX_LABEL_CHARS} letters, digits, spaces and {LABEL_PUNCTUATION:?}, with no space at either end"),
         )
         .field("label"));
@@ -240,7 +241,7 @@ pub fn client_name(text: &str) -> Result<String, ProtoError> {
         && text.bytes().all(|b| b.is_ascii_alphanumeric() || CLIENT_PUNCTUATION.as_bytes().contains(&b));
     if !ok {
         return Err(ProtoError::new(
-            "client.bad_name",
+            ErrorCode::ClientBadName,
             format!("a client name is 1 to {MAX_CLIENT_CHARS} ASCII letters, digits and {CLIENT_PUNCTUATION:?} (e.g. ada@lab-pc)"),
         )
         .field("client"));
@@ -250,15 +251,15 @@ pub fn client_name(text: &str) -> Result<String, ProtoError> {
 
 /// `cmd/estop`: an empty payload or `{"schema":1}` (an emergency stop needs no more).
 pub fn estop(payload: &[u8]) -> Result<(), ProtoError> {
-    let map = object("estop", payload, true)?;
-    only_fields("estop", &map, &["reason"])?;
+    let map = object(Command::Estop, payload, true)?;
+    only_fields(Command::Estop, &map, &["reason"])?;
     Ok(())
 }
 
 /// `cmd/calibrate`: empty, or an empty JSON object.
 pub fn calibrate(payload: &[u8]) -> Result<(), ProtoError> {
-    let map = object("calibrate", payload, true)?;
-    only_fields("calibrate", &map, &[])?;
+    let map = object(Command::Calibrate, payload, true)?;
+    only_fields(Command::Calibrate, &map, &[])?;
     Ok(())
 }
 
@@ -277,15 +278,15 @@ pub enum LeaseCmd {
 
 /// `cmd/lease`: `{"schema":1,"action":"acquire"|"renew"|"release"|"take"}`.
 pub fn lease(payload: &[u8]) -> Result<LeaseCmd, ProtoError> {
-    let map = object("lease", payload, false)?;
-    only_fields("lease", &map, &["action"])?;
-    match string("lease", &map, "action")? {
+    let map = object(Command::Lease, payload, false)?;
+    only_fields(Command::Lease, &map, &["action"])?;
+    match string(Command::Lease, &map, "action")? {
         Some("acquire") => Ok(LeaseCmd::Acquire),
         Some("renew") => Ok(LeaseCmd::Renew),
         Some("release") => Ok(LeaseCmd::Release),
         Some("take") => Ok(LeaseCmd::Take),
-        Some(other) => Err(ProtoError::new("lease.unknown_action", format!("action '{other}' is not acquire, renew, release or take")).field("action")),
-        None => Err(ProtoError::new("lease.missing_action", "give \"action\"").field("action")),
+        Some(other) => Err(ProtoError::new(ErrorCode::LeaseUnknownAction, format!("action '{other}' is not acquire, renew, release or take")).field("action")),
+        None => Err(ProtoError::new(ErrorCode::LeaseMissingAction, "give \"action\"").field("action")),
     }
 }
 
@@ -305,16 +306,16 @@ pub enum FaultCmd {
 
 /// `cmd/fault`: `{"schema":1,"fault":"stall_backend"|"resume_backend"|"overrun","samples":N}`.
 pub fn fault(payload: &[u8]) -> Result<FaultCmd, ProtoError> {
-    let map = object("fault", payload, false)?;
-    only_fields("fault", &map, &["fault", "samples"])?;
-    match string("fault", &map, "fault")? {
+    let map = object(Command::Fault, payload, false)?;
+    only_fields(Command::Fault, &map, &["fault", "samples"])?;
+    match string(Command::Fault, &map, "fault")? {
         Some("stall_backend") => Ok(FaultCmd::StallBackend),
         Some("resume_backend") => Ok(FaultCmd::ResumeBackend),
         Some("overrun") => {
             let samples = map.get("samples").and_then(Value::as_u64).unwrap_or(5).min(1000) as u32;
             Ok(FaultCmd::Overrun { samples })
         }
-        _ => Err(ProtoError::new("fault.unknown", "fault must be stall_backend, resume_backend or overrun").field("fault")),
+        _ => Err(ProtoError::new(ErrorCode::FaultUnknown, "fault must be stall_backend, resume_backend or overrun").field("fault")),
     }
 }
 
@@ -323,7 +324,7 @@ mod tests {
     use super::*;
 
     fn code<T: std::fmt::Debug>(r: Result<T, ProtoError>) -> String {
-        r.unwrap_err().code
+        r.unwrap_err().code.to_string()
     }
 
     #[test]
@@ -378,7 +379,7 @@ mod tests {
     fn repeated_keys_are_refused_as_ambiguous() {
         let g = Gains::default();
         let e = gains(br#"{"schema":1,"kp":-0.5,"kp":0.9}"#, &g, 1.5).unwrap_err();
-        assert_eq!((e.code.as_str(), e.field.as_deref()), ("gains.duplicate_field", Some("kp")));
+        assert_eq!((e.code.to_string().as_str(), e.field.as_deref()), ("gains.duplicate_field", Some("kp")));
         assert_eq!(code(run(br#"{"schema":1,"action":"start","action":"stop"}"#)), "run.duplicate_field");
         assert_eq!(code(method(br#"{"schema":1,"schema":1,"method":"rcf"}"#)), "method.duplicate_field");
         assert_eq!(code(reference(br#"{"schema":1,"points":[{"t_s":0,"angle_rad":0.1,"angle_rad":3}]}"#, 3.0)), "trajectory.duplicate_field");
@@ -388,7 +389,7 @@ mod tests {
     fn client_names() {
         assert_eq!(client_name("ada@lab-pc").unwrap(), "ada@lab-pc");
         for bad in ["", "a b", "<svg onload=x>", "ünï", &"x".repeat(65)] {
-            assert_eq!(client_name(bad).unwrap_err().code, "client.bad_name", "{bad:?}");
+            assert_eq!(client_name(bad).unwrap_err().code, ErrorCode::ClientBadName, "{bad:?}");
         }
     }
 
@@ -397,10 +398,10 @@ mod tests {
         let t = reference(b"t_s,angle_rad\n0,0.5\n1,0.6\n", 3.0).unwrap();
         assert_eq!(t.len(), 2);
         let e = reference(b"t_s,angle_rad\n0,0.5\n0,0.6\n", 3.0).unwrap_err();
-        assert_eq!((e.code.as_str(), e.field.as_deref()), ("trajectory.time_not_increasing", Some("line 3, column 1")));
+        assert_eq!((e.code.to_string().as_str(), e.field.as_deref()), ("trajectory.time_not_increasing", Some("line 3, column 1")));
         assert_eq!(code(reference(br#"{"schema":1,"points":[{"t_s":0,"angle_rad":3.9}]}"#, 3.0)), "trajectory.angle_out_of_range");
         assert_eq!(code(reference(b"\xfe\xff", 3.0)), "trajectory.not_utf8");
         let e = reference(b"t_s,angle_rad\n0,0\n1e300,0.5\n", 3.0).unwrap_err();
-        assert_eq!((e.code.as_str(), e.field.as_deref()), ("trajectory.time_out_of_range", Some("line 3, column 1")));
+        assert_eq!((e.code.to_string().as_str(), e.field.as_deref()), ("trajectory.time_out_of_range", Some("line 3, column 1")));
     }
 }

@@ -10,7 +10,7 @@
 //! only hashes are compared or kept — never the token, never in a log.
 
 use fingerlab_proto::validate::{CLIENT_PUNCTUATION, MAX_CLIENT_CHARS, client_name};
-use fingerlab_proto::{Interface, Role};
+use fingerlab_proto::{ErrorCode, Interface, Role};
 use sha2::{Digest, Sha256};
 
 use crate::config::TokenConfig;
@@ -44,12 +44,12 @@ pub enum Refusal {
 
 impl Refusal {
     /// Stable code.
-    pub fn code(self) -> &'static str {
+    pub fn code(self) -> ErrorCode {
         match self {
-            Self::MissingToken => "auth.missing_token",
-            Self::BadToken => "auth.bad_token",
-            Self::BadClientName => "client.bad_name",
-            Self::BadAttachment => "auth.bad_attachment",
+            Self::MissingToken => ErrorCode::AuthMissingToken,
+            Self::BadToken => ErrorCode::AuthBadToken,
+            Self::BadClientName => ErrorCode::ClientBadName,
+            Self::BadAttachment => ErrorCode::AuthBadAttachment,
         }
     }
 

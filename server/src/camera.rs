@@ -18,6 +18,7 @@
 //! between the marker centroids on a frame of the straight finger at 0 kPa;
 //! it is stored in `<data_dir>/camera-calibration.json`.
 
+use fingerlab_proto::ErrorCode;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering, fence};
@@ -246,7 +247,7 @@ impl CameraShared {
     /// `max_age`, or one the vision refused, is refused.
     pub fn calibrate_from_latest(&self, max_age: Duration) -> Result<f64, ProtoError> {
         if self.frame_age().is_none_or(|a| a > max_age) {
-            return Err(ProtoError::new("camera.no_frame", "no fresh camera frame to calibrate from: is the camera process running?"));
+            return Err(ProtoError::new(ErrorCode::CameraNoFrame, "no fresh camera frame to calibrate from: is the camera process running?"));
         }
         let (detection, refusal) = {
             let d = self.detail();
@@ -254,10 +255,10 @@ impl CameraShared {
         };
         let Some(det) = detection.filter(|_| refusal.as_ref().is_none_or(|(o, _)| *o == Outcome::Uncalibrated)) else {
             let (o, why) = refusal.unwrap_or((Outcome::BadFrame, "no detection".into()));
-            return Err(ProtoError::new(o.code(), format!("the newest frame cannot calibrate: {why}")));
+            return Err(ProtoError::new(ErrorCode::Invalid(o.code()), format!("the newest frame cannot calibrate: {why}")));
         };
         let base = vision::calibrate(&det);
-        self.set_base_dir(base).map_err(|e| ProtoError::new("calibrate.io", format!("cannot store the calibration in {}: {e}", self.calibration_file.display())))?;
+        self.set_base_dir(base).map_err(|e| ProtoError::new(ErrorCode::CalibrateIo, format!("cannot store the calibration in {}: {e}", self.calibration_file.display())))?;
         Ok(base)
     }
 

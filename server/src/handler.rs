@@ -6,6 +6,7 @@
 //! loop is reached through its bounded command channel and reports back
 //! through [`Handler::on_loop_event`].
 
+use fingerlab_proto::ErrorCode;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Instant, SystemTime};
@@ -89,7 +90,7 @@ fn now_rfc3339() -> String {
     humantime::format_rfc3339_millis(SystemTime::now()).to_string()
 }
 
-fn reject(code: &str, message: impl Into<String>) -> ProtoError {
+fn reject(code: ErrorCode, message: impl Into<String>) -> ProtoError {
     ProtoError::new(code, message)
 }
 
@@ -267,7 +268,7 @@ impl Handler {
             [] | ["list"] => Ok((serde_json::to_value(self.runs.list()).unwrap_or_default(), None)),
             [id] => Ok((serde_json::to_value(self.runs.manifest(id)?).unwrap_or_default(), None)),
             [id, "samples"] => Ok((serde_json::Value::Null, Some(self.runs.samples(id)?))),
-            _ => Err(reject("runs.bad_query", format!("'runs/{rest}' is not runs, runs/<id> or runs/<id>/samples"))),
+            _ => Err(reject(ErrorCode::RunsBadQuery, format!("'runs/{rest}' is not runs, runs/<id> or runs/<id>/samples"))),
         }
     }
 
@@ -287,14 +288,14 @@ impl Handler {
                 Reply::accepted(data)
             }
             Err(e) => {
-                self.emit("rejected", Some(&e.code), format!("{cmd} from {}: {}", caller.describe(), e.message), None, &state);
+                self.emit("rejected", Some(&e.code.to_string()), format!("{cmd} from {}: {}", caller.describe(), e.message), None, &state);
                 Reply::rejected(&e)
             }
         }
     }
 
     fn send(&self, cmd: LoopCmd) -> Result<(), ProtoError> {
-        self.loop_tx.try_send(cmd).map_err(|_| reject("server.busy", "the control loop is not taking commands right now; try again"))
+        self.loop_tx.try_send(cmd).map_err(|_| reject(ErrorCode::ServerBusy, "the control loop is not taking commands right now; try again"))
     }
 
     fn apply(
@@ -309,13 +310,13 @@ impl Handler {
         let role = match (caller.role, caller.refusal) {
             (Some(r), _) => r,
             (None, Some(refusal)) => return Err(reject(refusal.code(), refusal.message())),
-            (None, None) => return Err(reject("auth.missing_token", "this rig needs a token for writes")),
+            (None, None) => return Err(reject(ErrorCode::AuthMissingToken, "this rig needs a token for writes")),
         };
         if role < cmd.required_role() {
-            return Err(reject("auth.forbidden", format!("a {role} token cannot change the rig; writes need {}", cmd.required_role())));
+            return Err(reject(ErrorCode::AuthForbidden, format!("a {role} token cannot change the rig; writes need {}", cmd.required_role())));
         }
         if cmd == Command::Fault && !self.config.fault_injection {
-            return Err(reject("fault.disabled", "fault injection is off on this server (fault_injection = false)"));
+            return Err(reject(ErrorCode::FaultDisabled, "fault injection is off on this server (fault_injection = false)"));
         }
         // 2. the lease (checked now, taken only once the command is valid)
         let timeout = self.config.lease.timeout_s;
@@ -332,7 +333,7 @@ impl Handler {
             // an emergency stop is always honoured; an admin may take over
             if cmd != Command::Estop && !take {
                 if lease_cmd == Some(LeaseCmd::Take) {
-                    return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
+                    return Err(reject(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
                 }
                 let how = if self.auth.enabled() {
                     "or ask an admin to take it over (cmd/lease with action \"take\")"
@@ -340,7 +341,7 @@ impl Handler {
                     "or take it over yourself: cmd/lease with action \"take\" (`fingerlab lease <rig> take`)"
                 };
                 return Err(reject(
-                    "lease.held",
+                    ErrorCode::LeaseHeld,
                     format!("the control lease is held by {holder}; it expires in {left:.0} s without news from them: wait, {how}"),
                 ));
             }
@@ -356,7 +357,7 @@ impl Handler {
                 // the gains may have changed while it was parsed
                 if t.max_angle() > state.gains.reference_limit() {
                     return Err(reject(
-                        "trajectory.angle_out_of_range",
+                        ErrorCode::Invalid("trajectory.angle_out_of_range"),
                         format!("the reference reaches {} rad, beyond {:.4} rad for the current gains", t.max_angle(), state.gains.reference_limit()),
                     ));
                 }
@@ -384,7 +385,7 @@ impl Handler {
                 RunCmd::Start { label, seed, duration_s } => Some(self.start_run(state, caller, label, seed, duration_s)?),
                 RunCmd::Stop => {
                     if !state.run.active {
-                        return Err(reject("run.not_active", "no run is active"));
+                        return Err(reject(ErrorCode::RunNotActive, "no run is active"));
                     }
                     self.send(LoopCmd::Stop)?;
                     state.stopping = true;
@@ -394,7 +395,7 @@ impl Handler {
             Command::Estop => {
                 validate::estop(payload)?;
                 // blocking send: an emergency stop must never be dropped
-                self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject("server.stopped", "the control loop has ended"))?;
+                self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject(ErrorCode::ServerStopped, "the control loop has ended"))?;
                 state.stopping = state.run.active;
                 self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.describe()), seq, state);
                 None
@@ -409,10 +410,10 @@ impl Handler {
                         return Ok(None);
                     }
                     LeaseCmd::Take if !may_take => {
-                        return Err(reject("auth.forbidden", "taking over the lease needs an admin token"));
+                        return Err(reject(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
                     }
                     LeaseCmd::Renew if state.lease.as_ref().is_none_or(|l| !l.holder.same_holder(caller)) => {
-                        return Err(reject("lease.not_held", "you do not hold the lease; acquire it first"));
+                        return Err(reject(ErrorCode::LeaseNotHeld, "you do not hold the lease; acquire it first"));
                     }
                     _ => {}
                 }
@@ -424,14 +425,14 @@ impl Handler {
             Command::Calibrate => {
                 validate::calibrate(payload)?;
                 let Some(camera) = self.camera.get() else {
-                    return Err(reject("calibrate.no_camera", "this rig measures without a camera (measurement = \"twin\"): nothing to calibrate"));
+                    return Err(reject(ErrorCode::CalibrateNoCamera, "this rig measures without a camera (measurement = \"twin\"): nothing to calibrate"));
                 };
                 if state.run.active {
-                    return Err(reject("calibrate.busy", "a run is active: calibrate between runs, with the finger at rest at 0 kPa"));
+                    return Err(reject(ErrorCode::CalibrateBusy, "a run is active: calibrate between runs, with the finger at rest at 0 kPa"));
                 }
                 let u = f64::from_bits(self.shared.last_command_bits.load(Ordering::Relaxed));
                 if u != 0.0 {
-                    return Err(reject("calibrate.pressure", format!("the command is {:.2} kPa: calibration needs the finger at 0 kPa", u / 1e3)));
+                    return Err(reject(ErrorCode::CalibratePressure, format!("the command is {:.2} kPa: calibration needs the finger at 0 kPa", u / 1e3)));
                 }
                 let base = camera.calibrate_from_latest(self.stale_after())?;
                 self.emit("camera", Some("camera.calibrated"), format!("base direction {base:.5} rad, calibrated by {}", caller.describe()), seq, state);
@@ -460,15 +461,15 @@ impl Handler {
         duration_s: Option<f64>,
     ) -> Result<serde_json::Value, ProtoError> {
         if state.run.active && !state.stopping {
-            return Err(reject("run.already_active", format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
+            return Err(reject(ErrorCode::RunAlreadyActive, format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
         }
         if let Some(camera) = self.camera.get() {
             let st = camera.status(self.stale_after());
             if !st.frames_arriving {
-                return Err(reject("run.no_measurement", "no camera frames are arriving: start the camera process (or wait for the server to restart it)"));
+                return Err(reject(ErrorCode::RunNoMeasurement, "no camera frames are arriving: start the camera process (or wait for the server to restart it)"));
             }
             if !st.calibrated {
-                return Err(reject("run.uncalibrated", "the camera is not calibrated: send cmd/calibrate with the finger at rest at 0 kPa"));
+                return Err(reject(ErrorCode::RunUncalibrated, "the camera is not calibrated: send cmd/calibrate with the finger at rest at 0 kPa"));
             }
         }
         let dt = 1.0 / self.config.rate_hz;
@@ -476,11 +477,11 @@ impl Handler {
         // a reference is at most a day long, and so is duration_s; checked
         // again here so that no planned length can ever overflow
         if !(duration.is_finite() && duration <= validate::MAX_RUN_S) {
-            return Err(reject("run.duration_out_of_range", format!("a run lasts at most {} s; give a shorter duration_s", validate::MAX_RUN_S)));
+            return Err(reject(ErrorCode::RunDurationOutOfRange, format!("a run lasts at most {} s; give a shorter duration_s", validate::MAX_RUN_S)));
         }
         let samples = fingerlab_control::sim::sample_count(duration, dt);
         if samples == 0 {
-            return Err(reject("run.duration_out_of_range", "the run would have no samples; give duration_s or a longer reference"));
+            return Err(reject(ErrorCode::RunDurationOutOfRange, "the run would have no samples; give duration_s or a longer reference"));
         }
         let number = state.next_run;
         let stamp: String = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().chars().filter(|c| c.is_ascii_alphanumeric()).collect();
@@ -511,7 +512,7 @@ impl Handler {
             columns: fingerlab_proto::run_csv::COLUMNS.iter().map(|c| c.to_string()).collect(),
         };
         // the recorder hears of the run before the loop produces its first sample
-        self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject("server.stopped", "the recorder has ended"))?;
+        self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject(ErrorCode::ServerStopped, "the recorder has ended"))?;
         self.send(LoopCmd::Start { run: number, seed, samples: samples as u64 })?;
         state.next_run += 1;
         state.stopping = false;

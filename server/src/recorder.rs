@@ -25,59 +25,10 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError, select};
 use fingerlab_control::sim::Sample;
 use fingerlab_proto::EventMsg;
+use serde::Serialize;
 use fingerlab_proto::run_csv;
-use serde::{Deserialize, Serialize};
+pub use fingerlab_proto::RunManifest;
 
-/// Everything a run's manifest holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct RunManifest {
-    /// Always 1.
-    pub schema: u32,
-    /// Run id (folder name).
-    pub run_id: String,
-    /// Run number since the server started.
-    pub run_number: u64,
-    /// Rig id.
-    pub rig: String,
-    /// Operator's label.
-    pub label: Option<String>,
-    /// Who started it.
-    pub started_by: String,
-    /// Method at start.
-    #[schema(value_type = String)]
-    pub method: fingerlab_control::Method,
-    /// Gains at start.
-    pub gains: fingerlab_proto::GainsMsg,
-    /// The reference.
-    pub reference: fingerlab_proto::ReferenceInfo,
-    /// Sample period (s).
-    pub dt_s: f64,
-    /// Twin seed.
-    pub seed: u64,
-    /// Backend name.
-    pub backend: String,
-    /// Twin parameters, when the backend is the twin.
-    #[schema(value_type = Option<Object>)]
-    pub twin: Option<fingerlab_control::TwinParams>,
-    /// Server version.
-    pub version: String,
-    /// Wall-clock start (RFC 3339).
-    pub started_at: String,
-    /// Wall-clock stop.
-    pub stopped_at: Option<String>,
-    /// `running`, `completed`, `stopped`, `tripped`, `shutdown` or `interrupted`.
-    pub status: String,
-    /// Stable code of why it stopped.
-    pub stop_code: Option<String>,
-    /// Samples written.
-    pub samples: u64,
-    /// Samples planned.
-    pub planned_samples: u64,
-    /// Samples the loop produced but the recorder queue could not take.
-    pub dropped_samples: u64,
-    /// Column names of samples.csv.
-    pub columns: Vec<String>,
-}
 
 /// Control messages to the recorder (samples come on their own channel).
 #[derive(Debug)]

@@ -2,6 +2,7 @@
 //! A run cut short by a crash is still readable: its samples up to the last
 //! complete line, and a manifest marked `interrupted` at the next start.
 
+use fingerlab_proto::ErrorCode;
 use std::path::{Path, PathBuf};
 
 use fingerlab_proto::ProtoError;
@@ -16,7 +17,7 @@ pub struct Runs {
 
 fn check_id(id: &str) -> Result<(), ProtoError> {
     let ok = !id.is_empty() && id.len() <= 128 && id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
-    if ok { Ok(()) } else { Err(ProtoError::new("runs.bad_id", format!("'{id}' is not a run id")).field("run_id")) }
+    if ok { Ok(()) } else { Err(ProtoError::new(ErrorCode::RunsBadId, format!("'{id}' is not a run id")).field("run_id")) }
 }
 
 impl Runs {
@@ -41,15 +42,15 @@ impl Runs {
     pub fn manifest(&self, id: &str) -> Result<RunManifest, ProtoError> {
         check_id(id)?;
         let bytes = std::fs::read(self.dir.join(id).join("manifest.json"))
-            .map_err(|_| ProtoError::new("runs.not_found", format!("no run '{id}'")).field("run_id"))?;
-        serde_json::from_slice(&bytes).map_err(|e| ProtoError::new("runs.corrupt", format!("run '{id}': manifest unreadable: {e}")))
+            .map_err(|_| ProtoError::new(ErrorCode::RunsNotFound, format!("no run '{id}'")).field("run_id"))?;
+        serde_json::from_slice(&bytes).map_err(|e| ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': manifest unreadable: {e}")))
     }
 
     /// One run's samples as CSV text, up to the last complete line.
     pub fn samples(&self, id: &str) -> Result<String, ProtoError> {
         self.manifest(id)?;
         let mut text = std::fs::read_to_string(self.dir.join(id).join("samples.csv"))
-            .map_err(|e| ProtoError::new("runs.corrupt", format!("run '{id}': samples unreadable: {e}")))?;
+            .map_err(|e| ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': samples unreadable: {e}")))?;
         if let Some(end) = text.rfind('\n') {
             text.truncate(end + 1);
         }
@@ -64,12 +65,12 @@ impl Runs {
             "samples.csv" => "text/csv",
             "events.jsonl" => "application/jsonl",
             _ => {
-                return Err(ProtoError::new("runs.not_found", format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'"))
+                return Err(ProtoError::new(ErrorCode::RunsNotFound, format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'"))
                     .field("name"));
             }
         };
         let bytes = std::fs::read(self.dir.join(id).join(name))
-            .map_err(|e| ProtoError::new("runs.corrupt", format!("run '{id}': {name} unreadable: {e}")))?;
+            .map_err(|e| ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': {name} unreadable: {e}")))?;
         Ok((bytes, content_type))
     }
 

@@ -5,6 +5,7 @@
 //! Queries are handed from zenoh's callback to a worker thread, so a slow
 //! command (a million-point reference) never holds up zenoh's own threads.
 
+use fingerlab_proto::ErrorCode;
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -228,5 +229,5 @@ fn send_reply(query: &Query, reply: &Reply) {
 }
 
 fn reply_busy(query: &Query) {
-    send_reply(query, &Reply::rejected(&ProtoError::new("server.busy", "too many queries waiting; try again")));
+    send_reply(query, &Reply::rejected(&ProtoError::new(ErrorCode::ServerBusy, "too many queries waiting; try again")));
 }

@@ -5,6 +5,7 @@
 //! OpenAPI annotation and is registered once, in [`routes`], which yields the
 //! router and the document together.
 
+use fingerlab_proto::ErrorCode;
 use axum::body::Body;
 use std::net::SocketAddr;
 
@@ -22,7 +23,7 @@ use utoipa_axum::routes;
 use super::reply::{self, check_origin, credentials, error, ok_json, read_body};
 use super::{AppState, metrics, stream};
 use fingerlab_proto::{Command, Interface, Role};
-use crate::recorder::RunManifest;
+use fingerlab_proto::RunManifest;
 
 /// The API's OpenAPI description (paths are added by [`routes`]).
 #[derive(utoipa::OpenApi)]
@@ -81,13 +82,13 @@ async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body
         let mime = ct.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
         if !matches!(mime.as_str(), "application/json" | "text/csv") {
             return error(&ProtoError::new(
-                "http.unsupported_media_type",
+                ErrorCode::HttpUnsupportedMediaType,
                 format!("Content-Type '{ct}' is not accepted for a reference; send application/json or text/csv"),
             ));
         }
     }
     let max = if cmd == Command::Reference { app.config.http.body_limit_bytes } else { MAX_COMMAND_BYTES };
-    let payload = match read_body(body, cmd.payload_kind(), max).await {
+    let payload = match read_body(body, cmd, max).await {
         Ok(p) => p,
         Err(e) => return error(&e),
     };
@@ -97,7 +98,7 @@ async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body
     let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, &caller)).await;
     match r {
         Ok(r) => reply::reply(&r),
-        Err(_) => error(&ProtoError::new("server.busy", "the command could not be run; try again")),
+        Err(_) => error(&ProtoError::new(ErrorCode::ServerBusy, "the command could not be run; try again")),
     }
 }
 
@@ -198,7 +199,7 @@ struct SessionInfo {
     /// Whether the server has tokens at all (without, it binds loopback only and local writes are accepted).
     tokens_required: bool,
     /// Why there is no role: `auth.missing_token`, `auth.bad_token`, `client.bad_name`.
-    refusal: Option<&'static str>,
+    refusal: Option<String>,
 }
 
 /// The caller's role from its bearer token (never echoes the token).
@@ -211,7 +212,7 @@ async fn get_session(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo
         role: c.role.map(Role::as_str),
         can_write: c.role >= Some(Role::Operator),
         tokens_required: app.handler.tokens_required(),
-        refusal: c.refusal.map(|r| r.code()),
+        refusal: c.refusal.map(|r| r.code().to_string()),
     })
 }
 
@@ -230,17 +231,12 @@ struct Bound {
     rule: &'static str,
 }
 
-/// The bounds of control.md section 4 as data, for the dashboard's in-page
-/// check; a unit test checks them against [`Gains::new`] at every edge.
+/// The bounds of control.md section 4 as control writes them, for the dashboard's in-page check.
 fn gain_bounds() -> Vec<Bound> {
-    let b = |field, min, min_inclusive, max, rule| Bound { field, min, min_inclusive, max, rule };
-    vec![
-        b("k", Some(0.0), false, None, "K > 0"),
-        b("lambda", Some(0.0), false, None, "lambda > 0"),
-        b("kp", Some(-1.0), false, Some(0.0), "-1 < Kp < 0"),
-        b("kd", Some(0.0), true, None, "Kd >= 0"),
-        b("k_s", Some(0.0), false, None, "K_s > 0"),
-    ]
+    fingerlab_control::gains::BOUNDS
+        .iter()
+        .map(|b| Bound { field: b.field, min: b.min, min_inclusive: b.min_inclusive, max: b.max, rule: b.rule })
+        .collect()
 }
 
 /// What the dashboard checks before it sends anything.
@@ -293,7 +289,7 @@ async fn get_preset(Path(name): Path<String>) -> Response {
     match Trajectory::preset(&name) {
         Some(t) => reply::json(StatusCode::OK, fingerlab_proto::trajectory::to_json(&t)),
         None => error(
-            &ProtoError::new("preset.unknown", format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"),
+            &ProtoError::new(ErrorCode::PresetUnknown, format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"),
         ),
     }
 }
@@ -357,9 +353,15 @@ async fn get_run_scores(State(app): State<AppState>, Path(id): Path<String>) -> 
         Ok(x) => x,
         Err(e) => return error(&e),
     };
-    let cols = csv_columns(&csv, &["t_s", "reference_rad", "angle_rad", "true_angle_rad"]);
-    let [t, r, y, truth] = cols;
-    let has_truth = truth.iter().any(|v| v.is_finite() && *v != 0.0);
+    let table = match fingerlab_proto::run_csv::Table::parse(&csv) {
+        Ok(t) => Some(t),
+        // a run that tripped before its first sample has a header only
+        Err(e) if e.code == "run.empty" => None,
+        Err(e) => return error(&ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': samples.csv: {}", e.message))),
+    };
+    let col = |name: &str| table.as_ref().and_then(|t| t.column(name).ok()).unwrap_or_default();
+    let (t, r, y, truth) = (col("t_s"), col("reference_rad"), col("angle_rad"), col("true_angle_rad"));
+    let has_truth = truth.iter().any(|v| *v != 0.0);
     ok_json(&RunScores {
         run_id: m.run_id,
         method: m.method.id().into(),
@@ -367,23 +369,6 @@ async fn get_run_scores(State(app): State<AppState>, Path(id): Path<String>) -> 
         measured: fingerlab_control::score::score(&t, &r, &y),
         truth: has_truth.then(|| fingerlab_control::score::score(&t, &r, &truth)),
     })
-}
-
-/// Columns of a run CSV by name (a missing column is empty; an unreadable cell is NaN).
-fn csv_columns<const N: usize>(csv: &str, names: &[&str; N]) -> [Vec<f64>; N] {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let idx: Vec<Option<usize>> = names.iter().map(|n| header.iter().position(|h| h == n)).collect();
-    let mut out: [Vec<f64>; N] = std::array::from_fn(|_| Vec::new());
-    for line in lines {
-        let cells: Vec<&str> = line.split(',').collect();
-        for (k, i) in idx.iter().enumerate() {
-            if let Some(i) = i {
-                out[k].push(cells.get(*i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN));
-            }
-        }
-    }
-    out
 }
 
 /// One of the recording's own files: `manifest.json`, `samples.csv` or `events.jsonl`.
@@ -417,7 +402,7 @@ async fn get_stream(
     };
     match ws {
         Ok(ws) => ws.on_upgrade(move |socket| stream::client(socket, app, p)),
-        Err(e) => error(&ProtoError::new("stream.not_websocket", format!("/api/v1/stream is a WebSocket; open it with a WebSocket client ({e})"))),
+        Err(e) => error(&ProtoError::new(ErrorCode::StreamNotWebsocket, format!("/api/v1/stream is a WebSocket; open it with a WebSocket client ({e})"))),
     }
 }
 
@@ -427,11 +412,11 @@ async fn get_stream(
         (status = 503, body = Reply, description = "camera.no_frame")))]
 async fn get_camera(State(app): State<AppState>) -> Response {
     let Some(camera) = app.camera.clone() else {
-        return error(&ProtoError::new("camera.none", "this server has no camera configured; the twin's angle comes from its measurement model"));
+        return error(&ProtoError::new(ErrorCode::CameraNone, "this server has no camera configured; the twin's angle comes from its measurement model"));
     };
     match tokio::task::spawn_blocking(move || camera()).await.ok().flatten() {
         Some(jpeg) => (StatusCode::OK, [(header::CONTENT_TYPE, "image/jpeg"), (header::CACHE_CONTROL, "no-store")], jpeg).into_response(),
-        None => error(&ProtoError::new("camera.no_frame", "the camera has not delivered a frame yet")),
+        None => error(&ProtoError::new(ErrorCode::CameraNoFrame, "the camera has not delivered a frame yet")),
     }
 }
 
@@ -450,7 +435,7 @@ async fn get_openapi(State(app): State<AppState>) -> Response {
 
 /// Unknown API paths: a JSON 404.
 pub async fn not_found(uri: axum::http::Uri) -> Response {
-    error(&ProtoError::new("http.not_found", format!("no route {}; see /api/v1/openapi.json", uri.path())))
+    error(&ProtoError::new(ErrorCode::HttpNotFound, format!("no route {}; see /api/v1/openapi.json", uri.path())))
 }
 
 /// `/` when the dashboard is not built.
@@ -467,35 +452,3 @@ pub async fn no_dashboard(State(app): State<AppState>, uri: axum::http::Uri) -> 
     (StatusCode::NOT_FOUND, [(header::CONTENT_TYPE, "text/html; charset=utf-8")], page).into_response()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn gain_bounds_match_the_controller() {
-        let d = Gains::default();
-        let with = |field: &str, v: f64| {
-            let mut g = [d.k(), d.lambda(), d.kp(), d.kd(), d.k_s()];
-            let i = ["k", "lambda", "kp", "kd", "k_s"].iter().position(|f| *f == field).unwrap();
-            g[i] = v;
-            Gains::new(g[0], g[1], g[2], g[3], g[4]).is_ok()
-        };
-        for b in gain_bounds() {
-            if let Some(min) = b.min {
-                assert_eq!(with(b.field, min), b.min_inclusive, "{} at its min", b.field);
-                assert!(!with(b.field, min - 1e-9), "{} below its min", b.field);
-                assert!(with(b.field, min + 1e-9), "{} above its min", b.field);
-            }
-            if let Some(max) = b.max {
-                assert!(!with(b.field, max), "{} at its max", b.field);
-                assert!(with(b.field, max - 1e-9), "{} below its max", b.field);
-            }
-        }
-    }
-
-    #[test]
-    fn csv_columns_by_name() {
-        let [t, y] = csv_columns("t_s,x,angle_rad\n0,9,1\n0.1,9,2\n", &["t_s", "angle_rad"]);
-        assert_eq!((t, y), (vec![0.0, 0.1], vec![1.0, 2.0]));
-    }
-}

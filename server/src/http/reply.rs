@@ -4,6 +4,7 @@
 //! statuses. Bodies are the zenoh [`Reply`] itself, so an error is
 //! `{schema, ok: false, code, message, field}` over both interfaces.
 
+use fingerlab_proto::ErrorCode;
 use axum::body::Body;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -16,23 +17,6 @@ use crate::config::HttpConfig;
 /// Header naming the client (the lease holder's name) when a token does not.
 pub const CLIENT_HEADER: &str = "x-fingerlab-client";
 
-/// The HTTP status of a refusal, from its stable code.
-pub fn status_for(code: &str) -> StatusCode {
-    match code {
-        "auth.missing_token" | "auth.bad_token" => StatusCode::UNAUTHORIZED,
-        "auth.forbidden" | "fault.disabled" | "http.cross_origin" => StatusCode::FORBIDDEN,
-        "lease.held" | "lease.not_held" | "run.already_active" | "run.not_active" | "calibrate.busy" | "calibrate.pressure" => {
-            StatusCode::CONFLICT
-        }
-        "runs.not_found" | "camera.none" | "calibrate.no_camera" | "http.not_found" | "preset.unknown" => StatusCode::NOT_FOUND,
-        "server.busy" | "server.stopped" | "camera.no_frame" => StatusCode::SERVICE_UNAVAILABLE,
-        "runs.corrupt" | "calibrate.io" => StatusCode::INTERNAL_SERVER_ERROR,
-        "http.unsupported_media_type" => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-        c if c.ends_with(".too_large") => StatusCode::PAYLOAD_TOO_LARGE,
-        _ => StatusCode::BAD_REQUEST,
-    }
-}
-
 /// A JSON response with a status.
 pub fn json(status: StatusCode, body: String) -> Response {
     (status, [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))], body).into_response()
@@ -40,7 +24,7 @@ pub fn json(status: StatusCode, body: String) -> Response {
 
 /// A reply: 200 when accepted, else the status of its code (401s say `Bearer`).
 pub fn reply(r: &Reply) -> Response {
-    let status = if r.ok { StatusCode::OK } else { status_for(r.code.as_deref().unwrap_or("")) };
+    let status = StatusCode::from_u16(r.http_status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
     let mut resp = json(status, r.to_json());
     if status == StatusCode::UNAUTHORIZED {
         resp.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
@@ -90,7 +74,7 @@ pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoEr
         return Ok(());
     }
     Err(ProtoError::new(
-        "http.cross_origin",
+        ErrorCode::HttpCrossOrigin,
         format!("requests from a page at {origin} are refused; add the origin to http.cors_origins to allow it"),
     ))
 }
@@ -98,14 +82,14 @@ pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoEr
 /// Reads a body of at most `max` bytes. A longer one is read to its end (up
 /// to a cap, so the client sees the answer) and refused with the same
 /// `<kind>.too_large` code and sentence as over zenoh.
-pub async fn read_body(body: Body, kind: &str, max: usize) -> Result<Vec<u8>, ProtoError> {
+pub async fn read_body(body: Body, kind: fingerlab_proto::Command, max: usize) -> Result<Vec<u8>, ProtoError> {
     use http_body_util::BodyExt;
     let cap = max.saturating_mul(2).saturating_add(1 << 20);
     let mut body = body;
     let mut out = Vec::new();
     let mut total = 0usize;
     while let Some(frame) = body.frame().await {
-        let frame = frame.map_err(|e| ProtoError::new("http.body", format!("the request body could not be read: {e}")))?;
+        let frame = frame.map_err(|e| ProtoError::new(ErrorCode::HttpBody, format!("the request body could not be read: {e}")))?;
         if let Some(data) = frame.data_ref() {
             total += data.len();
             if total <= max {
@@ -126,13 +110,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn codes_map_to_statuses() {
-        assert_eq!(status_for("auth.missing_token"), StatusCode::UNAUTHORIZED);
-        assert_eq!(status_for("auth.forbidden"), StatusCode::FORBIDDEN);
-        assert_eq!(status_for("lease.held"), StatusCode::CONFLICT);
-        assert_eq!(status_for("runs.not_found"), StatusCode::NOT_FOUND);
-        assert_eq!(status_for("trajectory.too_large"), StatusCode::PAYLOAD_TOO_LARGE);
-        assert_eq!(status_for("gain.kp_out_of_range"), StatusCode::BAD_REQUEST);
+    fn refusals_carry_their_code_s_status() {
+        let status = |c| reply(&Reply::rejected(&ProtoError::new(c, "x"))).status();
+        assert_eq!(status(ErrorCode::AuthMissingToken), StatusCode::UNAUTHORIZED);
+        assert_eq!(status(ErrorCode::LeaseHeld), StatusCode::CONFLICT);
+        assert_eq!(status(ErrorCode::Invalid("gain.kp_out_of_range")), StatusCode::BAD_REQUEST);
+        assert_eq!(reply(&Reply::accepted(None)).status(), StatusCode::OK);
     }
 
     #[test]

@@ -20,6 +20,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use axum::extract::ws::{Message, WebSocket};
+use fingerlab_proto::ErrorCode;
 use fingerlab_proto::{EventMsg, ProtoError, StateMsg};
 use serde::{Deserialize, Serialize};
 use tokio::sync::broadcast::{self, error::RecvError};
@@ -110,7 +111,10 @@ fn positive(name: &str, v: Option<&str>, default: f64, max: f64) -> Result<f64, 
     let Some(text) = v else { return Ok(default) };
     match text.parse::<f64>() {
         Ok(x) if x.is_finite() && x > 0.0 && x <= max => Ok(x),
-        _ => Err(ProtoError::new(format!("stream.bad_{}", name.trim_end_matches("_hz")), format!("{name} = '{text}' must be a number in (0, {max}]"))
+        _ => Err(ProtoError::new(
+            if name == "frame_hz" { ErrorCode::StreamBadFrame } else { ErrorCode::StreamBadRate },
+            format!("{name} = '{text}' must be a number in (0, {max}]"),
+        )
             .field(name)),
     }
 }
