@@ -128,18 +128,6 @@ pub fn hash_token(token: &str) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Whether a zenoh endpoint (or an HTTP `host:port`) is on loopback only.
-pub fn is_loopback_endpoint(endpoint: &str) -> bool {
-    let addr = endpoint.split_once('/').map(|(_, a)| a).unwrap_or(endpoint);
-    let host = addr.split('#').next().unwrap_or(addr);
-    let host = match host.rsplit_once(':') {
-        Some((h, _)) => h,
-        None => host,
-    };
-    let host = host.trim_start_matches('[').trim_end_matches(']');
-    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
-}
-
 /// The configured tokens, as hashes.
 #[derive(Debug, Clone)]
 pub struct Auth {
@@ -286,14 +274,5 @@ mod tests {
         let t = tokens();
         let http = t.identify(&Credentials { token: Some("op-secret".into()), host: Some("10.0.0.7".into()), ..Default::default() }, Interface::Http);
         assert!(http.same_holder(&zenoh(&t, br#"{"token":"op-secret","client":"lab-pc"}"#)));
-    }
-
-    #[test]
-    fn loopback_endpoints() {
-        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
-        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
-        assert!(is_loopback_endpoint("tcp/localhost:7447"));
-        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
-        assert!(!is_loopback_endpoint("tcp/192.168.1.2:7447"));
     }
 }

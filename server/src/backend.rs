@@ -1,16 +1,13 @@
 //! Backends: what the loop commands and reads each sample. The digital twin
 //! is the default; the serial backend (microcontroller and regulator,
-//! [`crate::serial_backend`]) and the camera's measurement source sit behind
-//! the same traits.
-
-use std::sync::Arc;
-use std::time::Duration;
+//! [`crate::serial`]) and the camera's measurement source sit behind the
+//! same traits. Which one runs is chosen where the server is wired
+//! ([`crate::server`]); this module knows none of them but the twin.
 
 use fingerlab_control::twin::TwinTruth;
 use fingerlab_control::{Twin, TwinParams};
 
-use crate::config::ServerConfig;
-use crate::serial_backend::{LinkCounters, SerialBackend};
+use crate::trip::Trip;
 
 /// What a backend reports at the start of a sample.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -66,8 +63,8 @@ pub trait MeasurementSource: Send {
     /// supervisor's limit).
     fn angle(&mut self, reading: &Reading) -> Option<f64>;
     /// Which trip a run of missing angles means (the cause of the last `None`).
-    fn missing_trip(&self) -> crate::supervisor::Trip {
-        crate::supervisor::Trip::MeasurementMissing
+    fn missing_trip(&self) -> Trip {
+        Trip::MeasurementMissing
     }
 }
 
@@ -127,21 +124,4 @@ impl Backend for TwinBackend {
     fn set_stalled(&mut self, stalled: bool) {
         self.stalled = stalled;
     }
-}
-
-/// A backend, and the serial link's counters when it is `serial`.
-pub type Configured = (Box<dyn Backend>, Option<Arc<LinkCounters>>);
-
-/// The configured backend for a loop of period `dt_s`, and the serial link's
-/// counters when it is `serial` (it waits up to 1 s for the board at start).
-pub fn from_config(cfg: &ServerConfig, dt_s: f64) -> anyhow::Result<Configured> {
-    if cfg.backend == "serial" {
-        let b = SerialBackend::start(&cfg.serial, dt_s, Duration::from_secs(1))
-            .map_err(|e| anyhow::anyhow!("serial backend on {}: {e}", cfg.serial.device.display()))?;
-        let c = b.counters();
-        return Ok((Box::new(b), Some(c)));
-    }
-    let t = &cfg.twin;
-    let b = TwinBackend::new(&t.plant, dt_s, t.seed, t.reset_on_run).map_err(|e| anyhow::anyhow!("twin: {e}"))?;
-    Ok((Box::new(b), None))
 }

@@ -17,11 +17,11 @@ pub struct ServerConfig {
     pub rate_hz: f64,
     /// Backend: `twin` (the digital twin of control.md section 7) or `serial`
     /// (the rig's microcontroller, `[serial]`).
-    pub backend: String,
+    pub backend: BackendKind,
     /// Where the loop's angle comes from: `camera` (frames from the camera
     /// process through iceoryx2 and the vision, `[camera]`) or `twin` (the
     /// twin's measurement model, no images; also runs at up to 1 kHz).
-    pub measurement: String,
+    pub measurement: MeasurementKind,
     /// The method at start (control.md section 6).
     pub method: Method,
     /// The reference installed at start: a preset name or a trajectory file.
@@ -54,13 +54,76 @@ pub struct ServerConfig {
     pub fault_injection: bool,
 }
 
+/// Which plant the loop drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendKind {
+    /// The digital twin (control.md section 7).
+    Twin,
+    /// The rig's microcontroller over a serial device (`[serial]`).
+    Serial,
+}
+
+impl BackendKind {
+    /// The name, as in the config and in `status.backend`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Twin => "twin",
+            Self::Serial => "serial",
+        }
+    }
+}
+
+impl std::fmt::Display for BackendKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Where the loop's angle comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeasurementKind {
+    /// Camera frames through iceoryx2 and the vision (`[camera]`).
+    Camera,
+    /// The backend's own angle: the twin's measurement model, or the angle a
+    /// simulated board (`fingerlab-mcu-sim`) reports; no images.
+    Twin,
+}
+
+/// How the server joins zenoh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZenohMode {
+    /// A peer: listens and connects, routes among its peers.
+    Peer,
+    /// A client of a router (or a peer) it connects to.
+    Client,
+}
+
+impl ZenohMode {
+    /// The name, as zenoh's configuration spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Peer => "peer",
+            Self::Client => "client",
+        }
+    }
+}
+
+impl std::fmt::Display for ZenohMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             rig: "twin".into(),
             rate_hz: 30.0,
-            backend: "twin".into(),
-            measurement: "camera".into(),
+            backend: BackendKind::Twin,
+            measurement: MeasurementKind::Camera,
             method: Method::Proposed,
             reference: "staircase".into(),
             gains: GainUpdate::default(),
@@ -180,7 +243,7 @@ impl CameraConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ZenohConfig {
     /// `peer` or `client`.
-    pub mode: String,
+    pub mode: ZenohMode,
     /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
     pub listen: Vec<String>,
     /// Endpoints to connect to (routers, other peers).
@@ -191,7 +254,7 @@ pub struct ZenohConfig {
 
 impl Default for ZenohConfig {
     fn default() -> Self {
-        Self { mode: "peer".into(), listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false }
+        Self { mode: ZenohMode::Peer, listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false }
     }
 }
 
@@ -424,6 +487,18 @@ pub struct TokenConfig {
     pub sha256: String,
 }
 
+/// Whether a zenoh endpoint (or an HTTP `host:port`) is on loopback only.
+pub fn is_loopback_endpoint(endpoint: &str) -> bool {
+    let addr = endpoint.split_once('/').map(|(_, a)| a).unwrap_or(endpoint);
+    let host = addr.split('#').next().unwrap_or(addr);
+    let host = match host.rsplit_once(':') {
+        Some((h, _)) => h,
+        None => host,
+    };
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
 /// A configuration that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -466,21 +541,11 @@ impl ServerConfig {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return Err(ConfigError::Invalid(format!("rate_hz = {} must be in (0, 1000]", self.rate_hz)));
         }
-        match self.measurement.as_str() {
-            "camera" => self.camera.check(self.rate_hz)?,
-            "twin" if self.backend == "twin" => {}
-            // the angle the board reports: fingerlab-mcu-sim's twin (a real board has no angle sensor)
-            "twin" if self.backend == "serial" => {}
-            "twin" => return Err(ConfigError::Invalid(format!("measurement = \"twin\" needs the twin backend; the {} backend measures through the camera", self.backend))),
-            m => return Err(ConfigError::Invalid(format!("measurement '{m}' is not known: camera or twin"))),
+        if self.measurement == MeasurementKind::Camera {
+            self.camera.check(self.rate_hz)?;
         }
-        match self.backend.as_str() {
-            "twin" => {}
-            "serial" => self.serial.check(self.safety.u_max_kpa)?,
-            other => return Err(ConfigError::Invalid(format!("backend '{other}' is not known; this build has: twin, serial"))),
-        }
-        if !matches!(self.zenoh.mode.as_str(), "peer" | "client") {
-            return Err(ConfigError::Invalid(format!("zenoh.mode '{}' must be peer or client", self.zenoh.mode)));
+        if self.backend == BackendKind::Serial {
+            self.serial.check(self.safety.u_max_kpa)?;
         }
         let s = &self.safety;
         if !(s.u_max_kpa > 0.0 && s.u_max_kpa <= 60.0) {
@@ -509,7 +574,7 @@ impl ServerConfig {
         self.http.check(self.tokens.is_empty())?;
         if self.tokens.is_empty() {
             for ep in &self.zenoh.listen {
-                if !crate::auth::is_loopback_endpoint(ep) {
+                if !is_loopback_endpoint(ep) {
                     return Err(ConfigError::Invalid(format!(
                         "no tokens are configured, so the server binds loopback only; '{ep}' is not a loopback endpoint \
                          (configure [[tokens]] to listen beyond this machine)"
@@ -531,7 +596,7 @@ impl HttpConfig {
         if self.listen.parse::<std::net::SocketAddr>().is_err() && !self.listen.starts_with("localhost:") {
             return Err(ConfigError::Invalid(format!("http.listen '{}' must be host:port, e.g. 127.0.0.1:8080", self.listen)));
         }
-        if no_tokens && !crate::auth::is_loopback_endpoint(&self.listen) {
+        if no_tokens && !is_loopback_endpoint(&self.listen) {
             return Err(ConfigError::Invalid(format!(
                 "no tokens are configured, so the server binds loopback only; http.listen '{}' is not a loopback address \
                  (configure [[tokens]] to listen beyond this machine)",
@@ -574,7 +639,7 @@ mod tests {
     fn deploy_serial_toml_shows_the_serial_defaults() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/serial.toml");
         let loaded = ServerConfig::load(&path).unwrap();
-        assert_eq!(loaded.backend, "serial");
+        assert_eq!(loaded.backend, BackendKind::Serial);
         assert_eq!(loaded.serial, SerialConfig::default());
         loaded.check().unwrap();
         let mut c = loaded.clone();
@@ -621,5 +686,20 @@ mod tests {
         c.gains.kp = Some(2.0);
         assert!(c.check().unwrap_err().to_string().contains("Kp"));
         assert!(toml::from_str::<ServerConfig>("nonsense = 1").is_err());
+        // words that are not one of the choices are refused when the file is read, naming the choices
+        for (text, choices) in [("backend = \"usb\"", "`twin`"), ("measurement = \"laser\"", "`camera`"), ("[zenoh]\nmode = \"router\"", "`peer`")] {
+            let e = toml::from_str::<ServerConfig>(text).unwrap_err().to_string();
+            assert!(e.contains("unknown variant") && e.contains(choices), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn loopback_endpoints() {
+        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
+        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
+        assert!(is_loopback_endpoint("tcp/localhost:7447"));
+        assert!(is_loopback_endpoint("127.0.0.1:8080"));
+        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
+        assert!(!is_loopback_endpoint("tcp/192.168.1.2:7447"));
     }
 }

@@ -78,7 +78,7 @@ pub struct Handler {
     outlets: Mutex<Vec<Arc<dyn Outlet>>>,
     started: Instant,
     /// The serial link's counters and device, when the backend is serial.
-    link: std::sync::OnceLock<(Arc<crate::serial_backend::LinkCounters>, String)>,
+    link: std::sync::OnceLock<(Arc<crate::serial::LinkCounters>, String)>,
     camera: std::sync::OnceLock<Arc<crate::camera::CameraShared>>,
 }
 
@@ -230,7 +230,7 @@ impl Handler {
     }
 
     /// Shows the serial link's counters in `status` and its events (`link`) on the events stream (once, at start).
-    pub fn set_link(self: &Arc<Self>, counters: Arc<crate::serial_backend::LinkCounters>, device: String) {
+    pub fn set_link(self: &Arc<Self>, counters: Arc<crate::serial::LinkCounters>, device: String) {
         let weak = Arc::downgrade(self);
         counters.notice.set(Box::new(move |code, message| {
             if let Some(h) = weak.upgrade() {

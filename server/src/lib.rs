@@ -4,10 +4,10 @@
 //! - [`rt_loop`]: the control loop on its own thread (absolute deadlines, no
 //!   locks, no allocation, no I/O), measure - decide - act - hand on;
 //! - [`backend`]: the plant behind a trait (the digital twin, or the rig's
-//!   board over [`serial_backend`]);
+//!   board over [`serial`]);
 //! - [`camera`] and [`vision`]: frames from the camera process over iceoryx2,
 //!   the markers found and the angle measured;
-//! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop;
+//! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop; [`trip`]: why the safe state was entered;
 //! - [`recorder`] and [`runs`]: every run to disk and back;
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
 //!   validation, change);
@@ -29,7 +29,8 @@ pub mod rt;
 pub mod rt_loop;
 pub mod runs;
 pub mod server;
-pub mod serial_backend;
+pub mod serial;
 pub mod supervisor;
+pub mod trip;
 pub mod vision;
 pub mod zenoh_adapter;

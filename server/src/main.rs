@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
-use fingerlab_server::config::ServerConfig;
+use fingerlab_server::config::{ServerConfig, ZenohMode};
 use fingerlab_server::server::Server;
 
 /// The fingerlab rig server.
@@ -35,7 +35,7 @@ struct Cli {
     #[arg(long, value_name = "ENDPOINT")]
     connect: Vec<String>,
     /// zenoh mode: peer or client.
-    #[arg(long, value_name = "MODE")]
+    #[arg(long, value_name = "MODE", value_parser = ["peer", "client"])]
     mode: Option<String>,
     /// Loop rate (Hz), up to 1000.
     #[arg(long, env = "FINGERLAB_RATE_HZ", value_name = "HZ")]
@@ -98,7 +98,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         cfg.zenoh.connect = cli.connect;
     }
     if let Some(m) = cli.mode {
-        cfg.zenoh.mode = m;
+        cfg.zenoh.mode = if m == "client" { ZenohMode::Client } else { ZenohMode::Peer };
     }
     if let Some(r) = cli.rate_hz {
         cfg.rate_hz = r;

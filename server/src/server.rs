@@ -12,7 +12,9 @@ use fingerlab_proto::{Keys, RigId};
 
 use crate::backend::BackendAngle;
 use crate::camera::{CameraAngle, CameraLink, CameraProcess, CameraShared, Notify};
-use crate::config::ServerConfig;
+use crate::backend::{Backend, TwinBackend};
+use crate::config::{BackendKind, MeasurementKind, ServerConfig};
+use crate::serial::{LinkCounters, SerialBackend};
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
 use crate::recorder::{Recorder, RecorderMsg};
@@ -68,6 +70,23 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
     Ok(Camera { shared, link, process, banner })
 }
 
+/// A backend, and the serial link's counters when it is `serial`.
+type Configured = (Box<dyn Backend>, Option<Arc<LinkCounters>>);
+
+/// The configured backend for a loop of period `dt_s`, and the serial link's
+/// counters when it is `serial` (it waits up to 1 s for the board at start).
+fn backend_from_config(cfg: &ServerConfig, dt_s: f64) -> anyhow::Result<Configured> {
+    if cfg.backend == BackendKind::Serial {
+        let b = SerialBackend::start(&cfg.serial, dt_s, Duration::from_secs(1))
+            .map_err(|e| anyhow::anyhow!("serial backend on {}: {e}", cfg.serial.device.display()))?;
+        let c = b.counters();
+        return Ok((Box::new(b), Some(c)));
+    }
+    let t = &cfg.twin;
+    let b = TwinBackend::new(&t.plant, dt_s, t.seed, t.reset_on_run).map_err(|e| anyhow::anyhow!("twin: {e}"))?;
+    Ok((Box::new(b), None))
+}
+
 /// A running server.
 pub struct Server {
     camera: Option<Camera>,
@@ -118,7 +137,7 @@ impl Server {
         let (recctl_tx, recctl_rx) = crossbeam_channel::bounded(4096);
         let shared = Arc::new(LoopShared::default());
 
-        let (backend, link) = crate::backend::from_config(&cfg, dt)?;
+        let (backend, link) = backend_from_config(&cfg, dt)?;
         let controller = fingerlab_control::Controller::new(&ControllerConfig {
             finger: Finger::default(),
             gains,
@@ -139,7 +158,7 @@ impl Server {
         }
 
         // the camera: its process, the frame link and the vision (measurement = "camera")
-        let camera = if cfg.measurement == "camera" { Some(start_camera(&cfg, &handler, &shared)?) } else { None };
+        let camera = if cfg.measurement == MeasurementKind::Camera { Some(start_camera(&cfg, &handler, &shared)?) } else { None };
         if let Some(c) = &camera {
             banner.push(c.banner.clone());
         }
