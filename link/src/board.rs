@@ -1,4 +1,4 @@
-//! The board's rules (deploy/firmware/PROTOCOL.md, "Board rules"), as pure
+//! The board's rules (firmware/PROTOCOL.md, "Board rules"), as pure
 //! logic: what a frame does to the held set-point, the answer it gets, and
 //! the vent rule (no valid frame for `vent_timeout_ms`: 0 kPa). The
 //! simulator runs this; the Arduino sketch mirrors it line for line.

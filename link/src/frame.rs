@@ -1,4 +1,4 @@
-//! Framing of the link (deploy/firmware/PROTOCOL.md, "Frames"): a packet
+//! Framing of the link (firmware/PROTOCOL.md, "Frames"): a packet
 //! `version | type | seq (u16 LE) | payload | CRC-16 (LE)` is COBS-encoded
 //! and sent between two `0x00` delimiters. The streaming [`Decoder`] takes
 //! bytes as they come, never allocates, and resynchronises at the next

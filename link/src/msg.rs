@@ -1,4 +1,4 @@
-//! The messages of protocol version 1 (deploy/firmware/PROTOCOL.md,
+//! The messages of protocol version 1 (firmware/PROTOCOL.md,
 //! "Messages"): what the host sends, what the board answers, their byte
 //! layouts (little-endian, fixed length per type).
 

@@ -1,5 +1,5 @@
 //! The reference firmware mirrors the protocol: the sketch
-//! deploy/firmware/fingerlab_mcu/fingerlab_mcu.ino, compiled for the host
+//! firmware/fingerlab_mcu/fingerlab_mcu.ino, compiled for the host
 //! against a stand-in Arduino core (tests/sketch/), answers the same frames
 //! with the same bytes and drives the same output counts as the board rules
 //! of `fingerlab_link::board`, over a scenario that touches every rule and
@@ -82,7 +82,7 @@ fn expected(steps: &[(u64, Vec<u8>)]) -> Vec<String> {
 #[test]
 fn the_sketch_answers_like_the_board_rules() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let sketch = dir.join("../deploy/firmware/fingerlab_mcu/fingerlab_mcu.ino").canonicalize().unwrap();
+    let sketch = dir.join("../firmware/fingerlab_mcu/fingerlab_mcu.ino").canonicalize().unwrap();
     let exe = std::env::temp_dir().join(format!("fingerlab-sketch-{}", std::process::id()));
     let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
     let built = Command::new(&cxx)

@@ -1,5 +1,5 @@
 // A host stand-in for the Arduino core, just enough to run
-// deploy/firmware/fingerlab_mcu/fingerlab_mcu.ino under link/tests/sketch.rs.
+// firmware/fingerlab_mcu/fingerlab_mcu.ino under link/tests/sketch.rs.
 #pragma once
 #include <stdint.h>
 #include <stdio.h>

@@ -1,10 +1,13 @@
 // fingerlab_mcu: reference firmware for the fingerlab link protocol v1
-// (deploy/firmware/PROTOCOL.md). It mirrors link/src/board.rs rule for rule:
+// (firmware/PROTOCOL.md). It mirrors link/src/board.rs rule for rule:
 // CONFIG, SETPOINT, HEARTBEAT, BEGIN in; STATUS or ERROR out, one per valid
-// frame, same seq; the vent rule. Not flashed by CI: link/tests/sketch.rs
+// frame, same seq; the vent rule. Checked three ways: link/tests/sketch.rs
 // compiles it for the host against a stand-in Arduino core and checks it
 // answers byte for byte like the board rules (which fingerlab-mcu-sim runs);
-// selftest() checks the document's test vectors at power-up.
+// firmware/build.sh builds it for an Arduino Uno with Debian's AVR toolchain
+// and core, and tests/tests/firmware_avr.rs runs that image in simavr against
+// the server; selftest() checks the document's test vectors at power-up.
+// (Helper names avoid the core's: USBAPI.h has `typedef unsigned short u16`.)
 //
 // Output: OUT_PIN drives the regulator's set-point input. On an 8-bit PWM pin
 // put an RC filter (e.g. 10 kOhm + 10 uF) and, for the ITV0010's 0-10 V input,
@@ -49,7 +52,7 @@ uint16_t crc16(const uint8_t *p, uint8_t n) {
   return c;
 }
 
-static uint16_t u16(const uint8_t *p) { return (uint16_t)p[0] | ((uint16_t)p[1] << 8); }
+static uint16_t get16(const uint8_t *p) { return (uint16_t)p[0] | ((uint16_t)p[1] << 8); }
 static void put16(uint8_t *p, uint16_t v) { p[0] = v & 0xFF; p[1] = v >> 8; }
 
 // ---- COBS -----------------------------------------------------------------
@@ -124,7 +127,7 @@ void send_status(uint16_t seq) {
 // ---- one checked packet (Board::handle) -------------------------------------
 void handle(const uint8_t *p, uint8_t n) {
   uint8_t type = p[1];
-  uint16_t seq = u16(p + 2);
+  uint16_t seq = get16(p + 2);
   const uint8_t *pl = p + 4;
   uint8_t len = n - 6;
   uint8_t want;
@@ -140,13 +143,13 @@ void handle(const uint8_t *p, uint8_t n) {
   if (p[0] != VERSION) return send_error(seq, E_VERSION, VERSION);
   if (len != want) return send_error(seq, E_BAD_LENGTH, type);
   if (type == T_CONFIG) {
-    uint16_t vt = u16(pl), fs = u16(pl + 2), mx = u16(pl + 4), z = u16(pl + 6);
+    uint16_t vt = get16(pl), fs = get16(pl + 2), mx = get16(pl + 4), z = get16(pl + 6);
     if (vt < 10 || vt > 10000 || fs == 0 || mx <= z) return send_error(seq, E_BAD_CONFIG, 0);
     vent_timeout_ms = vt; full_scale = fs; output_max = mx; output_zero = z;
     configured = true;
   } else if (type == T_SETPOINT) {
     if (!configured) return send_error(seq, E_NOT_CONFIGURED, 0);
-    uint16_t sp = u16(pl);
+    uint16_t sp = get16(pl);
     if (sp > full_scale) return send_error(seq, E_OUT_OF_RANGE, 0);
     setpoint = sp;
     vented = false;
@@ -187,7 +190,7 @@ void on_byte(uint8_t b) {
   uint8_t p[MAX_CHUNK];
   int m = cobs_decode(chunk, n, p);
   if (m < 6 || m > MAX_PACKET) return;                           // garbage: no answer
-  if (crc16(p, m - 2) != u16(p + m - 2)) return;                 // bad checksum: no answer
+  if (crc16(p, m - 2) != get16(p + m - 2)) return;                 // bad checksum: no answer
   digitalWrite(LED_PIN, HIGH);
   handle(p, (uint8_t)m);
 }
@@ -200,7 +203,7 @@ bool selftest() {
   if (crc16((const uint8_t *)"123456789", 9) != 0x29B1) return false;
   if (crc16(hb_packet, 4) != 0xAB24) return false;
   int m = cobs_decode(sp_wire, sizeof(sp_wire), p);
-  if (m != 8 || u16(p + 2) != 0x0102 || u16(p + 4) != 2500 || crc16(p, 6) != u16(p + 6)) return false;
+  if (m != 8 || get16(p + 2) != 0x0102 || get16(p + 4) != 2500 || crc16(p, 6) != get16(p + 6)) return false;
   // 25.00 kPa of 100.00 on 12 bits is 1024 counts
   uint32_t c = (2500UL * 4095 + 5000) / 10000;
   return c == 1024;
