@@ -1,7 +1,12 @@
-//! The codec against the test vectors of deploy/firmware/PROTOCOL.md (the
+//! The codec against the test vectors of firmware/PROTOCOL.md (the
 //! sketch's self-test uses the same bytes), and the decoder's fuzz target
-//! on stable (quality.md R2): arbitrary byte streams never panic it, and
-//! every valid frame embedded in garbage comes out.
+//! on stable (quality.md R2): [`fuzz_one`] does what `link/fuzz`'s target
+//! does (the decoder, then both message parsers on every checked packet)
+//! and checks more: arbitrary byte streams, and streams of arbitrary
+//! well-framed packets (any type, version and length, which random bytes
+//! almost never give) in garbage, never panic it; what a parser accepts is
+//! exactly what encoding it gives back; every valid frame embedded in
+//! garbage comes out.
 
 use fingerlab_link::frame::{DecodeError, Decoder, MAX_PAYLOAD, Packet};
 use fingerlab_link::msg::{BoardConfig, BoardMsg, HostMsg, Status};
@@ -66,21 +71,119 @@ fn any_packet() -> impl Strategy<Value = Packet> {
     (any::<u8>(), any::<u16>(), proptest::collection::vec(any::<u8>(), 0..=MAX_PAYLOAD)).prop_map(|(k, s, p)| Packet::new(k, s, &p))
 }
 
+/// A packet of any version (mostly 1), any type (mostly a known one) and
+/// any length (mostly one a message has).
+fn wild_packet() -> impl Strategy<Value = Packet> {
+    let version = prop_oneof![4 => Just(fingerlab_link::VERSION), 1 => any::<u8>()];
+    let kind = prop_oneof![4 => prop::sample::select(vec![0x01u8, 0x02, 0x03, 0x04, 0x81, 0x82]), 1 => any::<u8>()];
+    let len = prop_oneof![3 => prop::sample::select(vec![0usize, 2, 8, 9]), 1 => 0..=MAX_PAYLOAD];
+    let payload = len.prop_flat_map(|n| proptest::collection::vec(any::<u8>(), n));
+    (version, kind, any::<u16>(), payload).prop_map(|(v, k, s, p)| {
+        let mut packet = Packet::new(k, s, &p);
+        packet.version = v;
+        packet
+    })
+}
+
+/// What one fuzz input did.
+#[derive(Debug, Default, Clone, Copy)]
+struct Outcomes {
+    decoded: usize,
+    host_ok: usize,
+    board_ok: usize,
+    refused: usize,
+}
+
+/// The cargo-fuzz target's body (link/fuzz/fuzz_targets/decoder.rs), fed in
+/// `split`-byte chunks: the decoder, and both parsers on every checked
+/// packet. Panics (the failure a fuzzer finds) when the decoder gives more
+/// outcomes than delimiters, or a parser accepts a packet that its message
+/// does not encode back to.
+fn fuzz_one(data: &[u8], split: usize) -> Outcomes {
+    let mut d = Decoder::new();
+    let mut o = Outcomes::default();
+    for chunk in data.chunks(split.max(1)) {
+        d.feed(chunk, |r| {
+            o.decoded += 1;
+            let Ok(p) = r else { return };
+            match HostMsg::parse(&p) {
+                Ok(m) => {
+                    assert_eq!(m.packet(p.seq), p, "host message {m:?} from {p:?}");
+                    o.host_ok += 1;
+                }
+                Err(_) => o.refused += 1,
+            }
+            match BoardMsg::parse(&p) {
+                Ok(m) => {
+                    assert_eq!(m.packet(p.seq), p, "board message {m:?} from {p:?}");
+                    o.board_ok += 1;
+                }
+                Err(_) => o.refused += 1,
+            }
+        });
+    }
+    assert!(o.decoded <= data.iter().filter(|b| **b == 0).count(), "more outcomes than delimiters");
+    assert!(d.pending() <= fingerlab_link::frame::MAX_FRAME);
+    o
+}
+
+/// Garbage and well-framed wild packets, interleaved.
+fn framed_stream() -> impl Strategy<Value = Vec<u8>> {
+    proptest::collection::vec((proptest::collection::vec(any::<u8>(), 0..40), wild_packet()), 1..16).prop_map(|items| {
+        let mut stream = vec![];
+        for (garbage, p) in &items {
+            stream.extend_from_slice(garbage);
+            stream.extend_from_slice(p.encode().as_bytes());
+        }
+        stream
+    })
+}
+
+fn cases() -> u32 {
+    std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000)
+}
+
+/// The framed streams reach every parser path: messages of both sides
+/// accepted and packets refused (a generator that never got past the CRC,
+/// as random bytes do not, would exercise the decoder alone).
+#[test]
+fn the_stable_fuzz_reaches_the_parsers() {
+    use proptest::test_runner::{Config, TestRunner};
+    let total = std::cell::Cell::new(Outcomes::default());
+    let mut runner = TestRunner::new(Config { cases: 500, ..Config::default() });
+    runner
+        .run(&(framed_stream(), 1usize..64), |(data, split)| {
+            let o = fuzz_one(&data, split);
+            let t = total.get();
+            total.set(Outcomes { decoded: t.decoded + o.decoded, host_ok: t.host_ok + o.host_ok, board_ok: t.board_ok + o.board_ok, refused: t.refused + o.refused });
+            Ok(())
+        })
+        .unwrap();
+    let t = total.get();
+    println!("{t:?}");
+    assert!(t.host_ok > 100 && t.board_ok > 100 && t.refused > 100, "{t:?}");
+}
+
 proptest! {
     // 2000 cases a property by default; PROPTEST_CASES=1000000 for a long fuzzing session
-    #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000), ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
-    /// Fuzz on stable: any bytes at all, fed in any split, never panic, and
-    /// at most one outcome per delimiter.
+    /// Fuzz on stable: any bytes at all, fed in any split, through the
+    /// decoder and both parsers ([`fuzz_one`]).
     #[test]
     fn arbitrary_streams_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..4096), split in 1usize..64) {
-        let mut d = Decoder::new();
-        let mut outcomes = 0usize;
-        for chunk in bytes.chunks(split) {
-            d.feed(chunk, |_| outcomes += 1);
+        fuzz_one(&bytes, split);
+    }
+
+    /// Fuzz on stable: well-framed packets of any version, type and length
+    /// in garbage, some bytes flipped, in any split ([`fuzz_one`]).
+    #[test]
+    fn framed_wild_packets_never_panic(mut data in framed_stream(), flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4), split in 1usize..64) {
+        for (at, x) in flips {
+            let i = at.index(data.len());
+            data[i] ^= x;
         }
-        prop_assert!(outcomes <= bytes.iter().filter(|b| **b == 0).count());
-        prop_assert!(d.pending() <= fingerlab_link::frame::MAX_FRAME);
+        fuzz_one(&data, split);
     }
 
     /// Every valid frame between arbitrary garbage is recovered, in order.
