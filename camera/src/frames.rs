@@ -1,12 +1,21 @@
-//! The frame link between the camera process and the server (system.md,
-//! Processes): two iceoryx2 publish-subscribe services under one prefix
-//! (`fingerlab/<rig>` by default).
+//! The frame transport between the camera process and the server
+//! (system.md, Processes): two iceoryx2 publish-subscribe services under one
+//! prefix (`fingerlab/<rig>` by default). ("Link" is the serial protocol of
+//! the `fingerlab-link` crate; this is "frames".)
 //!
 //! - `<prefix>/camera/frames`: camera -> server. Each sample is a
 //!   [`FrameHeader`] (user header) and the pixels (a `[u8]` slice payload).
 //!   The camera loans a sample from its fixed pool, renders or copies the
-//!   pixels straight into it and sends it; the server's vision reads the
-//!   pixels where they lie. Nothing copies the pixel buffer in between.
+//!   pixels straight into it through a [`FrameWriter`] and sends it; the
+//!   server's vision reads the pixels where they lie. Nothing copies the
+//!   pixel buffer in between.
+//!
+//! Soundness: the loaned payload is uninitialised shared memory, and sending
+//! it declares it initialised. The frame source never sees the raw payload:
+//! it appends bytes through a [`FrameWriter`] (a cursor), and
+//! [`FramePublisher::publish`] sends the sample only when that same writer
+//! reports every byte written. No safe code, however wrong, can make an
+//! uninitialised byte reach a subscriber ([`writer`] argues it).
 //! - `<prefix>/camera/truth`: server -> camera. The twin's true visible
 //!   angle, one small [`TruthMsg`] per loop step, for the synthetic camera.
 //!
@@ -16,7 +25,6 @@
 //! subscriber never saw show up as gaps in [`FrameHeader::seq`] and are
 //! counted by [`FrameSubscriber`].
 
-use std::mem::MaybeUninit;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::anyhow;
@@ -25,11 +33,14 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 
+pub mod writer;
+pub use writer::{FrameWriter, Incomplete};
+
 /// Pixel format code of 8-bit RGB, rows top to bottom, no padding.
 pub const PIXEL_RGB8: u32 = 1;
 
-/// Version of the link's message layouts; part of the service type names.
-pub const LINK_VERSION: u32 = 1;
+/// Version of the frame and truth message layouts.
+pub const FRAMES_VERSION: u32 = 1;
 
 /// What precedes the pixels of every frame.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -47,7 +58,7 @@ pub struct FrameHeader {
     pub height: u32,
     /// [`PIXEL_RGB8`].
     pub pixel_format: u32,
-    /// [`LINK_VERSION`].
+    /// [`FRAMES_VERSION`].
     pub version: u32,
     /// The truth sample this frame was rendered from (synthetic source), or `u64::MAX`.
     pub truth_seq: u64,
@@ -57,7 +68,7 @@ pub struct FrameHeader {
 
 impl Default for FrameHeader {
     fn default() -> Self {
-        Self { seq: 0, capture_unix_ns: 0, width: 0, height: 0, pixel_format: PIXEL_RGB8, version: LINK_VERSION, truth_seq: u64::MAX, truth_angle_rad: f64::NAN }
+        Self { seq: 0, capture_unix_ns: 0, width: 0, height: 0, pixel_format: PIXEL_RGB8, version: FRAMES_VERSION, truth_seq: u64::MAX, truth_angle_rad: f64::NAN }
     }
 }
 
@@ -83,7 +94,7 @@ pub struct TruthMsg {
 
 /// Where and how big: both ends must use the same values.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LinkConfig {
+pub struct FramesConfig {
     /// Service name prefix (`fingerlab/<rig>`).
     pub prefix: String,
     /// The largest frame (bytes) a publisher starts with; larger frames grow the pool.
@@ -94,8 +105,8 @@ pub struct LinkConfig {
     pub max_subscribers: usize,
 }
 
-impl LinkConfig {
-    /// The default link of rig `rig`: 640x480 RGB frames, two buffered.
+impl FramesConfig {
+    /// The default frame services of rig `rig`: 640x480 RGB frames, two buffered.
     pub fn for_rig(rig: &str) -> Self {
         Self { prefix: format!("fingerlab/{rig}"), max_frame_bytes: 640 * 480 * 3, subscriber_buffer: 2, max_subscribers: 4 }
     }
@@ -131,7 +142,7 @@ pub fn node(name: &str) -> anyhow::Result<Node<ipc::Service>> {
 type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
 type TruthService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, TruthMsg, ()>;
 
-fn frame_service(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<FrameService> {
+fn frame_service(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<FrameService> {
     let name: ServiceName = cfg.frames_name().as_str().try_into().map_err(ipc("service name"))?;
     node.service_builder(&name)
         .publish_subscribe::<[u8]>()
@@ -147,7 +158,7 @@ fn frame_service(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<
         .map_err(ipc("frame service"))
 }
 
-fn truth_service(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<TruthService> {
+fn truth_service(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<TruthService> {
     let name: ServiceName = cfg.truth_name().as_str().try_into().map_err(ipc("service name"))?;
     node.service_builder(&name)
         .publish_subscribe::<TruthMsg>()
@@ -168,11 +179,13 @@ pub struct FramePublisher {
     pub sent: u64,
     /// Frames that could not be loaned or sent (pool exhausted): dropped at the camera.
     pub dropped: u64,
+    /// Frames the source did not write completely: never sent (a source bug).
+    pub incomplete: u64,
 }
 
 impl FramePublisher {
     /// Opens (or creates) the frame service and a publisher on it.
-    pub fn new(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<Self> {
+    pub fn new(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<Self> {
         let service = frame_service(node, cfg)?;
         let publisher = service
             .publisher_builder()
@@ -182,15 +195,17 @@ impl FramePublisher {
             .max_loaned_samples(2)
             .create()
             .map_err(ipc("frame publisher"))?;
-        Ok(Self { publisher, seq: 0, sent: 0, dropped: 0 })
+        Ok(Self { publisher, seq: 0, sent: 0, dropped: 0, incomplete: 0 })
     }
 
     /// Loans a sample for a `width x height` RGB frame, lets `fill` write
-    /// every pixel byte in place, and sends it. `fill` returns whether it
-    /// wrote the frame; if not, nothing is sent. Returns the frame's sequence
-    /// number, or `None` when nothing was sent (a failed loan or send is
-    /// counted in `dropped`).
-    pub fn publish(&mut self, width: u32, height: u32, truth: Option<&TruthMsg>, fill: impl FnOnce(&mut [MaybeUninit<u8>]) -> bool) -> Option<u64> {
+    /// its pixels in place through a [`FrameWriter`] over the sample, and
+    /// sends it if `fill` returns `true` *and* the writer is full (every byte
+    /// written). Returns the frame's sequence number, or `None` when nothing
+    /// was sent: a failed loan or send is counted in `dropped`, a frame that
+    /// `fill` left incomplete in `incomplete`, a `false` from `fill` (the
+    /// source has no frame) in neither.
+    pub fn publish(&mut self, width: u32, height: u32, truth: Option<&TruthMsg>, fill: impl FnOnce(&mut FrameWriter<'_>) -> bool) -> Option<u64> {
         let len = width as usize * height as usize * 3;
         let Ok(mut sample) = self.publisher.loan_slice_uninit(len) else {
             self.dropped += 1;
@@ -204,19 +219,32 @@ impl FramePublisher {
             width,
             height,
             pixel_format: PIXEL_RGB8,
-            version: LINK_VERSION,
+            version: FRAMES_VERSION,
             truth_seq: truth.map_or(u64::MAX, |t| t.seq),
             truth_angle_rad: truth.map_or(f64::NAN, |t| t.angle_rad),
         };
-        if !fill(sample.payload_mut()) {
+        let payload = sample.payload_mut();
+        let at = payload.as_ptr();
+        let mut writer = FrameWriter::new(payload);
+        let wrote = fill(&mut writer);
+        // the writer must still be ours: `fill` could have swapped in a
+        // full writer over some other buffer
+        let ours = writer.as_ptr() == at && writer.len() == len;
+        if !wrote {
             // the loan goes back to the pool unsent
+            return None;
+        }
+        if !ours || writer.into_init().is_err() {
+            self.incomplete += 1;
             return None;
         }
         // captured = the pixels are complete
         sample.user_header_mut().capture_unix_ns = unix_ns();
         self.seq += 1;
-        // SAFETY: `fill` said it wrote the frame: a frame source's writer
-        // writes every byte of the slice it is given (`FrameSource::write`).
+        // SAFETY: `writer` was made over this sample's whole payload (the
+        // only `&mut` to it while `fill` ran), is still that writer (same
+        // start and length), and `into_init` found it full: every byte of the
+        // payload was written with an initialised `u8` (FrameWriter's invariant).
         let sample = unsafe { sample.assume_init() };
         match sample.send() {
             Ok(_) => {
@@ -249,7 +277,7 @@ pub struct FrameSubscriber {
 
 impl FrameSubscriber {
     /// Opens (or creates) the frame service and a subscriber on it.
-    pub fn new(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<Self> {
+    pub fn new(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<Self> {
         let service = frame_service(node, cfg)?;
         let subscriber = service.subscriber_builder().buffer_size(cfg.subscriber_buffer).create().map_err(ipc("frame subscriber"))?;
         Ok(Self { subscriber, last_seq: None, received: 0, lost: 0, restarts: 0 })
@@ -297,7 +325,7 @@ pub struct TruthPublisher {
 
 impl TruthPublisher {
     /// Opens (or creates) the truth service and a publisher on it.
-    pub fn new(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<Self> {
+    pub fn new(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<Self> {
         let publisher = truth_service(node, cfg)?.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(ipc("truth publisher"))?;
         Ok(Self { publisher })
     }
@@ -315,7 +343,7 @@ pub struct TruthSubscriber {
 
 impl TruthSubscriber {
     /// Opens (or creates) the truth service and a subscriber on it.
-    pub fn new(node: &Node<ipc::Service>, cfg: &LinkConfig) -> anyhow::Result<Self> {
+    pub fn new(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<Self> {
         let subscriber = truth_service(node, cfg)?.subscriber_builder().create().map_err(ipc("truth subscriber"))?;
         Ok(Self { subscriber })
     }
@@ -334,8 +362,8 @@ impl TruthSubscriber {
 mod tests {
     use super::*;
 
-    fn unique_cfg(tag: &str) -> LinkConfig {
-        LinkConfig { prefix: format!("fingerlab-test/{tag}-{}-{}", std::process::id(), unix_ns()), ..LinkConfig::for_rig("x") }
+    fn unique_cfg(tag: &str) -> FramesConfig {
+        FramesConfig { prefix: format!("fingerlab-test/{tag}-{}-{}", std::process::id(), unix_ns()), ..FramesConfig::for_rig("x") }
     }
 
     #[test]
@@ -346,10 +374,8 @@ mod tests {
         let mut publ = FramePublisher::new(&node, &cfg).unwrap();
         let truth = TruthMsg { seq: 7, angle_rad: 0.5, unix_ns: 1 };
         for i in 0..3u8 {
-            let seq = publ.publish(4, 2, Some(&truth), |px| {
-                px.iter_mut().enumerate().for_each(|(k, b)| {
-                    b.write(i.wrapping_mul(10).wrapping_add(k as u8));
-                });
+            let seq = publ.publish(4, 2, Some(&truth), |w| {
+                (0..24u8).for_each(|k| w.push(i.wrapping_mul(10).wrapping_add(k)));
                 true
             });
             assert_eq!(seq, Some(i as u64));
@@ -362,22 +388,66 @@ mod tests {
         assert_eq!(f.payload()[5], 25);
         assert_eq!(sub.lost, 0, "first frame seen sets the origin");
         drop(f);
-        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
-        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        publ.publish(4, 2, None, |w| {
+            w.fill(1);
+            true
+        });
+        publ.publish(4, 2, None, |w| {
+            w.fill(1);
+            true
+        });
         let _ = sub.next().unwrap().expect("frame 3");
         let _ = sub.next().unwrap().expect("frame 4");
         assert!(sub.next().unwrap().is_none());
         assert_eq!((sub.received, sub.lost), (3, 0));
         // a gap
-        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
-        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        publ.publish(4, 2, None, |w| {
+            w.fill(1);
+            true
+        });
+        publ.publish(4, 2, None, |w| {
+            w.fill(1);
+            true
+        });
         let _ = sub.latest().unwrap().expect("frame 6");
         assert_eq!(sub.lost, 1);
         // a source that did not write sends nothing and loses no number
         assert_eq!(publ.publish(4, 2, None, |_| false), None);
-        publ.publish(4, 2, None, |px| px.iter_mut().map(|b| *b.write(1)).count() == 24);
+        publ.publish(4, 2, None, |w| {
+            w.fill(1);
+            true
+        });
         let f = sub.latest().unwrap().expect("frame 7");
         assert_eq!((f.user_header().seq, sub.lost), (7, 1));
+        drop(f);
+    }
+
+    #[test]
+    fn a_frame_not_completely_written_is_never_sent() {
+        let cfg = unique_cfg("incomplete");
+        let node = node("incomplete-test").unwrap();
+        let mut sub = FrameSubscriber::new(&node, &cfg).unwrap();
+        let mut publ = FramePublisher::new(&node, &cfg).unwrap();
+        // a source that claims a frame but wrote all but the last byte
+        assert_eq!(publ.publish(4, 2, None, |w| w.extend_from_slice(&[5; 23]) == 23), None);
+        assert_eq!((publ.sent, publ.incomplete), (0, 1));
+        // a source that swaps in a full writer over another buffer
+        let seq = publ.publish(4, 2, None, |w| {
+            // (`'static`: the only buffer a filler can name for any sample's lifetime)
+            let mut full = FrameWriter::over(Box::leak(vec![0u8; 24].into_boxed_slice()));
+            full.fill(9);
+            std::mem::swap(w, &mut full);
+            true
+        });
+        assert_eq!((seq, publ.sent, publ.incomplete), (None, 0, 2));
+        assert!(sub.next().unwrap().is_none(), "nothing reached the subscriber");
+        // and the next whole frame takes the next number: none was lost
+        assert_eq!(publ.publish(4, 2, None, |w| {
+            w.fill(3);
+            true
+        }), Some(0));
+        let f = sub.next().unwrap().expect("the whole frame");
+        assert_eq!(f.payload(), &[3; 24]);
     }
 
     #[test]
@@ -388,14 +458,20 @@ mod tests {
         let mut publ = FramePublisher::new(&node, &cfg).unwrap();
         let t0 = std::time::Instant::now();
         for _ in 0..200 {
-            assert!(publ.publish(640, 480, None, |px| px.iter_mut().map(|b| *b.write(7)).count() > 0).is_some(), "the pool never runs dry");
+            assert!(publ.publish(640, 480, None, |w| {
+                w.fill(7);
+                true
+            }).is_some(), "the pool never runs dry");
         }
         assert!(t0.elapsed() < std::time::Duration::from_secs(5));
         assert_eq!((publ.sent, publ.dropped), (200, 0));
         // the two newest are buffered; the reader knows how many it missed once it reads on
         let _ = sub.next().unwrap().expect("frame 198");
         let _ = sub.next().unwrap().expect("frame 199");
-        publ.publish(640, 480, None, |px| px.iter_mut().map(|b| *b.write(7)).count() > 0);
+        publ.publish(640, 480, None, |w| {
+                w.fill(7);
+                true
+            });
         let f = sub.next().unwrap().expect("frame 200");
         assert_eq!(f.user_header().seq, 200);
         assert_eq!(sub.lost, 0, "counted from the first frame seen");

@@ -1,6 +1,6 @@
 //! `fingerlab-camera`: the camera process. Publishes frames from one source
 //! (synthetic renderer of the twin, image replay, V4L2 device) over the
-//! iceoryx2 frame link until SIGINT/SIGTERM; or, with `--snapshot FILE`,
+//! iceoryx2 frame services until SIGINT/SIGTERM; or, with `--snapshot FILE`,
 //! writes one synthetic frame as a PNG and exits.
 
 use clap::Parser;

@@ -1,5 +1,5 @@
 //! The camera process: one frame source, published over the iceoryx2 frame
-//! link. Run by the `fingerlab-camera` binary and, identically, by
+//! services ([`crate::frames`]). Run by the `fingerlab-camera` binary and, identically, by
 //! `fingerlab-server camera` (how the server starts its camera process, so
 //! that one `cargo run -p fingerlab-server` brings both).
 
@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::bail;
 use clap::{Args, ValueEnum};
 
-use crate::link::{self, FramePublisher, LinkConfig, TruthMsg, TruthSubscriber};
+use crate::frames::{self, FramePublisher, FramesConfig, TruthMsg, TruthSubscriber};
 use crate::render::RenderConfig;
 use crate::source::{FrameSource, Pacing, Replay, Synthetic};
 
@@ -28,10 +28,10 @@ pub enum SourceKind {
 /// The camera process's options.
 #[derive(Debug, Clone, Args)]
 pub struct CameraArgs {
-    /// Rig id: the link is `fingerlab/<rig>/camera/...`.
+    /// Rig id: the frames go to `fingerlab/<rig>/camera/...`.
     #[arg(long, default_value = "twin")]
     pub rig: String,
-    /// Link service prefix instead of `fingerlab/<rig>`.
+    /// Frame service prefix instead of `fingerlab/<rig>`.
     #[arg(long)]
     pub prefix: Option<String>,
     /// Frame source.
@@ -82,10 +82,10 @@ fn parse_rect(s: &str) -> Result<(usize, usize, usize, usize), String> {
 }
 
 impl CameraArgs {
-    /// The link this camera publishes on (the default frame size is the
-    /// synthetic one; larger replay frames grow the pool).
-    pub fn link(&self) -> LinkConfig {
-        let mut cfg = LinkConfig::for_rig(&self.rig);
+    /// The frame services this camera publishes on (the default frame size
+    /// is the synthetic one; larger replay frames grow the pool).
+    pub fn frames_config(&self) -> FramesConfig {
+        let mut cfg = FramesConfig::for_rig(&self.rig);
         if let Some(p) = &self.prefix {
             cfg.prefix = p.clone();
         }
@@ -134,6 +134,8 @@ pub struct CameraReport {
     pub sent: u64,
     /// Frames dropped at the camera (pool exhausted).
     pub dropped: u64,
+    /// Frames the source left incomplete (not sent).
+    pub incomplete: u64,
 }
 
 /// The camera process's main: publishes until SIGINT or SIGTERM and says
@@ -145,7 +147,7 @@ pub fn run_until_signalled(args: &CameraArgs) -> anyhow::Result<()> {
         signal_hook::flag::register(sig, stop.clone())?;
     }
     let report = run(args, stop, |line| eprintln!("{line}"))?;
-    eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera)", report.sent, report.dropped);
+    eprintln!("fingerlab-camera: stopped after {} frames ({} dropped at the camera, {} incomplete)", report.sent, report.dropped, report.incomplete);
     Ok(())
 }
 
@@ -153,16 +155,16 @@ pub fn run_until_signalled(args: &CameraArgs) -> anyhow::Result<()> {
 /// `on_start` gets one line describing what runs.
 pub fn run(args: &CameraArgs, stop: Arc<AtomicBool>, on_start: impl FnOnce(String)) -> anyhow::Result<CameraReport> {
     let mut source = args.open_source()?;
-    let link_cfg = args.link();
-    let node = link::node(&format!("fingerlab-camera-{}", std::process::id()))?;
-    let mut publisher = FramePublisher::new(&node, &link_cfg)?;
-    let truth = TruthSubscriber::new(&node, &link_cfg)?;
+    let frames_cfg = args.frames_config();
+    let node = frames::node(&format!("fingerlab-camera-{}", std::process::id()))?;
+    let mut publisher = FramePublisher::new(&node, &frames_cfg)?;
+    let truth = TruthSubscriber::new(&node, &frames_cfg)?;
     let (w, h) = source.size();
     let pacing = source.pacing();
     on_start(format!(
         "fingerlab-camera: {} source, {w}x{h} RGB, on {}/camera/frames ({})",
         source.name(),
-        link_cfg.prefix,
+        frames_cfg.prefix,
         match pacing {
             Pacing::Truth { idle } => format!("one frame per truth sample; {:.0} frames/s without", 1.0 / idle.as_secs_f64()),
             Pacing::Interval(i) => format!("{:.1} frames/s", 1.0 / i.as_secs_f64()),
@@ -205,9 +207,9 @@ pub fn run(args: &CameraArgs, stop: Arc<AtomicBool>, on_start: impl FnOnce(Strin
         if !result? {
             break;
         }
-        if args.frames > 0 && publisher.sent + publisher.dropped >= args.frames {
+        if args.frames > 0 && publisher.sent + publisher.dropped + publisher.incomplete >= args.frames {
             break;
         }
     }
-    Ok(CameraReport { sent: publisher.sent, dropped: publisher.dropped })
+    Ok(CameraReport { sent: publisher.sent, dropped: publisher.dropped, incomplete: publisher.incomplete })
 }

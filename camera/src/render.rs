@@ -17,16 +17,18 @@
 //! theta`, or the segment when straight) and the arc parameter of the nearest
 //! point give the coverage (a one-pixel linear edge) and the layer (red where
 //! the parameter is below `marker_fraction`, blue above `1 - marker_fraction`,
-//! body between). Every byte of the frame is written exactly once, so a frame
-//! can be rendered straight into a loaned, uninitialised shared-memory sample.
+//! body between). Pixels are appended in order through a
+//! [`FrameWriter`], so a frame can be rendered straight into a loaned,
+//! uninitialised shared-memory sample, and one that was not completely
+//! drawn cannot be sent.
 //! Sensor noise comes from a seeded table of Gaussian levels indexed by a fast
 //! per-pixel generator seeded per frame (same seed, same frames).
-
-use std::mem::MaybeUninit;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+
+use crate::frames::FrameWriter;
 
 /// RGB, 8 bits a channel, rows top to bottom.
 pub const BYTES_PER_PIXEL: usize = 3;
@@ -247,16 +249,16 @@ impl Renderer {
         Some((clampx(x0), clampy(y0), clampx(x1.ceil()), clampy(y1.ceil())))
     }
 
-    /// Draws the finger at `theta_rad` into `frame` (RGB, `frame_len()`
-    /// bytes), writing every byte once and reading none: `frame` may be
-    /// uninitialised memory (a loaned shared-memory sample).
+    /// Draws the finger at `theta_rad` through `out`: appends the frame's
+    /// `width x height` RGB pixels, top row first (`frame_len()` bytes).
+    /// `out` may be over uninitialised memory (a loaned shared-memory sample).
     ///
     /// # Panics
-    /// If `frame` is shorter than [`Renderer::frame_len`].
-    pub fn render_uninit(&mut self, theta_rad: f64, frame: &mut [MaybeUninit<u8>]) {
+    /// If fewer than [`Renderer::frame_len`] bytes remain in `out`.
+    pub fn render_into(&mut self, theta_rad: f64, out: &mut FrameWriter<'_>) {
         let c = &self.config;
-        let len = self.frame_len();
-        let frame = &mut frame[..len];
+        let pixels = c.width * c.height;
+        assert!(out.remaining() >= pixels * BYTES_PER_PIXEL, "a {}x{} frame needs {} bytes, the writer has {}", c.width, c.height, pixels * BYTES_PER_PIXEL, out.remaining());
         let copies = if c.blur_rad > 0.0 { BLUR_COPIES } else { 1 };
         let mut arcs = [Arc::new(c, theta_rad); BLUR_COPIES];
         if copies > 1 {
@@ -273,7 +275,7 @@ impl Renderer {
         let mask = (NOISE_TABLE - 1) as u64;
         let occlusion = c.occlusion;
         let (width, mf) = (c.width, c.marker_fraction);
-        for (i, px) in frame.chunks_exact_mut(BYTES_PER_PIXEL).enumerate() {
+        for i in 0..pixels {
             let (x, y) = (i % width, i / width);
             let mut rgb = BACKGROUND;
             let inside = bounds.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1);
@@ -307,10 +309,8 @@ impl Renderer {
                 }
             }
             let r = noise.next();
-            for ch in 0..3 {
-                let level = table[((r >> (16 * ch)) & mask) as usize];
-                px[ch].write((rgb[ch].round() as i16 + level).clamp(0, 255) as u8);
-            }
+            let level = |ch: usize| (rgb[ch].round() as i16 + table[((r >> (16 * ch)) & mask) as usize]).clamp(0, 255) as u8;
+            out.push_rgb([level(0), level(1), level(2)]);
         }
     }
 
@@ -319,10 +319,7 @@ impl Renderer {
     /// # Panics
     /// If `frame` is shorter than [`Renderer::frame_len`].
     pub fn render(&mut self, theta_rad: f64, frame: &mut [u8]) {
-        // SAFETY: `MaybeUninit<u8>` has the layout of `u8`, and `render_uninit`
-        // only writes initialised bytes, so `frame` stays initialised.
-        let uninit = unsafe { &mut *(frame as *mut [u8] as *mut [MaybeUninit<u8>]) };
-        self.render_uninit(theta_rad, uninit);
+        self.render_into(theta_rad, &mut FrameWriter::over(frame));
     }
 
     /// A new frame buffer with the finger at `theta_rad`.
@@ -342,11 +339,29 @@ mod tests {
         let mut a = Renderer::new(RenderConfig::default(), 4);
         let mut b = Renderer::new(RenderConfig::default(), 4);
         assert_eq!(a.frame(1.0), b.frame(1.0));
-        // a buffer full of a sentinel comes back with no sentinel left in the background rows
-        let mut c = Renderer::new(RenderConfig { noise_sigma: 0.0, ..RenderConfig::default() }, 4);
-        let mut f = vec![1u8; c.frame_len()];
-        c.render(1.0, &mut f);
-        assert_eq!(&f[..3], &[70, 78, 74]);
+        // every byte: a frame drawn over a buffer of 0x00 and one drawn over
+        // 0xFF (same seed) agree at every byte, so none was left as it was;
+        // and into uninitialised memory the writer ends full with the same bytes
+        let configs = [
+            RenderConfig::default(),
+            RenderConfig { noise_sigma: 0.0, blur_rad: 0.2, occlusion: Some((200, 100, 300, 200)), ..RenderConfig::default() },
+            RenderConfig::default().scaled_to(33, 17),
+        ];
+        for cfg in configs {
+            for theta in [0.0, 1.0, -2.5] {
+                let len = cfg.width * cfg.height * BYTES_PER_PIXEL;
+                let mut zeros = vec![0x00u8; len];
+                let mut ones = vec![0xFFu8; len];
+                Renderer::new(cfg.clone(), 9).render(theta, &mut zeros);
+                Renderer::new(cfg.clone(), 9).render(theta, &mut ones);
+                let differ = zeros.iter().zip(&ones).filter(|(a, b)| a != b).count();
+                assert_eq!(differ, 0, "{differ} bytes kept the buffer's old value ({}x{}, theta {theta})", cfg.width, cfg.height);
+                let mut mem = vec![std::mem::MaybeUninit::<u8>::uninit(); len];
+                let mut w = FrameWriter::new(&mut mem);
+                Renderer::new(cfg.clone(), 9).render_into(theta, &mut w);
+                assert_eq!(w.into_init().expect("every byte written"), &zeros[..]);
+            }
+        }
     }
 
     #[test]

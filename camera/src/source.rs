@@ -1,15 +1,14 @@
 //! Frame sources behind one trait (issue: camera process): the synthetic
 //! renderer of the twin, a replay of image files, and (feature `v4l2`) a
-//! Linux camera device. Each writes one frame straight into the buffer the
-//! link loaned from shared memory.
+//! Linux camera device. Each writes one frame straight into the sample the
+//! frame publisher loaned from shared memory, through a [`FrameWriter`].
 
-use std::mem::MaybeUninit;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
 
-use crate::link::TruthMsg;
+use crate::frames::{FrameWriter, TruthMsg};
 use crate::render::{RenderConfig, Renderer};
 
 /// How a source decides when to produce a frame.
@@ -26,8 +25,9 @@ pub enum Pacing {
     Interval(Duration),
 }
 
-/// A frame source. `write` must write every byte of `out` (the link sends
-/// the sample as initialised).
+/// A frame source. `write` appends the whole frame to `out`; a frame it
+/// leaves incomplete is not sent (the publisher counts it in
+/// `FramePublisher::incomplete`), so no source can send memory it did not write.
 pub trait FrameSource {
     /// A short name (`synthetic`, `replay`, `v4l2`).
     fn name(&self) -> &'static str;
@@ -35,9 +35,10 @@ pub trait FrameSource {
     fn size(&self) -> (u32, u32);
     /// When to produce frames.
     fn pacing(&self) -> Pacing;
-    /// Writes the next frame (`size()` RGB pixels) into `out`; `truth` is the
-    /// newest truth sample, if any. `Ok(false)` when the source has ended.
-    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool>;
+    /// Writes the next frame (`size()` RGB pixels, `out.len()` bytes) through
+    /// `out`; `truth` is the newest truth sample, if any. `Ok(false)` when the
+    /// source has ended.
+    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut FrameWriter<'_>) -> anyhow::Result<bool>;
 }
 
 /// The synthetic camera: the finger drawn at the twin's visible angle.
@@ -68,10 +69,11 @@ impl FrameSource for Synthetic {
         Pacing::Truth { idle: self.idle }
     }
 
-    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool> {
+    fn write(&mut self, truth: Option<&TruthMsg>, out: &mut FrameWriter<'_>) -> anyhow::Result<bool> {
+        anyhow::ensure!(out.remaining() == self.renderer.frame_len(), "frames.size: {} bytes to write, a synthetic frame has {}", out.remaining(), self.renderer.frame_len());
         // before the server speaks, the finger is at rest
         let angle = truth.map_or(0.0, |t| t.angle_rad);
-        self.renderer.render_uninit(if angle.is_finite() { angle } else { 0.0 }, out);
+        self.renderer.render_into(if angle.is_finite() { angle } else { 0.0 }, out);
         Ok(true)
     }
 }
@@ -125,7 +127,7 @@ impl FrameSource for Replay {
         Pacing::Interval(self.interval)
     }
 
-    fn write(&mut self, _truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool> {
+    fn write(&mut self, _truth: Option<&TruthMsg>, out: &mut FrameWriter<'_>) -> anyhow::Result<bool> {
         if self.next == self.frames.len() {
             if !self.looping {
                 return Ok(false);
@@ -134,11 +136,10 @@ impl FrameSource for Replay {
         }
         let frame = &self.frames[self.next];
         self.next += 1;
+        anyhow::ensure!(out.remaining() == frame.len(), "frames.size: {} bytes to write, a replay frame has {}", out.remaining(), frame.len());
         // the decoded file is this source's capture buffer; this is the one
         // write into the loaned sample
-        for (o, &b) in out.iter_mut().zip(frame) {
-            o.write(b);
-        }
+        out.extend_from_slice(frame);
         Ok(true)
     }
 }
@@ -152,8 +153,9 @@ mod tests {
 
     fn frame_of(src: &mut dyn FrameSource) -> Option<Vec<u8>> {
         let (w, h) = src.size();
-        let mut out = vec![MaybeUninit::new(0u8); (w * h * 3) as usize];
-        src.write(None, &mut out).unwrap().then(|| out.iter().map(|b| unsafe { b.assume_init() }).collect())
+        let mut mem = vec![std::mem::MaybeUninit::uninit(); (w * h * 3) as usize];
+        let mut out = FrameWriter::new(&mut mem);
+        src.write(None, &mut out).unwrap().then(|| out.into_init().expect("a whole frame").to_vec())
     }
 
     #[test]
@@ -194,9 +196,12 @@ mod tests {
         let mut s = Synthetic::new(cfg.clone(), 1, Duration::from_millis(33));
         let t = TruthMsg { seq: 3, angle_rad: 1.2, unix_ns: 0 };
         let (w, h) = s.size();
-        let mut out = vec![MaybeUninit::new(0u8); (w * h * 3) as usize];
+        let mut mem = vec![std::mem::MaybeUninit::uninit(); (w * h * 3) as usize];
+        let mut out = FrameWriter::new(&mut mem);
         assert!(s.write(Some(&t), &mut out).unwrap());
-        let got: Vec<u8> = out.iter().map(|b| unsafe { b.assume_init() }).collect();
-        assert_eq!(got, Renderer::new(cfg, 1).frame(1.2));
+        assert_eq!(out.into_init().expect("a whole frame"), &Renderer::new(cfg, 1).frame(1.2)[..]);
+        // a sample of the wrong size is refused, not half written
+        let mut small = vec![std::mem::MaybeUninit::uninit(); 12];
+        assert!(s.write(Some(&t), &mut FrameWriter::new(&mut small)).is_err());
     }
 }

@@ -1,15 +1,15 @@
 //! A Linux camera device as a frame source (feature `v4l2`, off by default).
 //!
 //! Asks the device for RGB24, or else YUYV at the configured size, and
-//! writes each captured frame as RGB straight into the loaned sample (a
-//! YUYV frame is converted on the way, BT.601 limited range). The capture
-//! blocks until the device delivers, so the device paces the frames.
+//! writes each captured frame as RGB straight into the loaned sample, row by
+//! row (rows may be padded: the device's bytes per line); a YUYV frame is
+//! converted on the way ([`crate::yuyv`], tested without the feature). The
+//! capture blocks until the device delivers, so the device paces the frames.
 //!
-//! Not testable on the project's machines (they have no camera device): it
-//! compiles with `cargo build -p fingerlab-camera --features v4l2`, and is
-//! otherwise unexercised.
+//! Not testable on the project's machines (they have no camera device): the
+//! README's test command compiles it (`cargo check -p fingerlab-camera
+//! --features v4l2`), and the conversion it relies on has unit tests.
 
-use std::mem::MaybeUninit;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
@@ -17,7 +17,7 @@ use linuxvideo::format::{PixFormat, PixelFormat};
 use linuxvideo::stream::ReadStream;
 use linuxvideo::{BufType, Device};
 
-use crate::link::TruthMsg;
+use crate::frames::{FrameWriter, TruthMsg};
 use crate::source::{FrameSource, Pacing};
 
 /// A V4L2 capture device.
@@ -25,6 +25,8 @@ pub struct V4l2 {
     stream: ReadStream,
     size: (u32, u32),
     format: PixelFormat,
+    /// Bytes a row in the device's buffers.
+    stride: usize,
 }
 
 impl V4l2 {
@@ -41,25 +43,9 @@ impl V4l2 {
         };
         let capture = dev.video_capture(PixFormat::new(width, height, format)).with_context(|| format!("{device}: cannot set the capture format"))?;
         let f = capture.format();
-        let (size, format) = ((f.width(), f.height()), f.pixel_format());
+        let (size, format, stride) = ((f.width(), f.height()), f.pixel_format(), f.bytes_per_line() as usize);
         let stream = capture.into_stream().with_context(|| format!("{device}: cannot start streaming"))?;
-        Ok(Self { stream, size, format })
-    }
-}
-
-fn clamp(v: i32) -> u8 {
-    v.clamp(0, 255) as u8
-}
-
-/// One YUYV pair (Y0 U Y1 V) to two RGB pixels.
-fn yuyv_to_rgb(src: &[u8], out: &mut [MaybeUninit<u8>]) {
-    let (u, v) = (src[1] as i32 - 128, src[3] as i32 - 128);
-    for (k, y) in [src[0], src[2]].into_iter().enumerate() {
-        let c = 298 * (y as i32 - 16);
-        let px = &mut out[k * 3..k * 3 + 3];
-        px[0].write(clamp((c + 409 * v + 128) >> 8));
-        px[1].write(clamp((c - 100 * u - 208 * v + 128) >> 8));
-        px[2].write(clamp((c + 516 * u + 128) >> 8));
+        Ok(Self { stream, size, format, stride })
     }
 }
 
@@ -77,28 +63,30 @@ impl FrameSource for V4l2 {
         Pacing::Interval(Duration::ZERO)
     }
 
-    fn write(&mut self, _truth: Option<&TruthMsg>, out: &mut [MaybeUninit<u8>]) -> anyhow::Result<bool> {
+    fn write(&mut self, _truth: Option<&TruthMsg>, out: &mut FrameWriter<'_>) -> anyhow::Result<bool> {
         let (w, h) = (self.size.0 as usize, self.size.1 as usize);
-        let format = self.format;
+        anyhow::ensure!(out.remaining() == w * h * 3, "frames.size: {} bytes to write, a {w}x{h} RGB frame has {}", out.remaining(), w * h * 3);
+        let (format, stride) = (self.format, self.stride);
         let written = self.stream.dequeue(|buf| {
             let data: &[u8] = &buf;
             Ok(match format {
-                PixelFormat::RGB3 if data.len() >= w * h * 3 => {
-                    for (o, &b) in out.iter_mut().zip(&data[..w * h * 3]) {
-                        o.write(b);
+                PixelFormat::RGB3 => {
+                    let stride = stride.max(3 * w);
+                    let need = if h == 0 { 0 } else { (h - 1) * stride + 3 * w };
+                    if data.len() < need {
+                        Err(format!("v4l2.short_frame: {} bytes, a {w}x{h} RGB24 frame needs {need}", data.len()))
+                    } else {
+                        for y in 0..h {
+                            out.extend_from_slice(&data[y * stride..y * stride + 3 * w]);
+                        }
+                        Ok(())
                     }
-                    true
                 }
-                PixelFormat::YUYV if data.len() >= w * h * 2 => {
-                    for (src, dst) in data[..w * h * 2].chunks_exact(4).zip(out.chunks_exact_mut(6)) {
-                        yuyv_to_rgb(src, dst);
-                    }
-                    true
-                }
-                _ => false,
+                PixelFormat::YUYV => crate::yuyv::to_rgb(data, w, h, stride, out).map_err(|e| e.to_string()),
+                other => Err(format!("v4l2.format: the device delivers {other:?}, not RGB24 or YUYV")),
             })
         })?;
-        anyhow::ensure!(written, "the device delivered a short frame");
+        written.map_err(anyhow::Error::msg)?;
         Ok(true)
     }
 }

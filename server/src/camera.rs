@@ -25,7 +25,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use fingerlab_camera::link::{self, FrameSubscriber, LINK_VERSION, LinkConfig, PIXEL_RGB8, TruthMsg, TruthPublisher};
+use fingerlab_camera::frames::{self, FrameSubscriber, FRAMES_VERSION, FramesConfig, PIXEL_RGB8, TruthMsg, TruthPublisher};
 use fingerlab_proto::ProtoError;
 use fingerlab_proto::messages::CameraStatus;
 use serde::{Deserialize, Serialize};
@@ -192,7 +192,7 @@ impl CameraShared {
 
     fn take_truth(&self, last: u64) -> Option<TruthMsg> {
         let seq = self.truth_seq.load(Ordering::Acquire);
-        (seq != u64::MAX && seq != last).then(|| TruthMsg { seq, angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)), unix_ns: link::unix_ns() })
+        (seq != u64::MAX && seq != last).then(|| TruthMsg { seq, angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)), unix_ns: frames::unix_ns() })
     }
 
     fn write_measurement(&self, m: Measurement) {
@@ -375,7 +375,7 @@ impl CameraLink {
     /// Starts the link thread on `link_cfg`. `last_command` reads the loop's
     /// last applied command (Pa), for automatic calibration at 0 kPa.
     pub fn start(
-        link_cfg: LinkConfig,
+        link_cfg: FramesConfig,
         cfg: &CameraConfig,
         stale_after: Duration,
         shared: Arc<CameraShared>,
@@ -388,7 +388,7 @@ impl CameraLink {
         let s = stop.clone();
         let thread = std::thread::Builder::new().name("camera-link".into()).spawn(move || {
             let opened = (|| -> anyhow::Result<_> {
-                let node = link::node(&format!("fingerlab-server-{}", std::process::id()))?;
+                let node = frames::node(&format!("fingerlab-server-{}", std::process::id()))?;
                 let frames = FrameSubscriber::new(&node, &link_cfg)?;
                 let truth = TruthPublisher::new(&node, &link_cfg)?;
                 Ok((node, frames, truth))
@@ -461,8 +461,8 @@ fn link_loop(
         let h = *frame.user_header();
         let t0 = Instant::now();
         let (w, hgt) = (h.width as usize, h.height as usize);
-        let detected = if h.pixel_format != PIXEL_RGB8 || h.version != LINK_VERSION {
-            Err((Outcome::BadFrame, format!("pixel format {} / link version {} is not RGB8 / {LINK_VERSION}", h.pixel_format, h.version)))
+        let detected = if h.pixel_format != PIXEL_RGB8 || h.version != FRAMES_VERSION {
+            Err((Outcome::BadFrame, format!("pixel format {} / frame layout version {} is not RGB8 / {FRAMES_VERSION}", h.pixel_format, h.version)))
         } else {
             vision::detect(frame.payload(), w, hgt, vision_cfg).map_err(|e| (Outcome::of(&e), e.to_string()))
         };

@@ -130,8 +130,8 @@ impl Default for CameraConfig {
 
 impl CameraConfig {
     /// The iceoryx2 link of rig `rig`.
-    pub fn link(&self, rig: &str) -> fingerlab_camera::link::LinkConfig {
-        let mut l = fingerlab_camera::link::LinkConfig::for_rig(rig);
+    pub fn link(&self, rig: &str) -> fingerlab_camera::frames::FramesConfig {
+        let mut l = fingerlab_camera::frames::FramesConfig::for_rig(rig);
         if !self.prefix.is_empty() {
             l.prefix = self.prefix.clone();
         }
