@@ -24,6 +24,7 @@
 #define _GNU_SOURCE
 #include <errno.h>
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -164,6 +165,13 @@ int main(int argc, char **argv) {
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_xoff, NULL);
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), on_adc_trigger, NULL);
   avr_irq_t *uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+
+  // A board is a CPU of its own: on a loaded host the emulation asks for a
+  // real-time priority (it sleeps whenever it is ahead of the clock, about
+  // three quarters of the time), else a higher nice level, else runs as is.
+  struct sched_param sp = {.sched_priority = 10};
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 && nice(-10) == -1)
+    fprintf(stderr, "avr_board: no raised priority (%s): on a loaded host the board may fall behind the clock\n", strerror(errno));
 
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
