@@ -10,18 +10,27 @@
 //! P4: 640x480 RGB frames published at 1000 frames/s for 10 s (absolute
 //!     schedule) to a subscriber process that reads every frame (a buffer of
 //!     64 frames absorbs its being descheduled): sent, received, lost.
+//! Writer: what writing through a [`FrameWriter`] costs the renderer, which
+//!     draws in place into the loaned sample: the renderer, a zero-fill of
+//!     the sample (what initialising it first would add) and the same bytes
+//!     written through the writer and through a plain slice, side by side in
+//!     one run, medians.
 //!
 //!     cargo bench -p fingerlab-tests --bench frame_link
 //!
 //! `BENCH_SECONDS` sets P4's length (default 10). Under `cargo test` (no
-//! `--bench` argument) it runs a short smoke version. The subscriber is this
-//! same executable started again with `FRAME_BENCH_ROLE` set.
+//! `--bench` argument) it runs a short smoke version whose subscriber
+//! buffers hold every measured frame, so that no frame may be lost there
+//! however loaded the machine: a lost frame fails the smoke run as it fails
+//! the bench. The subscriber is this same executable started again with
+//! `FRAME_BENCH_ROLE` set.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use fingerlab_camera::link::{self, FramePublisher, FrameSubscriber, LinkConfig};
+use fingerlab_camera::frames::{self, FramePublisher, FrameSubscriber, FrameWriter, FramesConfig};
+use fingerlab_camera::render::{RenderConfig, Renderer};
 use zenoh::Wait;
 
 /// Frames sent first to let the publisher see the new subscriber (not measured).
@@ -30,8 +39,8 @@ const WARMUP: u64 = 50;
 /// Frame sizes: (label, width, height) of RGB frames.
 const SIZES: [(&str, u32, u32); 4] = [("4 KB", 64, 21), ("64 KB", 128, 171), ("921 KB (640x480)", 640, 480), ("8 MB", 1920, 1456)];
 
-fn link_cfg(prefix: &str, bytes: usize, buffer: usize) -> LinkConfig {
-    LinkConfig { prefix: prefix.into(), max_frame_bytes: bytes, subscriber_buffer: buffer, max_subscribers: 2 }
+fn link_cfg(prefix: &str, bytes: usize, buffer: usize) -> FramesConfig {
+    FramesConfig { prefix: prefix.into(), max_frame_bytes: bytes, subscriber_buffer: buffer, max_subscribers: 2 }
 }
 
 fn env(name: &str) -> String {
@@ -51,7 +60,7 @@ fn iox_subscriber() {
     let bytes: usize = env("BYTES").parse().unwrap();
     let frames: u64 = env("FRAMES").parse().unwrap();
     let buffer: usize = env("BUFFER").parse().unwrap();
-    let node = link::node(&format!("bench-sub-{}", std::process::id())).unwrap();
+    let node = frames::node(&format!("bench-sub-{}", std::process::id())).unwrap();
     let mut sub = FrameSubscriber::new(&node, &link_cfg(&env("PREFIX"), bytes, buffer)).unwrap();
     println!("ready");
     let deadline = Instant::now() + Duration::from_secs_f64(env("TIMEOUT_S").parse().unwrap());
@@ -63,7 +72,7 @@ fn iox_subscriber() {
             let p = f.payload();
             // the vision's first and last touch of the pixels
             checksum += p[0] as u64 + p[p.len() - 1] as u64;
-            let now = link::unix_ns();
+            let now = frames::unix_ns();
 
             let h = f.user_header();
             // frames before WARMUP only establish the connection
@@ -98,7 +107,7 @@ fn zenoh_subscriber() {
     while (lat.len() as u64) < frames && Instant::now() < deadline {
         if let Ok(Some(sample)) = sub.recv_timeout(Duration::from_millis(100)) {
             let bytes = sample.payload().to_bytes();
-            let now = link::unix_ns();
+            let now = frames::unix_ns();
             let sent = u64::from_le_bytes(bytes[..8].try_into().unwrap());
             lat.push(now.saturating_sub(sent));
         }
@@ -135,28 +144,28 @@ impl Sub {
     }
 }
 
-fn fill(out: &mut [std::mem::MaybeUninit<u8>], k: u64) -> bool {
+fn fill(out: &mut FrameWriter<'_>, k: u64) -> bool {
     let b = (k % 251) as u8;
-    for (i, o) in out.iter_mut().enumerate() {
-        o.write(b ^ (i as u8));
+    for i in 0..out.len() {
+        out.push(b ^ (i as u8));
     }
     true
 }
 
 fn prefix(tag: &str) -> String {
-    format!("fingerlab-bench/{tag}-{}-{}", std::process::id(), link::unix_ns())
+    format!("fingerlab-bench/{tag}-{}-{}", std::process::id(), frames::unix_ns())
 }
 
-/// P3 over iceoryx2 for one size: p50, p99 (ns).
-fn p3_iceoryx2(w: u32, h: u32, frames: u64, strict: bool) -> (u64, u64) {
+/// P3 over iceoryx2 for one size, the subscriber buffering `buffer` frames: p50, p99 (ns).
+fn p3_iceoryx2(w: u32, h: u32, frames: u64, buffer: usize) -> (u64, u64) {
     let bytes = (w * h * 3) as usize;
     let p = prefix("p3");
-    let node = link::node(&format!("bench-pub-{}", std::process::id())).unwrap();
-    let cfg = link_cfg(&p, bytes, 4);
+    let node = frames::node(&format!("bench-pub-{}", std::process::id())).unwrap();
+    let cfg = link_cfg(&p, bytes, buffer);
     let mut publ = FramePublisher::new(&node, &cfg).unwrap();
     let sub = Sub::start(
         "iox-sub",
-        &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", frames.to_string()), ("BUFFER", "4".into()), ("TIMEOUT_S", "60".into())],
+        &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", frames.to_string()), ("BUFFER", buffer.to_string()), ("TIMEOUT_S", "60".into())],
     );
     std::thread::sleep(Duration::from_millis(300));
     for k in 0..WARMUP + frames {
@@ -164,9 +173,8 @@ fn p3_iceoryx2(w: u32, h: u32, frames: u64, strict: bool) -> (u64, u64) {
         // one frame in flight at a time: latency, not throughput
         std::thread::sleep(Duration::from_millis(2));
     }
-    let (received, _lost, p50, p99) = sub.result();
-    // the smoke run under `cargo test` shares the machine with other tests
-    assert!(!strict || received == frames, "iceoryx2 lost {} of {frames} frames at {bytes} B", frames - received);
+    let (received, lost, p50, p99) = sub.result();
+    assert!(received == frames && lost == 0, "iceoryx2 delivered {received} of {frames} frames at {bytes} B ({lost} lost)");
     (p50, p99)
 }
 
@@ -184,10 +192,9 @@ fn p3_zenoh(w: u32, h: u32, frames: u64, strict: bool) -> (u64, u64) {
     std::thread::sleep(Duration::from_millis(1500));
     let mut frame = vec![0u8; bytes];
     for k in 0..frames {
-        let uninit = unsafe { &mut *(frame.as_mut_slice() as *mut [u8] as *mut [std::mem::MaybeUninit<u8>]) };
-        fill(uninit, k);
+        fill(&mut FrameWriter::over(&mut frame), k);
         // the same instant as iceoryx2's: the pixels are complete
-        frame[..8].copy_from_slice(&link::unix_ns().to_le_bytes());
+        frame[..8].copy_from_slice(&frames::unix_ns().to_le_bytes());
         publ.put(frame.clone()).wait().unwrap();
         std::thread::sleep(Duration::from_millis(2) + Duration::from_micros(bytes as u64 / 1000));
     }
@@ -196,16 +203,16 @@ fn p3_zenoh(w: u32, h: u32, frames: u64, strict: bool) -> (u64, u64) {
     (p50, p99)
 }
 
-/// P4: (sent, received, lost, achieved frames/s).
-fn p4(seconds: f64) -> (u64, u64, u64, f64) {
+/// P4: `n` frames at 1000 frames/s: (sent, received, lost, achieved frames/s).
+fn p4(n: u64) -> (u64, u64, u64, f64) {
     let (w, h) = (640u32, 480u32);
     let bytes = (w * h * 3) as usize;
     let p = prefix("p4");
-    let node = link::node(&format!("bench-pub4-{}", std::process::id())).unwrap();
+    let node = frames::node(&format!("bench-pub4-{}", std::process::id())).unwrap();
     // 64 frames (64 ms) of buffer absorb the reader being descheduled
     let cfg = link_cfg(&p, bytes, 64);
     let mut publ = FramePublisher::new(&node, &cfg).unwrap();
-    let n = (seconds * 1000.0) as u64;
+    let seconds = n as f64 / 1000.0;
     let sub = Sub::start(
         "iox-sub",
         &[("PREFIX", p.clone()), ("BYTES", bytes.to_string()), ("FRAMES", n.to_string()), ("BUFFER", "64".into()), ("TIMEOUT_S", (seconds + 10.0).to_string())],
@@ -228,6 +235,83 @@ fn p4(seconds: f64) -> (u64, u64, u64, f64) {
     (publ.sent - WARMUP, received, lost, n as f64 / elapsed)
 }
 
+/// The median of `reps` timings of `f` (ns).
+fn median_ns(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<u64> = (0..reps)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_nanos() as u64
+        })
+        .collect();
+    quantile(&mut t, 0.5) as f64
+}
+
+/// Writer: what the renderer, a zero-fill and a plain write of every byte cost per 640x480 frame (ns, medians).
+fn writer_cost(reps: usize) {
+    let p = prefix("writer");
+    let node = frames::node(&format!("bench-pubw-{}", std::process::id())).unwrap();
+    let mut publ = FramePublisher::new(&node, &link_cfg(&p, 640 * 480 * 3, 2)).unwrap();
+    let mut renderer = Renderer::new(RenderConfig::default(), 1);
+    let (w, h) = (640u32, 480u32);
+    let pixels = (w * h) as usize;
+    let mut theta = 0.0;
+    // all four into loaned samples, sent: the path the camera takes
+    let render = median_ns(reps, || {
+        theta += 1e-3;
+        assert!(publ.publish(w, h, None, |out| {
+            renderer.render_into(theta, out);
+            true
+        }).is_some());
+    });
+    let zero_fill = median_ns(reps, || {
+        assert!(publ.publish(w, h, None, |out| {
+            out.fill(0);
+            true
+        }).is_some());
+    });
+    let through_writer = median_ns(reps, || {
+        assert!(publ.publish(w, h, None, |out| {
+            for i in 0..pixels {
+                out.push_rgb([i as u8, (i >> 8) as u8, (i >> 16) as u8]);
+            }
+            true
+        }).is_some());
+    });
+    // the same bytes into a plain initialised slice (a Vec), for the writer's own cost
+    let mut plain = vec![0u8; pixels * 3];
+    let through_slice = median_ns(reps, || {
+        for (i, px) in plain.chunks_exact_mut(3).enumerate() {
+            px[0] = i as u8;
+            px[1] = (i >> 8) as u8;
+            px[2] = (i >> 16) as u8;
+        }
+        std::hint::black_box(&mut plain);
+    });
+    let mut plain_w = vec![0u8; pixels * 3];
+    let writer_on_vec = median_ns(reps, || {
+        let mut out = FrameWriter::over(&mut plain_w);
+        for i in 0..pixels {
+            out.push_rgb([i as u8, (i >> 8) as u8, (i >> 16) as u8]);
+        }
+        std::hint::black_box(out.is_full());
+    });
+    // (under `cargo test` the bench is built at the dev profile's opt-level 1: its figures mean nothing there)
+    println!("Writer: 640x480 RGB frames, medians of {reps}");
+    println!("| what | time | / render |");
+    println!("|---|---|---|");
+    for (what, t) in [
+        ("render in place into the loaned sample (the camera's path)", render),
+        ("zero-fill of the loaned sample (what initialising it first would add)", zero_fill),
+        ("every pixel pushed through the writer into a loaned sample", through_writer),
+        ("the same pixels through the writer into a Vec", writer_on_vec),
+        ("the same pixels through a plain slice into a Vec", through_slice),
+    ] {
+        println!("| {what} | {:.0} us | {:.3} |", t / 1e3, t / render.max(1.0));
+    }
+    println!("writer / plain slice (same bytes, same Vec): {:.2}", writer_on_vec / through_slice.max(1.0));
+}
+
 fn main() {
     match std::env::var("FRAME_BENCH_ROLE").as_deref() {
         Ok("iox-sub") => return iox_subscriber(),
@@ -236,7 +320,7 @@ fn main() {
     }
     let bench = std::env::args().any(|a| a == "--bench");
     let frames = if bench { 1000 } else { 30 };
-    let seconds: f64 = if bench { std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0) } else { 0.5 };
+    let seconds: f64 = std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
 
     println!("P3: frame publish-to-read latency, subscriber in another process ({frames} frames per size)");
     println!("| frame | iceoryx2 p50 | iceoryx2 p99 | zenoh p50 | zenoh p99 | zenoh / iceoryx2 (p50) |");
@@ -244,7 +328,9 @@ fn main() {
     let mut iox_p50 = vec![];
     for (label, w, h) in SIZES {
         let n = if w * h * 3 > 4_000_000 { frames / 4 } else { frames };
-        let (ip50, ip99) = p3_iceoryx2(w, h, n, bench);
+        // the bench: 4 frames (8 ms) of buffer; the smoke run: every measured frame fits
+        let buffer = if bench { 4 } else { n as usize };
+        let (ip50, ip99) = p3_iceoryx2(w, h, n, buffer);
         let (zp50, zp99) = p3_zenoh(w, h, n, bench);
         iox_p50.push(ip50);
         println!(
@@ -258,9 +344,11 @@ fn main() {
     }
     println!("iceoryx2 p50 8 MB / 4 KB: {:.2} (target <= 2)", iox_p50[3] as f64 / iox_p50[0].max(1) as f64);
 
-    let (sent, received, lost, rate) = p4(seconds);
-    println!("P4: 640x480 RGB at {rate:.0} frames/s for {seconds} s: sent {sent}, received {received}, lost {lost}");
-    if bench {
-        assert_eq!(lost, 0, "P4: frames lost");
-    }
+    // the smoke run: 60 frames, fewer than the 64 the subscriber buffers
+    let n = if bench { (seconds * 1000.0) as u64 } else { 60 };
+    let (sent, received, lost, rate) = p4(n);
+    println!("P4: 640x480 RGB at {rate:.0} frames/s for {} s: sent {sent}, received {received}, lost {lost}", n as f64 / 1000.0);
+    assert_eq!((sent, received, lost), (n, n, 0), "P4: frames lost");
+
+    writer_cost(if bench { 200 } else { 5 });
 }
