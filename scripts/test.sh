@@ -13,6 +13,39 @@ if ! command -v c++ >/dev/null; then
   $as_root apt-get update -qq && $as_root apt-get install -y -qq g++
 fi
 
+# ---- firmware and camera (issues 11, 17) ------------------------------------
+# Debian's AVR toolchain and Arduino core (firmware/build.sh, the Uno image),
+# simavr's library (tests/tests/firmware_avr.rs runs that image against the
+# server), and V4L2's headers are not needed: the `v4l2` feature's crate
+# speaks to the kernel itself. Installed when missing.
+fw_missing=""
+command -v avr-gcc >/dev/null || fw_missing="$fw_missing gcc-avr binutils-avr"
+[ -f /usr/lib/avr/include/avr/io.h ] || fw_missing="$fw_missing avr-libc"
+[ -f /usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h ] || fw_missing="$fw_missing arduino-core-avr"
+[ -f /usr/include/simavr/sim_avr.h ] || fw_missing="$fw_missing libsimavr-dev"
+if [ -n "$fw_missing" ]; then
+  as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
+  $as_root apt-get update -qq && DEBIAN_FRONTEND=noninteractive $as_root apt-get install -y -qq --no-install-recommends $fw_missing
+fi
+# The sketch for a real board: an Arduino Uno image, its flash and RAM use.
+bash firmware/build.sh target/firmware
+# The V4L2 camera source compiles (no device here to run it on).
+cargo check -p fingerlab-camera --features v4l2 --locked
+# The cargo-fuzz target of the link decoder builds where a nightly toolchain
+# is at hand: with cargo-fuzz's instrumentation if it is installed, else as a
+# plain binary (the same code; its stable twin is link/tests/codec.rs).
+if cargo +nightly --version >/dev/null 2>&1; then
+  if cargo +nightly fuzz --version >/dev/null 2>&1; then
+    (cd link/fuzz && cargo +nightly fuzz build decoder)
+  else
+    echo "link/fuzz: cargo-fuzz is not installed: building the target without its instrumentation"
+    CARGO_TARGET_DIR=target/fuzz cargo +nightly build --manifest-path link/fuzz/Cargo.toml --bin decoder
+  fi
+else
+  echo "link/fuzz: not built (no nightly toolchain); link/tests/codec.rs runs the same body on stable"
+fi
+# ---- end of firmware and camera ------------------------------------------------
+
 # Unit, property and end-to-end tests, and the benchmarks once in test mode.
 # Building the tests also builds every binary the end-to-end tests start
 # (each binary's package has integration tests of its own).
