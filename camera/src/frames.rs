@@ -16,6 +16,14 @@
 //! [`FramePublisher::publish`] sends the sample only when that same writer
 //! reports every byte written. No safe code, however wrong, can make an
 //! uninitialised byte reach a subscriber ([`writer`] argues it).
+//!
+//! Miri: the writer's and the YUYV conversion's tests run under it
+//! (`cargo +nightly miri test -p fingerlab-camera --lib -- frames::writer yuyv`,
+//! 7 tests, no undefined behaviour found). This module's own tests cannot:
+//! creating an iceoryx2 node calls `getpwuid_r`, a foreign function Miri
+//! does not emulate (and shared memory, `mmap` and futexes across processes
+//! follow), so the one `unsafe` here rests on the argument beside it and on
+//! the writer's tested invariant.
 //! - `<prefix>/camera/truth`: server -> camera. The twin's true visible
 //!   angle, one small [`TruthMsg`] per loop step, for the synthetic camera.
 //!

@@ -322,6 +322,9 @@ fn main() {
     let frames = if bench { 1000 } else { 30 };
     let seconds: f64 = std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
 
+    // in-process and first: its figures do not depend on the other process being scheduled
+    writer_cost(if bench { 200 } else { 5 });
+
     println!("P3: frame publish-to-read latency, subscriber in another process ({frames} frames per size)");
     println!("| frame | iceoryx2 p50 | iceoryx2 p99 | zenoh p50 | zenoh p99 | zenoh / iceoryx2 (p50) |");
     println!("|---|---|---|---|---|---|");
@@ -349,6 +352,4 @@ fn main() {
     let (sent, received, lost, rate) = p4(n);
     println!("P4: 640x480 RGB at {rate:.0} frames/s for {} s: sent {sent}, received {received}, lost {lost}", n as f64 / 1000.0);
     assert_eq!((sent, received, lost), (n, n, 0), "P4: frames lost");
-
-    writer_cost(if bench { 200 } else { 5 });
 }

@@ -21,10 +21,15 @@ use std::mem::MaybeUninit;
 /// Writing past the end panics (a source that writes more than its frame
 /// is a bug, as indexing past a slice is); writing less leaves the frame
 /// incomplete, and an incomplete frame is never sent.
-#[derive(Debug)]
 pub struct FrameWriter<'a> {
     buf: &'a mut [MaybeUninit<u8>],
     filled: usize,
+}
+
+impl std::fmt::Debug for FrameWriter<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FrameWriter").field("len", &self.buf.len()).field("filled", &self.filled).finish()
+    }
 }
 
 /// The frame was not completely written: `filled` of `len` bytes.
