@@ -304,7 +304,7 @@ pub struct CameraStatus {
     pub spawned: bool,
 }
 
-/// The serial link to the rig's board (deploy/firmware/PROTOCOL.md), as counted by the server.
+/// The serial link to the rig's board (firmware/PROTOCOL.md), as counted by the server.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LinkStats {

@@ -36,7 +36,7 @@ pub enum BackendError {
     /// Bytes arrived that were not frames.
     #[error("the backend sent garbage instead of replies")]
     Garbage,
-    /// The board refused the frame (an ERROR reply with this code, deploy/firmware/PROTOCOL.md).
+    /// The board refused the frame (an ERROR reply with this code, firmware/PROTOCOL.md).
     #[error("the board refused the command (error code {0})")]
     Refused(u8),
 }

@@ -36,7 +36,7 @@ pub struct ServerConfig {
     pub http: HttpConfig,
     /// The twin backend.
     pub twin: TwinConfig,
-    /// The serial backend (deploy/firmware/PROTOCOL.md).
+    /// The serial backend (firmware/PROTOCOL.md).
     pub serial: SerialConfig,
     /// The camera process and the vision (`measurement = "camera"`).
     pub camera: CameraConfig,
@@ -312,7 +312,7 @@ impl Default for TwinConfig {
 }
 
 /// The serial backend: the rig's microcontroller behind a USB serial device,
-/// link protocol v1 (deploy/firmware/PROTOCOL.md); `deploy/serial.toml`
+/// link protocol v1 (firmware/PROTOCOL.md); `deploy/serial.toml`
 /// shows these defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

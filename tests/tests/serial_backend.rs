@@ -1,6 +1,6 @@
 //! The serial backend over a real pseudo-terminal (issue 7): the real
 //! `fingerlab-mcu-sim` board and the real `fingerlab-server`, link protocol
-//! v1 in between (deploy/firmware/PROTOCOL.md). A run on the simulated
+//! v1 in between (firmware/PROTOCOL.md). A run on the simulated
 //! board matches the twin run; every link fault trips the safe state within
 //! 3 periods (R3) with its own code; an unplugged board plugged back in
 //! takes a new run without a server restart; the board vents on its own

@@ -44,7 +44,7 @@ pub fn render(app: &App) -> String {
     metric(&mut out, "fingerlab_run_active", "gauge", "1 while a run is active.", u8::from(status.state.run.active));
     metric(&mut out, "fingerlab_uptime_seconds", "gauge", "Seconds since the server started.", status.uptime_s);
     if let Some(l) = &status.link {
-        // the serial link (deploy/firmware/PROTOCOL.md): the counters of status.link
+        // the serial link (firmware/PROTOCOL.md): the counters of status.link
         for (name, help, v) in [
             ("frames_sent", "Frames written to the board.", l.frames_sent),
             ("frames_received", "Valid frames received from the board.", l.frames_received),

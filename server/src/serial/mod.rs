@@ -1,6 +1,6 @@
 //! The serial backend (system.md, Backends; issue 7): the loop's set-points go
 //! to the rig's microcontroller over link protocol v1
-//! (deploy/firmware/PROTOCOL.md), its STATUS replies come back as readings.
+//! (firmware/PROTOCOL.md), its STATUS replies come back as readings.
 //!
 //! Threads: a link thread owns the device. It opens it (and re-opens it
 //! after an unplug, every `reconnect_interval_s`), sends CONFIG, then writes
