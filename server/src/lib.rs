@@ -2,7 +2,10 @@
 //! `fingerlab-control`:
 //!
 //! - [`rt_loop`]: the control loop on its own thread (absolute deadlines, no
-//!   locks, no allocation, no I/O), measure - decide - act - hand on;
+//!   locks, no allocation, no I/O), measure - decide - act - hand on, the
+//!   step itself a plain function ([`rt_loop::step`]);
+//! - [`telemetry`]: the hub every step leaves the loop through, to the zenoh
+//!   publisher, the HTTP stream and the recorder;
 //! - [`backend`]: the plant behind a trait (the digital twin, or the rig's
 //!   board over [`serial`]);
 //! - [`camera`] and [`vision`]: frames from the camera process over iceoryx2,
@@ -31,6 +34,7 @@ pub mod runs;
 pub mod server;
 pub mod serial;
 pub mod supervisor;
+pub mod telemetry;
 pub mod trip;
 pub mod vision;
 pub mod zenoh_adapter;

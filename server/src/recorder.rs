@@ -25,6 +25,8 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError, select};
 use fingerlab_control::sim::Sample;
 use fingerlab_proto::EventMsg;
+
+use crate::telemetry::Telemetry;
 use serde::Serialize;
 use fingerlab_proto::run_csv;
 pub use fingerlab_proto::RunManifest;
@@ -91,21 +93,21 @@ impl Recorder {
     }
 
     /// Runs until both channels are closed.
-    pub fn run(mut self, samples: Receiver<(u64, Sample)>, control: Receiver<RecorderMsg>) {
+    pub fn run(mut self, samples: Receiver<Telemetry>, control: Receiver<RecorderMsg>) {
         let tick = self.flush_every / 2;
         loop {
             select! {
                 recv(samples) -> msg => match msg {
-                    Ok((run, s)) => self.sample(run, s, &control),
+                    Ok(t) => self.telemetry(&t, &control),
                     Err(_) => { self.drain_control(&control); break; }
                 },
                 recv(control) -> msg => match msg {
                     Ok(RecorderMsg::Close) => {
-                        while let Ok((run, s)) = samples.try_recv() { self.sample(run, s, &control); }
+                        while let Ok(t) = samples.try_recv() { self.telemetry(&t, &control); }
                         break;
                     }
                     Ok(m) => self.control(m, &samples, &control),
-                    Err(_) => { while let Ok((run, s)) = samples.try_recv() { self.sample(run, s, &control); } break; }
+                    Err(_) => { while let Ok(t) = samples.try_recv() { self.telemetry(&t, &control); } break; }
                 },
                 default(tick) => {},
             }
@@ -129,6 +131,13 @@ impl Recorder {
                 }
                 Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => return,
             }
+        }
+    }
+
+    /// A step from the hub: the recorder subscribes to the steps of runs only.
+    fn telemetry(&mut self, t: &Telemetry, control: &Receiver<RecorderMsg>) {
+        if let Some(run) = t.run {
+            self.sample(run, t.sample, control);
         }
     }
 
@@ -156,7 +165,7 @@ impl Recorder {
         open.manifest.samples += 1;
     }
 
-    fn control(&mut self, msg: RecorderMsg, samples: &Receiver<(u64, Sample)>, control: &Receiver<RecorderMsg>) {
+    fn control(&mut self, msg: RecorderMsg, samples: &Receiver<Telemetry>, control: &Receiver<RecorderMsg>) {
         match msg {
             RecorderMsg::Start(manifest) => {
                 if let Err(e) = self.start(*manifest) {
@@ -172,8 +181,8 @@ impl Recorder {
             }
             RecorderMsg::Stop { run, status, code, dropped } => {
                 // every sample of the run was queued before the stop was sent
-                while let Ok((r, s)) = samples.try_recv() {
-                    self.sample(r, s, control);
+                while let Ok(t) = samples.try_recv() {
+                    self.telemetry(&t, control);
                 }
                 self.close(run, status, code, dropped);
             }

@@ -19,6 +19,7 @@ use crate::handler::Handler;
 use crate::http::HttpAdapter;
 use crate::recorder::{Recorder, RecorderMsg};
 use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
+use crate::telemetry::{Steps, TelemetryHub};
 use crate::runs::Runs;
 use crate::supervisor::Supervisor;
 use crate::zenoh_adapter::ZenohAdapter;
@@ -131,11 +132,14 @@ impl Server {
         }
 
         let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
-        let (tel_tx, tel_rx) = crossbeam_channel::bounded(16_384);
-        let (rec_tx, rec_rx) = crossbeam_channel::bounded(1 << 17);
         let (ev_tx, ev_rx) = crossbeam_channel::bounded(4096);
         let (recctl_tx, recctl_rx) = crossbeam_channel::bounded(4096);
         let shared = Arc::new(LoopShared::default());
+        // every step leaves the loop once, to each subscriber's queue
+        let mut telemetry = TelemetryHub::new();
+        let zenoh_rx = telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone());
+        let record_rx = telemetry.subscribe(Steps::InRun, 1 << 17, shared.recorder_dropped.clone());
+        let http_rx = cfg.http.enabled.then(|| telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone()));
 
         let (backend, link) = backend_from_config(&cfg, dt)?;
         let controller = fingerlab_control::Controller::new(&ControllerConfig {
@@ -165,11 +169,13 @@ impl Server {
 
         let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s))
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
-        let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(rec_rx, recctl_rx))?;
+        let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(record_rx, recctl_rx))?;
 
-        // HTTP first: the zenoh publisher feeds its stream through a tap
-        let http = if cfg.http.enabled { Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), camera.as_ref().map(Camera::snapshot))?) } else { None };
-        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), tel_rx, http.as_ref().map(HttpAdapter::tap))?;
+        let http = match http_rx {
+            Some(rx) => Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), camera.as_ref().map(Camera::snapshot), rx)?),
+            None => None,
+        };
+        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), zenoh_rx)?;
 
         let h = handler.clone();
         let events_thread = std::thread::Builder::new().name("events".into()).spawn(move || {
@@ -199,7 +205,7 @@ impl Server {
             period: Duration::from_secs_f64(dt),
             spin: Duration::from_micros(cfg.realtime.spin_us),
             commands: cmd_rx,
-            outputs: LoopOutputs { telemetry: tel_tx, record: rec_tx, events: ev_tx },
+            outputs: LoopOutputs { telemetry, events: ev_tx },
             shared: shared.clone(),
         };
         let loop_thread = rt_loop::spawn(parts, cfg.realtime.priority, cfg.realtime.cpu)?;

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use crossbeam_channel::Receiver;
-use fingerlab_proto::{AngleMsg, EventMsg, Interface, Keys, PressureMsg, ProtoError, Reply, SCHEMA, StateMsg};
+use fingerlab_proto::{EventMsg, Interface, Keys, ProtoError, Reply, StateMsg};
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
 use zenoh::liveliness::LivelinessToken;
@@ -21,7 +21,7 @@ use zenoh::query::{Query, Queryable};
 use crate::auth::zenoh_credentials;
 use crate::config::ZenohConfig;
 use crate::handler::{Command, Handler, Outlet};
-use crate::rt_loop::{Telemetry, TelemetryTap};
+use crate::telemetry::Telemetry;
 
 /// A zenoh config for our settings: mode, explicit endpoints, multicast scouting as configured.
 pub fn zenoh_config(cfg: &ZenohConfig) -> anyhow::Result<zenoh::Config> {
@@ -87,7 +87,6 @@ impl ZenohAdapter {
         keys: Keys,
         handler: Arc<Handler>,
         telemetry: Receiver<Telemetry>,
-        tap: Option<TelemetryTap>,
     ) -> anyhow::Result<Self> {
         let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
@@ -163,15 +162,12 @@ impl ZenohAdapter {
         let pressure = publisher(&session, keys.pressure())?;
         let publisher = std::thread::Builder::new().name("zenoh-telemetry".into()).spawn(move || {
             for t in telemetry {
-                let (a, p) = messages(&t);
+                let (a, p) = t.messages();
                 if let Ok(b) = serde_json::to_vec(&a) {
                     let _ = angle.put(b).wait();
                 }
                 if let Ok(b) = serde_json::to_vec(&p) {
                     let _ = pressure.put(b).wait();
-                }
-                if let Some(tap) = &tap {
-                    tap(&t);
                 }
             }
         })?;
@@ -189,39 +185,6 @@ impl ZenohAdapter {
         }
         let _ = self.session.close().wait();
     }
-}
-
-/// The `angle` and `pressure` messages of one loop step.
-pub fn messages(t: &Telemetry) -> (AngleMsg, PressureMsg) {
-    let s = &t.sample;
-    let in_run = t.run.is_some();
-    let opt = |v: f64| in_run.then_some(v);
-    let angle = AngleMsg {
-        schema: SCHEMA,
-        t_s: t.t_s,
-        seq: t.seq,
-        run: t.run,
-        run_t_s: opt(s.t_s),
-        reference_rad: opt(s.reference_rad),
-        angle_rad: s.angle_rad,
-        nominal_rad: opt(s.nominal_rad),
-        error_rad: opt(s.error_rad),
-        true_angle_rad: t.has_truth.then_some(s.true_angle_rad),
-        published_unix_us: unix_us(),
-    };
-    let pressure = PressureMsg {
-        schema: SCHEMA,
-        t_s: t.t_s,
-        seq: t.seq,
-        command_kpa: s.command_pa / 1e3,
-        pressure_kpa: t.has_pressure.then_some(s.pressure_pa / 1e3),
-    };
-    (angle, pressure)
-}
-
-/// Microseconds since the Unix epoch.
-pub fn unix_us() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
 }
 
 fn send_reply(query: &Query, reply: &Reply) {

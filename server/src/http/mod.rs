@@ -5,7 +5,8 @@
 //! dashboard at `/`.
 //!
 //! It runs on its own small tokio runtime beside the zenoh adapter; the loop
-//! never waits for it (the stream reads a non-blocking tap of the telemetry).
+//! never waits for it (the stream is a subscriber of the telemetry hub, with
+//! a queue of its own, read by a thread that feeds the per-client rings).
 //!
 //! - [`api`]: the routes and their OpenAPI annotations;
 //! - [`reply`]: bodies, bearer tokens, error codes to HTTP statuses;
@@ -28,7 +29,8 @@ use tower_http::timeout::TimeoutLayer;
 
 use crate::config::{HttpConfig, ServerConfig};
 use crate::handler::Handler;
-use crate::rt_loop::{LoopShared, TelemetryTap};
+use crate::rt_loop::LoopShared;
+use crate::telemetry::Telemetry;
 use crate::runs::Runs;
 use stream::StreamHub;
 
@@ -62,8 +64,9 @@ pub struct HttpAdapter {
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     /// The address it listens on (the port is known even when 0 was asked for).
     pub local_addr: std::net::SocketAddr,
-    /// The stream hub (the telemetry tap feeds it).
+    /// The stream hub (fed from the telemetry hub).
     pub hub: Arc<StreamHub>,
+    feeder: Option<std::thread::JoinHandle<()>>,
 }
 
 /// The router and its OpenAPI document, from one list of routes.
@@ -106,6 +109,7 @@ impl HttpAdapter {
         handler: Arc<Handler>,
         shared: Arc<LoopShared>,
         camera: Option<CameraSnapshot>,
+        telemetry: crossbeam_channel::Receiver<Telemetry>,
     ) -> anyhow::Result<Self> {
         let cfg = &config.http;
         let listener = std::net::TcpListener::bind(&cfg.listen).with_context(|| format!("http: cannot listen on {}", cfg.listen))?;
@@ -113,6 +117,13 @@ impl HttpAdapter {
         let local_addr = listener.local_addr()?;
         let hub = Arc::new(StreamHub::new(cfg.stream_queue));
         handler.add_outlet(hub.clone());
+        // the stream's queue of the telemetry hub, into the per-client rings
+        let feed = hub.clone();
+        let feeder = std::thread::Builder::new().name("http-telemetry".into()).spawn(move || {
+            for t in telemetry {
+                feed.sample(&t);
+            }
+        })?;
         let app = Arc::new(App {
             runs: Runs::new(&config.data_dir),
             handler,
@@ -137,13 +148,7 @@ impl HttpAdapter {
                 tracing::error!("http server ended: {e}");
             }
         });
-        Ok(Self { runtime: Some(runtime), stop: Some(stop), local_addr, hub })
-    }
-
-    /// The tap the zenoh publisher calls for every loop step.
-    pub fn tap(&self) -> TelemetryTap {
-        let hub = self.hub.clone();
-        Arc::new(move |t| hub.sample(t))
+        Ok(Self { runtime: Some(runtime), stop: Some(stop), local_addr, hub, feeder: Some(feeder) })
     }
 
     /// Stops serving (open streams are dropped after a short grace).
@@ -153,6 +158,10 @@ impl HttpAdapter {
         }
         if let Some(rt) = self.runtime.take() {
             rt.shutdown_timeout(Duration::from_millis(500));
+        }
+        // the loop has ended by now: its queue is closed
+        if let Some(f) = self.feeder.take() {
+            let _ = f.join();
         }
     }
 }

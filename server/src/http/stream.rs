@@ -27,8 +27,7 @@ use tokio::sync::broadcast::{self, error::RecvError};
 
 use super::AppState;
 use crate::handler::Outlet;
-use crate::rt_loop::Telemetry;
-use crate::zenoh_adapter::messages;
+use crate::telemetry::Telemetry;
 
 /// Default samples per second of a client that names none.
 pub const DEFAULT_RATE_HZ: f64 = 50.0;
@@ -147,7 +146,7 @@ struct Frame {
 
 impl Frame {
     fn push(&mut self, t: &Telemetry) {
-        let (a, p) = messages(t);
+        let (a, p) = t.messages();
         self.seq.push(a.seq);
         self.t_s.push(a.t_s);
         self.run.push(a.run);
