@@ -1,6 +1,7 @@
-//! The digital twin of the finger rig (control.md section 7).
+//! The digital twin of the finger rig (`docs/MODEL.md` §7).
 //!
-//! Command `u` (Pa, zero-order hold) -> input hysteresis `H_p` (section 1) ->
+//! Command `u` (Pa, zero-order hold) -> the pressure regulator (healthy by
+//! default; faults of §7.2 in [`crate::regulator`]) -> input hysteresis `H_p` (§1) ->
 //! pneumatic lag `dp/dt = (H_p(u) - p) / tau_p` (exact exponential sub-steps
 //! of 1 ms) -> static bending `theta = N(gamma p)` -> output disturbance
 //! `Delta_d` (Fig. 5) -> measurement noise -> frame delay.
@@ -17,6 +18,7 @@ use thiserror::Error;
 
 use crate::finger::{Finger, FingerParams};
 use crate::hysteresis::{HysteresisError, PiModel, PiParams};
+use crate::regulator::{Regulator, RegulatorParams};
 
 /// Ornstein-Uhlenbeck noise with stationary standard deviation `sigma_rad`
 /// and correlation time `tau_s`.
@@ -83,14 +85,14 @@ impl DisturbanceParams {
     }
 }
 
-/// Everything the twin is built from (defaults: control.md section 7).
+/// Everything the twin is built from (defaults: `docs/MODEL.md` §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TwinParams {
     /// Finger geometry and material (Table 1).
     pub finger: FingerParams,
-    /// The twin's own hysteresis gain `K_s` (default 0.75; **decision**,
-    /// section 7). Ignored when `hysteresis` is given.
+    /// The twin's own hysteresis gain `K_s` (default 0.75; D3 of
+    /// `docs/MODEL.md` §7.1). Ignored when `hysteresis` is given.
     pub k_s: f64,
     /// Number of thresholds (default 64). Ignored when `hysteresis` is given.
     pub n_thresholds: usize,
@@ -107,6 +109,10 @@ pub struct TwinParams {
     pub noise_rad: f64,
     /// Frame delay of the measurement, in samples.
     pub delay_samples: usize,
+    /// The pressure regulator between the command and the chain (§7.2);
+    /// healthy by default, so configurations and manifests written before
+    /// it existed load unchanged.
+    pub regulator: RegulatorParams,
 }
 
 impl Default for TwinParams {
@@ -121,6 +127,7 @@ impl Default for TwinParams {
             disturbance: DisturbanceParams::default(),
             noise_rad: 0.005,
             delay_samples: 1,
+            regulator: RegulatorParams::default(),
         }
     }
 }
@@ -181,6 +188,7 @@ pub struct TwinTruth {
 pub struct Twin {
     params: TwinParams,
     finger: Finger,
+    regulator: Regulator,
     hysteresis: PiModel,
     dt: f64,
     substeps: u32,
@@ -190,7 +198,7 @@ pub struct Twin {
     ou_a: f64,
     ou_b: f64,
     rng: ChaCha8Rng,
-    /// Sample index k; the time is `k dt` (no drift from summing dt).
+    /// Sample index k; the time is `k dt` (no drift from summing dt; D7, §7.1).
     k: u64,
     t: f64,
     p: f64,
@@ -229,6 +237,9 @@ impl Twin {
             check("disturbance.steps.t_s", s.t_s, true, "must be finite")?;
             check("disturbance.steps.size_rad", s.size_rad, true, "must be finite")?;
         }
+        if let Some((name, value, allowed)) = params.regulator.invalid() {
+            return Err(TwinError::Param { name, value, allowed });
+        }
         if params.delay_samples > 1000 {
             return Err(TwinError::Param {
                 name: "delay_samples",
@@ -249,6 +260,7 @@ impl Twin {
         let mut twin = Self {
             params: params.clone(),
             finger: Finger::new(params.finger),
+            regulator: Regulator::new(params.regulator),
             hysteresis,
             dt: dt_s,
             substeps,
@@ -273,6 +285,7 @@ impl Twin {
     /// without allocating (a server starting a run).
     pub fn reset(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.regulator.reset();
         self.hysteresis.reset();
         self.k = 0;
         self.t = 0.0;
@@ -339,7 +352,7 @@ impl Twin {
         };
         let raw = self.theta() + self.disturbance + noise;
         if !self.primed {
-            // before the first frame arrives, the camera shows the finger at rest
+            // D8 (§7.3): before the first frame arrives, the camera shows the finger at rest
             self.delay_line.iter_mut().for_each(|v| *v = raw);
             self.primed = true;
         }
@@ -352,7 +365,8 @@ impl Twin {
 
     /// Holds command `u` (Pa) over one sample and advances to the next.
     pub fn apply(&mut self, u_pa: f64) {
-        let target = self.hysteresis.step(u_pa);
+        let set_pa = self.regulator.step(u_pa, self.t);
+        let target = self.hysteresis.step(set_pa);
         for _ in 0..self.substeps {
             self.p = target + (self.p - target) * self.decay;
         }
@@ -444,6 +458,51 @@ mod tests {
         run(&mut used);
         used.reset(9);
         assert_eq!(run(&mut used), expected);
+    }
+
+    #[test]
+    fn a_faulty_regulator_changes_the_pressure_as_specified() {
+        // no hysteresis to speak of (one threshold at 0: H_p(u) = K_s u) and no lag left after 2 s
+        let mut params = TwinParams::deterministic();
+        params.hysteresis = Some(PiParams { thresholds_pa: vec![0.0], weights: vec![1.0] });
+        let settle = |params: &TwinParams, u: f64| {
+            let mut twin = Twin::new(params, 0.1, 0).unwrap();
+            (0..20).for_each(|_| twin.apply(u));
+            twin.truth().p_pa
+        };
+        let healthy = settle(&params, 20_000.0);
+        assert!((healthy - 20_000.0).abs() < 1.0, "{healthy}");
+        // gain and offset: 0.8 u + 3 kPa
+        params.regulator = RegulatorParams { gain: 0.8, offset_pa: 3_000.0, ..Default::default() };
+        assert!((settle(&params, 20_000.0) - 19_000.0).abs() < 1.0);
+        // drift: the gain at t = 1.9 s (the last applied sample) is 1 - 0.1 * 1.9
+        params.regulator = RegulatorParams { gain_drift_per_s: -0.1, ..Default::default() };
+        let mut twin = Twin::new(&params, 0.1, 0).unwrap();
+        (0..60).for_each(|_| twin.apply(20_000.0));
+        let expected = 20_000.0 * (1.0 - 0.1 * 5.9);
+        assert!((twin.truth().p_pa - expected).abs() < 200.0, "{} vs {expected}", twin.truth().p_pa);
+        // a sticking valve: commands that creep by less than the band never reach the finger
+        params.regulator = RegulatorParams { dead_band_pa: 5_000.0, ..Default::default() };
+        let mut twin = Twin::new(&params, 0.1, 0).unwrap();
+        for k in 0..40 {
+            twin.apply(100.0 * k as f64);
+        }
+        assert_eq!(twin.truth().p_pa, 0.0, "stuck at rest below the band");
+        twin.apply(6_000.0);
+        // beyond the band it jumps: one sample of the lag, 6 kPa (1 - e^-1)
+        let jumped = 6_000.0 * (1.0 - (-1.0f64).exp());
+        assert!((twin.truth().p_pa - jumped).abs() < 1e-6, "{} vs {jumped}", twin.truth().p_pa);
+        // and the twin refuses a broken one with the field's name
+        params.regulator.dead_band_pa = -1.0;
+        assert!(Twin::new(&params, 0.1, 0).unwrap_err().to_string().contains("regulator.dead_band_pa"));
+    }
+
+    #[test]
+    fn configs_without_a_regulator_still_load() {
+        let old = r#"{"k_s":0.8,"tau_p_s":0.2}"#;
+        let p: TwinParams = serde_json::from_str(old).unwrap();
+        assert!(p.regulator.is_healthy());
+        assert_eq!(p.k_s, 0.8);
     }
 
     #[test]
