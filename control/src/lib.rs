@@ -18,7 +18,7 @@
 //!
 //! What this crate is not: it does no I/O, keeps no clock, spawns nothing and
 //! knows nothing of networks. The per-sample steps ([`controller::Controller::step`],
-//! [`twin::Twin::apply`], [`sim::Rig::step`]) allocate nothing. Units are SI
+//! [`twin::Twin::apply`], [`sim::Simulation::step`]) allocate nothing. Units are SI
 //! throughout (Pa, rad, m, s).
 
 #![warn(missing_docs)]
@@ -43,5 +43,6 @@ pub use gains::{GainError, GainUpdate, Gains};
 pub use hysteresis::{PiModel, PiParams};
 pub use method::Method;
 pub use regulator::RegulatorParams;
+pub use sim::{Sample, Simulation};
 pub use trajectory::{Interpolation, Trajectory, TrajectoryError};
 pub use twin::{Twin, TwinParams};

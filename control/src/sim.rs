@@ -1,15 +1,16 @@
-//! Offline runs: the controller of section 5 closed around the twin of
-//! section 7, sample by sample, faster than real time.
+//! Offline runs: the controller of `docs/MODEL.md` §5 closed around the twin
+//! of §7, sample by sample, faster than real time ([`Simulation`]), and the
+//! recorded [`Sample`] every loop writes, offline or on a server.
 //!
-//! One sample k: measure `y_k`, compute `u_k`, hold it over `[t_k, t_k + dt)`.
-//! This is the same order the server's loop uses, so a server run and an
-//! offline run with the same seed give the same numbers.
+//! One sample k: measure `y_k`, compute `u_k`, hold it over `[t_k, t_k + dt)`
+//! (`docs/MODEL.md` §5.3). This is the same order the server's loop uses, so a
+//! server run and an offline run with the same seed give the same numbers.
 
-use crate::controller::{Controller, ControllerConfig, ControllerError};
+use crate::controller::{Controller, ControllerConfig, ControllerError, StepOutput};
 use crate::method::Method;
 use crate::score::{Scores, score};
 use crate::trajectory::Trajectory;
-use crate::twin::{Twin, TwinError, TwinParams};
+use crate::twin::{Twin, TwinError, TwinParams, TwinTruth};
 
 /// One recorded sample (SI units; files convert to the units in their column names).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -40,6 +41,40 @@ pub struct Sample {
     pub disturbance_rad: f64,
 }
 
+impl Sample {
+    /// The sample of one controller step: sample index `seq`, run time `t_s`,
+    /// reference `r_k` and measurement `y_k` (rad) and what
+    /// [`Controller::step`] made of them. The command is the controller's
+    /// `u_k`; a shell that limits it further (a safety supervisor) overwrites
+    /// `command_pa` with what it applied. The plant's side (pressure, truth)
+    /// is 0 until [`Sample::with_truth`] or the shell fills it in.
+    ///
+    /// This is the one place where a step's output becomes a recorded sample,
+    /// offline ([`Simulation::step`]) and on a server alike.
+    #[inline]
+    pub fn from_step(seq: u64, t_s: f64, reference_rad: f64, angle_rad: f64, out: &StepOutput) -> Self {
+        Self {
+            seq,
+            t_s,
+            reference_rad,
+            angle_rad,
+            nominal_rad: out.y_a_rad,
+            error_rad: out.x_e_rad,
+            f_rad: out.f_rad,
+            r_a_rad: out.r_a_rad,
+            command_pa: out.u_pa,
+            ..Self::default()
+        }
+    }
+
+    /// The same sample with the twin's truth at `t_k` (pressure, true angle,
+    /// output disturbance) filled in.
+    #[inline]
+    pub fn with_truth(self, truth: &TwinTruth) -> Self {
+        Self { pressure_pa: truth.p_pa, true_angle_rad: truth.theta_rad, disturbance_rad: truth.disturbance_rad, ..self }
+    }
+}
+
 /// Why a run cannot be set up.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
@@ -61,17 +96,22 @@ impl SimError {
     }
 }
 
-/// A controller closed around a twin, following a trajectory.
+/// An offline run: a controller closed around a twin, following a trajectory.
 #[derive(Debug, Clone)]
-pub struct Rig {
+pub struct Simulation {
     controller: Controller,
     twin: Twin,
     trajectory: Trajectory,
     seq: u64,
 }
 
-impl Rig {
-    /// A rig at the start of a run.
+/// The old name of [`Simulation`], kept only so that code not yet moved to
+/// the new name still builds; "rig" means a machine on the network.
+#[doc(hidden)]
+pub type Rig = Simulation;
+
+impl Simulation {
+    /// A simulation at the start of a run.
     pub fn new(controller: &ControllerConfig, twin: &TwinParams, trajectory: Trajectory, seed: u64) -> Result<Self, SimError> {
         Ok(Self {
             controller: Controller::new(controller)?,
@@ -91,7 +131,7 @@ impl Rig {
         &self.twin
     }
 
-    /// One sample: measure, decide, act. Allocates nothing.
+    /// One sample: measure, decide, act (D7, `docs/MODEL.md` §5.3). Allocates nothing.
     #[inline]
     pub fn step(&mut self) -> Sample {
         let t = self.twin.time();
@@ -100,20 +140,7 @@ impl Rig {
         let r = self.trajectory.sample(t);
         let out = self.controller.step(r, y);
         self.twin.apply(out.u_pa);
-        let sample = Sample {
-            seq: self.seq,
-            t_s: t,
-            reference_rad: r,
-            angle_rad: y,
-            nominal_rad: out.y_a_rad,
-            error_rad: out.x_e_rad,
-            f_rad: out.f_rad,
-            r_a_rad: out.r_a_rad,
-            command_pa: out.u_pa,
-            pressure_pa: truth.p_pa,
-            true_angle_rad: truth.theta_rad,
-            disturbance_rad: truth.disturbance_rad,
-        };
+        let sample = Sample::from_step(self.seq, t, r, y, &out).with_truth(&truth);
         self.seq += 1;
         sample
     }
@@ -132,11 +159,11 @@ pub fn simulate(
     duration_s: f64,
     seed: u64,
 ) -> Result<Vec<Sample>, SimError> {
-    let mut rig = Rig::new(controller, twin, trajectory.clone(), seed)?;
-    Ok((0..sample_count(duration_s, controller.dt_s)).map(|_| rig.step()).collect())
+    let mut run = Simulation::new(controller, twin, trajectory.clone(), seed)?;
+    Ok((0..sample_count(duration_s, controller.dt_s)).map(|_| run.step()).collect())
 }
 
-/// Scores samples against the measurement (section 8).
+/// Scores samples against the measurement (`docs/MODEL.md` §8).
 pub fn score_measured(samples: &[Sample]) -> Scores {
     let (t, r, y) = columns(samples, |s| s.angle_rad);
     score(&t, &r, &y)
@@ -157,7 +184,7 @@ fn columns(samples: &[Sample], y: impl Fn(&Sample) -> f64) -> (Vec<f64>, Vec<f64
 }
 
 /// Open loop: applies `commands_pa` to the twin, one per sample, and returns
-/// the samples (reference 0; `nominal`, `f`, `r_a` are 0). For sweeps (section 9).
+/// the samples (reference 0; `nominal`, `f`, `r_a` are 0). For sweeps (`docs/MODEL.md` §9).
 pub fn open_loop(twin: &TwinParams, commands_pa: &[f64], dt_s: f64, seed: u64) -> Result<Vec<Sample>, SimError> {
     let mut twin = Twin::new(twin, dt_s, seed)?;
     Ok(commands_pa
@@ -168,17 +195,7 @@ pub fn open_loop(twin: &TwinParams, commands_pa: &[f64], dt_s: f64, seed: u64) -
             let truth = twin.truth();
             let y = twin.measure();
             twin.apply(u);
-            Sample {
-                seq: k as u64,
-                t_s: t,
-                angle_rad: y,
-                error_rad: -y,
-                command_pa: u,
-                pressure_pa: truth.p_pa,
-                true_angle_rad: truth.theta_rad,
-                disturbance_rad: truth.disturbance_rad,
-                ..Sample::default()
-            }
+            Sample { seq: k as u64, t_s: t, angle_rad: y, error_rad: -y, command_pa: u, ..Sample::default() }.with_truth(&truth)
         })
         .collect())
 }

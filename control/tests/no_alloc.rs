@@ -1,10 +1,10 @@
-//! The per-sample steps allocate nothing (system.md: no allocation on the loop).
+//! The per-sample steps allocate nothing (`docs/MODEL.md` §5: no allocation on the loop).
 //! A counting allocator counts this thread's allocations around the steps.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use fingerlab_control::sim::Rig;
+use fingerlab_control::sim::Simulation;
 use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
 
 struct Counting;
@@ -31,21 +31,23 @@ fn allocations() -> usize {
 }
 
 #[test]
-fn controller_twin_and_rig_steps_allocate_nothing() {
+fn controller_twin_and_simulation_steps_allocate_nothing() {
     let mut twin = TwinParams::default();
     twin.disturbance.sinusoids.push(fingerlab_control::twin::SinusoidParams { amplitude_rad: 0.01, frequency_hz: 1.0, phase_rad: 0.0 });
     twin.disturbance.steps.push(fingerlab_control::twin::StepParams { t_s: 5.0, size_rad: 0.02 });
+    // a faulty regulator (every part of it) is on the per-sample path too
+    twin.regulator = fingerlab_control::RegulatorParams { gain: 0.9, gain_drift_per_s: -0.001, offset_pa: 500.0, dead_band_pa: 200.0 };
     for method in Method::ALL {
-        let mut rig = Rig::new(&ControllerConfig::paper(method), &twin, Trajectory::sine(), 1).unwrap();
-        rig.step();
+        let mut run = Simulation::new(&ControllerConfig::paper(method), &twin, Trajectory::sine(), 1).unwrap();
+        run.step();
         let before = allocations();
         for k in 0..600 {
-            rig.step();
+            run.step();
             if k == 300 {
                 // a method switch and a gain change between samples are allocation-free too
-                rig.controller_mut().set_method(Method::ProposedInverse);
-                let g = rig.controller_mut().gains();
-                rig.controller_mut().set_gains(g);
+                run.controller_mut().set_method(Method::ProposedInverse);
+                let g = run.controller_mut().gains();
+                run.controller_mut().set_gains(g);
             }
         }
         assert_eq!(allocations() - before, 0, "{method} allocated");
