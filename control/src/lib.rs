@@ -33,6 +33,7 @@ pub mod rcf;
 pub mod regulator;
 pub mod score;
 pub mod sim;
+pub mod stability;
 pub mod tracking;
 pub mod trajectory;
 pub mod twin;
