@@ -1,14 +1,19 @@
-//! Benchmarks P1 and P2 of spec/quality.md.
+//! Benchmarks P1 and P2 of docs/BENCHMARKS.md, and the robustness grid of
+//! `docs/MODEL.md` §12 (its time is in docs/BENCHMARKS.md).
 //!
 //! P1: one controller step per method (n = 64 thresholds), and one twin sample.
 //! P2: a 60 s staircase run on the twin (1 ms sub-steps), and `compare` of
 //!     6 methods x 5 seeds (the computation; files and figures are the CLI's).
+//!
+//! Grid: the robustness grid of `docs/MODEL.md` §12, 6 methods x 60 plants
+//!     (360 runs of the 60 s staircase).
 //!
 //! Run: `cargo bench -p fingerlab-control --bench control`.
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use fingerlab_control::robustness::grid;
 use fingerlab_control::sim::{compare, simulate};
 use fingerlab_control::{Controller, ControllerConfig, Method, Trajectory, Twin, TwinParams};
 
@@ -80,5 +85,14 @@ fn p2_offline(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, p1_controller_step, p1_twin_sample, p2_offline);
+fn robustness_grid(c: &mut Criterion) {
+    let staircase = Trajectory::staircase();
+    let base = ControllerConfig::paper(Method::Proposed);
+    let mut group = c.benchmark_group("robustness");
+    group.sample_size(10);
+    group.bench_function("grid_6_methods_x_60_plants", |b| b.iter(|| black_box(grid(&base, &staircase, 60.0, &Method::ALL).unwrap())));
+    group.finish();
+}
+
+criterion_group!(benches, p1_controller_step, p1_twin_sample, p2_offline, robustness_grid);
 criterion_main!(benches);
