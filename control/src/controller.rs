@@ -1,4 +1,4 @@
-//! The discrete closed loop of control.md section 5 (paper Figs. 3-5, eqs. 10-16).
+//! The discrete closed loop of `docs/MODEL.md` §5 (paper Figs. 3-5, eqs. 10-16).
 //!
 //! One [`Controller::step`] turns the measured output `y_k` into the command
 //! `u_k`. It allocates nothing and touches no clock or I/O.
@@ -10,24 +10,24 @@ use crate::method::Method;
 use crate::rcf::Rcf;
 use crate::tracking;
 
-/// The regulator's range: `u_max = 60 kPa` (section 5 step 6).
+/// The regulator's range: `u_max = 60 kPa` (`docs/MODEL.md` §5.1 step 6).
 pub const U_MAX_PA: f64 = 60_000.0;
 
 /// Everything a controller is built from.
 #[derive(Debug, Clone)]
 pub struct ControllerConfig {
-    /// The finger model (section 2).
+    /// The finger model (§2).
     pub finger: Finger,
-    /// Admissible gains (section 4).
+    /// Admissible gains (§4).
     pub gains: Gains,
-    /// The method (section 6).
+    /// The method (§6).
     pub method: Method,
     /// Sample period `dt` (s), > 0.
     pub dt_s: f64,
     /// Upper saturation of the command (Pa), > 0.
     pub u_max_pa: f64,
     /// The hysteresis shape the controller believes in, for `proposed-inverse`
-    /// (the paper's density by default, or an identified model, section 9).
+    /// (the paper's density by default, or an identified model, §9).
     /// Its weights are rescaled to sum to `gains.k_s()`.
     pub model: PiParams,
 }
@@ -66,7 +66,7 @@ pub struct StepOutput {
     pub saturated: bool,
 }
 
-/// The controller of section 5 with its state.
+/// The controller of `docs/MODEL.md` §5 with its state.
 #[derive(Debug, Clone)]
 pub struct Controller {
     finger: Finger,
@@ -84,7 +84,7 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// A controller at the start of a run (section 5 step 7).
+    /// A controller at the start of a run (§5.3).
     ///
     /// # Errors
     /// A malformed hysteresis model, or a non-positive `dt` / `u_max`.
@@ -114,13 +114,13 @@ impl Controller {
     }
 
     /// The operators for the current method and gains: `K_s = 1` when the
-    /// method does not consider hysteresis (section 3).
+    /// method does not consider hysteresis (D15, §3.3).
     fn operators(&self) -> Rcf {
         let k_s = if self.method.considers_hysteresis() { self.gains.k_s() } else { 1.0 };
         Rcf::new(self.finger, self.gains.k(), k_s)
     }
 
-    /// Back to the start-of-run state (section 5 step 7).
+    /// Back to the start-of-run state (§5.3).
     pub fn reset(&mut self) {
         self.y_a_prev = 0.0;
         self.x_e_prev = 0.0;
@@ -155,14 +155,14 @@ impl Controller {
 
     /// The quasi-state the method's input model gives for command `u`:
     /// `D~^-1(u)` (eq. 29), or `gamma H_p(u)` for the exact-inverse method.
-    /// This is the anti-windup map of section 5 step 6.
+    /// This is the anti-windup map of §5.2 (D5; D9 for the exact inverse).
     fn omega_of_applied(&self, u: f64, model_output_pa: f64) -> f64 {
         if self.method.uses_inverse() { self.finger.d_inv(model_output_pa) } else { self.rcf.d_tilde_inv(u) }
     }
 
-    /// Switches method without a bump (section 6).
+    /// Switches method without a bump (§5.5).
     ///
-    /// **decision**: the new method starts from the old one's state, with its
+    /// **D6** (§5.5): the new method starts from the old one's state, with its
     /// nominal output re-expressed through its own input model from the last
     /// applied command, `y_a := N(D~_new^-1(u_{k-1}))`. Where both methods use
     /// the same `K_s` this is exactly the old `y_a` (the spec's wording); where
@@ -187,7 +187,7 @@ impl Controller {
     }
 
     /// One controller step from reference `r_k` and measurement `y_k` (rad)
-    /// to the command `u_k` (section 5, steps 1-6).
+    /// to the command `u_k` (§5.1, steps 1-6).
     #[inline]
     pub fn step(&mut self, r: f64, y: f64) -> StepOutput {
         self.step_within(r, y, 0.0, self.u_max)
@@ -206,19 +206,20 @@ impl Controller {
         let f = tracking::f(self.method.tracking(), g.lambda(), g.kp(), g.kd(), x_e, self.x_e_prev, self.dt);
         // 2. eq. 11
         let y_tilde = y - self.y_a_prev;
-        // 3. eq. 16 (eq. 12 when F = 0), clamped to what u_max can reach
+        // 3. eq. 16 (eq. 12 when F = 0), clamped to what u_max can reach (D5, §5.2)
         let r_a_max = self.rcf.n(self.rcf.d_tilde_inv(self.u_max));
         let r_a = (r + f - y_tilde).clamp(0.0, r_a_max);
         // 4. omega* = C(r_a) (eq. 10)
         let omega_star = self.rcf.c(r_a);
         // 5. the RCF loop of Fig. 3: u = B^-1(omega* - A(y_a)), y_a = N(omega*)
         let mut y_a = self.rcf.n(omega_star);
+        // D9 (§6): proposed-inverse inverts the controller's own PI model exactly
         let u_raw = if self.method.uses_inverse() {
             self.model.inverse(omega_star / self.finger.gamma())
         } else {
             self.rcf.b_inv(omega_star - self.rcf.a(y_a))
         };
-        // 6. saturation and anti-windup
+        // 6. saturation and anti-windup (D5, §5.2)
         let u = u_raw.clamp(lo, hi);
         let model_out = self.model.step(u);
         let saturated = u != u_raw;
@@ -265,7 +266,7 @@ mod tests {
     proptest! {
         #[test]
         fn command_through_operators_equals_d_tilde(r in 0.0..1.5f64, y in 0.0..1.5f64) {
-            // section 5 step 5: by the Bezout identity u = D~(omega*)
+            // §5.1 step 5: by the Bezout identity u = D~(omega*)
             let mut c = Controller::new(&ControllerConfig::paper(Method::Proposed)).unwrap();
             let out = c.step(r, y);
             prop_assume!(!out.saturated);
@@ -277,7 +278,7 @@ mod tests {
 
     #[test]
     fn loop_is_an_integrator_when_unsaturated() {
-        // section 5 note: r_a,k = r_a,{k-1} + x_e,k + F_k while y_a = r_a
+        // §5.4: r_a,k = r_a,{k-1} + x_e,k + F_k while y_a = r_a
         let mut c = Controller::new(&ControllerConfig::paper(Method::Proposed)).unwrap();
         let first = c.step(1.0, 0.0);
         let second = c.step(1.0, 0.4);

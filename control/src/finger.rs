@@ -1,4 +1,4 @@
-//! The soft finger's static model (control.md section 2; paper eqs. 22-28, Table 1).
+//! The soft finger's static model (`docs/MODEL.md` §2; paper eqs. 22-28, Table 1).
 //!
 //! Pressure `p` (Pa) maps to the quasi-state `omega` (m) by `D^-1` (eq. 28) and
 //! `omega` to the bending angle `theta` (rad) by `N` (eq. 27). All in SI units.
@@ -81,7 +81,7 @@ impl Finger {
 
     /// `N(omega) = (L0/b) omega / (omega + c)` (eq. 27): quasi-state (m) to angle (rad).
     ///
-    /// **decision** (control.md section 2): this form is rebuilt from the paper's
+    /// **D2** (`docs/MODEL.md` §2.1): this form is rebuilt from the paper's
     /// legible symbols; it matches operator A of eq. 31. It lives here only.
     #[inline]
     pub fn n(&self, omega_m: f64) -> f64 {
@@ -90,7 +90,7 @@ impl Finger {
 
     /// `N^-1(y) = c b y / (L0 - b y)` (inverse of eq. 27), for `y < L0/b`.
     ///
-    /// The angle is clamped just below the asymptote `L0/b` (90 rad for Table 1),
+    /// **D4** (`docs/MODEL.md` §2.2): the angle is clamped just below the asymptote `L0/b` (90 rad for Table 1),
     /// far outside any reachable angle, so that a wild measurement cannot give
     /// an infinite or negative quasi-state.
     #[inline]

@@ -1,4 +1,4 @@
-//! Controller gains and their admissibility (control.md sections 3-4; Table 1, eq. 16).
+//! Controller gains and their admissibility (`docs/MODEL.md` §3-4; Table 1, eq. 16).
 //!
 //! A [`Gains`] value can only be built through [`Gains::new`] (or a
 //! [`GainUpdate`]), so holding one means the gains are admissible.
@@ -17,7 +17,7 @@ pub struct Gains {
     k_s: f64,
 }
 
-/// A refused gain: which gain, and the bound of control.md section 4 it breaks.
+/// A refused gain: which gain, and the bound of `docs/MODEL.md` §4.3 it breaks.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum GainError {
     /// A gain is NaN or infinite.
@@ -73,7 +73,7 @@ impl GainError {
 
 impl Default for Gains {
     /// Table 1's design parameters, with `K_s = 0.75` equal to the twin's
-    /// default (control.md section 7) so that the default controller matches
+    /// default (D3, `docs/MODEL.md` §7.1) so that the default controller matches
     /// the default plant.
     fn default() -> Self {
         Self { k: 1.25, lambda: 4.10, kp: -0.63, kd: 1.0e-4, k_s: 0.75 }
@@ -81,7 +81,7 @@ impl Default for Gains {
 }
 
 impl Gains {
-    /// Checks every bound of control.md section 4; refuses rather than clamps.
+    /// Checks every bound of `docs/MODEL.md` §4.3; refuses rather than clamps.
     pub fn new(k: f64, lambda: f64, kp: f64, kd: f64, k_s: f64) -> Result<Self, GainError> {
         for (name, value) in [("k", k), ("lambda", lambda), ("kp", kp), ("kd", kd), ("k_s", k_s)] {
             if !value.is_finite() {
@@ -134,7 +134,7 @@ impl Gains {
     }
 
     /// The largest admissible reference (rad): `min(pi, convergence bound)`
-    /// (pi is the end of the finger's working range, control.md section 2).
+    /// (pi is the end of the finger's working range, `docs/MODEL.md` §2.2).
     pub fn reference_limit(&self) -> f64 {
         std::f64::consts::PI.min(self.convergence_bound())
     }

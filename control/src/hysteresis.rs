@@ -1,4 +1,4 @@
-//! Prandtl-Ishlinskii hysteresis (control.md section 1; paper eqs. 1-7).
+//! Prandtl-Ishlinskii hysteresis (`docs/MODEL.md` §1; paper eqs. 1-7).
 //!
 //! Discrete time: every call to a `step` is one sample `k`. Inputs are in Pa.
 //! The play model is written `H_p`, the stop model `H_s`; they satisfy
@@ -83,7 +83,7 @@ pub struct Density {
 }
 
 impl Default for Density {
-    /// The paper's numbers read on a pascal scale (control.md section 1).
+    /// The paper's numbers read on a pascal scale (`docs/MODEL.md` §1.2).
     fn default() -> Self {
         Self { alpha: 1.904e-8, beta: 2.0e-4, h_max: 10_000.0 }
     }
@@ -100,7 +100,7 @@ impl Density {
     /// `sqrt(pi)/(2 sqrt(alpha)) (erf(sqrt(alpha)(H + beta)) - erf(sqrt(alpha) beta))`
     /// (about 6095 for the paper's numbers).
     ///
-    /// **decision** (control.md section 1): this number is *not* used as `K_s`;
+    /// **D1** (`docs/MODEL.md` §1.2): this number is *not* used as `K_s`;
     /// the density only shapes the weights and `K_s` is identified separately.
     pub fn raw_integral(&self) -> f64 {
         let s = self.alpha.sqrt();
@@ -127,7 +127,7 @@ pub fn midpoint_thresholds(n: usize, h_max: f64) -> Vec<f64> {
 }
 
 /// A Prandtl-Ishlinskii model as data: thresholds and weights (serialisable;
-/// this is the hysteresis part of an identified model file, section 9).
+/// this is the hysteresis part of an identified model file, `docs/MODEL.md` §9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PiParams {
     /// Thresholds `h_i` (Pa), non-negative and strictly increasing.
@@ -283,7 +283,7 @@ impl PiModel {
         self.weights.iter_mut().for_each(|w| *w *= factor);
     }
 
-    /// Back to rest: all operator states 0, last input 0 (section 5 step 7).
+    /// Back to rest: all operator states 0, last input 0 (`docs/MODEL.md` §5.3).
     pub fn reset(&mut self) {
         self.state.iter_mut().for_each(|s| *s = 0.0);
         self.last_input = 0.0;
@@ -327,7 +327,7 @@ impl PiModel {
             .sum()
     }
 
-    /// The exact inverse (control.md section 1, beyond the paper): the input
+    /// The exact inverse (`docs/MODEL.md` §1.4, beyond the paper): the input
     /// `u` for which the next [`PiModel::step`] returns `target`.
     ///
     /// From the current state, `H_p` is a continuous, non-decreasing,

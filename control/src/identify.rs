@@ -1,4 +1,4 @@
-//! Identifying `K_s` and the hysteresis weights (control.md section 9; paper Fig. 8).
+//! Identifying `K_s` and the hysteresis weights (`docs/MODEL.md` §9; paper Fig. 8).
 //!
 //! From a run of slow triangular pressure sweeps, each measured angle is
 //! mapped back to an effective pressure `p = N^-1(theta) / gamma`; the weights

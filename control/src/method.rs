@@ -1,4 +1,4 @@
-//! The six control methods compared in the paper's Fig. 18 (control.md section 6).
+//! The six control methods compared in the paper's Fig. 18 (`docs/MODEL.md` §6).
 
 use std::fmt;
 use std::str::FromStr;
@@ -8,7 +8,7 @@ use thiserror::Error;
 
 use crate::tracking::Tracking;
 
-/// One row of control.md section 6.
+/// One row of `docs/MODEL.md` §6.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
@@ -23,7 +23,7 @@ pub enum Method {
     /// `proposed`: improved PD with hysteresis considered (Fig. 13).
     Proposed,
     /// `proposed-inverse`: the proposed method with the exact PI inverse
-    /// (section 1) in place of dividing by `K_s` (beyond the paper).
+    /// (§1.4) in place of dividing by `K_s` (beyond the paper).
     ProposedInverse,
 }
 
@@ -77,7 +77,7 @@ impl Method {
         }
     }
 
-    /// Whether `K_s` enters `D~` and `A`; otherwise they use `K_s = 1` (section 3).
+    /// Whether `K_s` enters `D~` and `A`; otherwise they use `K_s = 1` (D15, §3.3).
     pub fn considers_hysteresis(self) -> bool {
         !matches!(self, Method::CRcf | Method::CPdRcf)
     }

@@ -1,4 +1,4 @@
-//! Right coprime factorization operators (control.md section 3; paper eqs. 8-9, 29-32).
+//! Right coprime factorization operators (`docs/MODEL.md` §3; paper eqs. 8-9, 29-32).
 //!
 //! The plant `P = N D^-1` is factorized with the hysteresis gain moved into
 //! `D~^-1(u) = gamma K_s u`; `A` and `B` are chosen so that the Bezout identity
@@ -16,7 +16,7 @@ pub struct Rcf {
 
 impl Rcf {
     /// Operators for the finger, design gain `K` and hysteresis gain `K_s`.
-    /// A method that does not consider hysteresis passes `k_s = 1` (section 3).
+    /// A method that does not consider hysteresis passes `k_s = 1` (D15, §3.3).
     pub fn new(finger: Finger, k: f64, k_s: f64) -> Self {
         Self { finger, k, k_s }
     }
@@ -92,7 +92,7 @@ mod tests {
 
         #[test]
         fn rcf_loop_command_equals_d_tilde(r_a in 0.0..3.2f64, k in 0.05..5.0f64, k_s in 0.05..5.0f64) {
-            // section 5 step 5: u = B^-1(omega* - A(y_a)) with y_a = N(omega*) equals D~(omega*)
+            // §5.1 step 5: u = B^-1(omega* - A(y_a)) with y_a = N(omega*) equals D~(omega*)
             let rcf = Rcf::new(Finger::default(), k, k_s);
             let omega = rcf.c(r_a);
             let u = rcf.b_inv(omega - rcf.a(rcf.n(omega)));

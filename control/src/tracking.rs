@@ -1,8 +1,8 @@
-//! The tracking controller F (control.md section 4; paper eqs. 14-21, Appendix A).
+//! The tracking controller F (`docs/MODEL.md` §4; paper eqs. 14-21, Appendix A).
 
 use serde::{Deserialize, Serialize};
 
-/// Which F a method uses (control.md section 6).
+/// Which F a method uses (`docs/MODEL.md` §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Tracking {
@@ -14,15 +14,15 @@ pub enum Tracking {
     ImprovedPd,
 }
 
-/// `K_F(x_e) = lambda / (lambda + Kp^2 |x_e|)` (eq. 15; Appendix A's two cases
-/// `x_e >= 0` and `x_e < 0` are the two signs of `|x_e|`).
+/// `K_F(x_e) = lambda / (lambda + Kp^2 |x_e|)` (eq. 15; **D14**, `docs/MODEL.md` §4.1:
+/// Appendix A's two cases `x_e >= 0` and `x_e < 0` are the two signs of `|x_e|`).
 #[inline]
 pub fn k_f(lambda: f64, kp: f64, x_e: f64) -> f64 {
     lambda / (lambda + kp * kp * x_e.abs())
 }
 
 /// One sample of F: `x_e` is this sample's error, `x_e_prev` the previous one;
-/// the derivative is the backward difference over `dt` (section 4).
+/// the derivative is the backward difference over `dt` (D14, §4.1).
 #[inline]
 pub fn f(tracking: Tracking, lambda: f64, kp: f64, kd: f64, x_e: f64, x_e_prev: f64, dt: f64) -> f64 {
     let pd = || kp * x_e + kd * (x_e - x_e_prev) / dt;

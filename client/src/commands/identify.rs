@@ -1,5 +1,5 @@
 //! `fingerlab identify`: K_s and the hysteresis weights from a sweep run
-//! (control.md section 9).
+//! (`docs/MODEL.md` §9).
 
 use fingerlab_control::Finger;
 use fingerlab_control::identify::{IdentifyOptions, identify};
