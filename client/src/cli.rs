@@ -27,17 +27,26 @@ pub enum Command {
     #[command(after_help = "Example:\n  fingerlab sim --method proposed --reference staircase --seed 1 --out proposed.csv\n  \
         fingerlab sim --method rcf --disturbance none --noise-rad 0 --delay-samples 0 --out rcf_clean.csv")]
     Sim(SimArgs),
-    /// Run several methods on the same seeds; write CSVs, a score summary and the paper's figures.
-    #[command(after_help = "Example:\n  fingerlab compare --methods all --seeds 5 --out out/compare\n  \
+    /// Run several methods on the same seeds; write CSVs, a score summary and figures.
+    #[command(after_help = "Scenarios (--scenario): fig09, fig10 (the Fig. 3 scheme simulated), fig11 (the disturbance), \
+        fig12, fig13, fig15, fig16, fig17 (each method under the disturbance), fig18 (all methods), clean, \
+        regulator-drift, regulator-offset, regulator-sticking (docs/MODEL.md §11).\n\n\
+        Example:\n  fingerlab compare --methods all --seeds 5 --out out/compare\n  \
+        fingerlab compare --scenario fig13 --out out/fig13\n  \
         fingerlab compare --methods proposed,c-rcf --reference sine --out out/sine")]
     Compare(CompareArgs),
     /// Drive the twin open loop with slow triangular pressure sweeps (for `identify`).
     #[command(after_help = "Example:\n  fingerlab sweep --out sweep.csv\n  fingerlab sweep --amplitudes-kpa 20,40,60 --ramp-s 30 --out sweep.csv")]
     Sweep(SweepArgs),
-    /// Fit K_s and the hysteresis weights to a sweep run (control.md section 9).
+    /// Fit K_s and the hysteresis weights to a sweep run (docs/MODEL.md §9).
     #[command(after_help = "Example:\n  fingerlab identify --run sweep.csv --out model.json\n  \
         fingerlab sim --method proposed-inverse --model model.json --out identified.csv")]
     Identify(IdentifyArgs),
+    /// Regenerate every table and figure of docs/RESULTS.md from the code (or check them).
+    #[command(after_help = "The tables sit between `<!-- generated: ID -->` and `<!-- end: ID -->` lines of RESULTS.md; \
+        everything else in the file is kept as written.\n\n\
+        Example:\n  fingerlab report --out docs\n  fingerlab report --out docs --check")]
+    Report(ReportArgs),
     /// List the rigs alive on the network, with their status.
     #[command(after_help = "Example:\n  fingerlab rigs --connect tcp/127.0.0.1:7447")]
     Rigs(RigsArgs),
@@ -93,7 +102,7 @@ pub struct ReferenceArgs {
     pub duration: Option<f64>,
 }
 
-/// The twin's parameters (control.md section 7).
+/// The twin's parameters (docs/MODEL.md §7).
 #[derive(Debug, Clone, Args)]
 pub struct TwinArgs {
     /// Output disturbance: `default` (OU sigma 0.04 rad, tau 0.5 s, bound 0.3 rad),
@@ -115,15 +124,28 @@ pub struct TwinArgs {
     /// Give the twin an identified hysteresis model (MODEL.json) instead of the paper's density.
     #[arg(long, value_name = "MODEL.json")]
     pub twin_model: Option<PathBuf>,
+    /// A faulty pressure regulator (docs/MODEL.md §7.2): its gain at t = 0 (1 = healthy).
+    #[arg(long, value_name = "X", default_value_t = 1.0, allow_negative_numbers = true)]
+    pub regulator_gain: f64,
+    /// The regulator's gain drift per second: gain(t) = max(0, gain + drift t).
+    #[arg(long, value_name = "X", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub regulator_drift_per_s: f64,
+    /// The regulator's offset (kPa), added to the set-point.
+    #[arg(long, value_name = "KPA", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub regulator_offset_kpa: f64,
+    /// The regulator's dead band (kPa): a sticking valve holds until the set-point moves further.
+    #[arg(long, value_name = "KPA", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub regulator_dead_band_kpa: f64,
 }
 
-/// The controller's design (Table 1 defaults; control.md section 4 bounds).
+/// The controller's design (Table 1 defaults; docs/MODEL.md §4 bounds).
 #[derive(Debug, Clone, Args)]
 pub struct ControlArgs {
     /// Sample period dt (s).
     #[arg(long, value_name = "S", default_value_t = 0.1, allow_negative_numbers = true)]
     pub dt: f64,
-    /// K of B (eq. 30); K > 0.
+    /// K of B (eq. 30); K > 0. K cancels out of the command by the Bezout
+    /// identity (eq. 32, docs/MODEL.md §3.2): it changes A and B, never u.
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     pub k: Option<f64>,
     /// lambda of K_F (eq. 15); lambda > 0.
@@ -169,9 +191,33 @@ pub struct SimArgs {
     pub control: ControlArgs,
 }
 
+/// The flags a scenario sets itself (`compare --scenario` refuses them; the
+/// controller's flags stay free).
+const SCENARIO_SETS: [&str; 14] = [
+    "methods",
+    "seeds",
+    "reference",
+    "duration",
+    "disturbance",
+    "noise_rad",
+    "delay_samples",
+    "twin_ks",
+    "tau_p",
+    "twin_model",
+    "regulator_gain",
+    "regulator_drift_per_s",
+    "regulator_offset_kpa",
+    "regulator_dead_band_kpa",
+];
+
 /// `fingerlab compare`.
 #[derive(Debug, Clone, Args)]
 pub struct CompareArgs {
+    /// A named scenario with the paper's settings for one of its figures
+    /// (fig09 ... fig18; docs/MODEL.md §11): methods, seeds, twin and reference
+    /// come from it, and the figures are named after the paper's.
+    #[arg(long, value_name = "ID", conflicts_with_all = SCENARIO_SETS)]
+    pub scenario: Option<String>,
     /// `all`, `none`, or a comma-separated list of method ids to simulate.
     #[arg(long, value_name = "all|none|ID,ID..", default_value = "all")]
     pub methods: String,
@@ -240,6 +286,22 @@ pub struct IdentifyArgs {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `fingerlab report`.
+#[derive(Debug, Clone, Args)]
+pub struct ReportArgs {
+    /// The docs folder: RESULTS.md there is updated between its generated
+    /// markers (created with every section if missing), figures go to figures/.
+    #[arg(long, value_name = "DIR", default_value = "docs")]
+    pub out: PathBuf,
+    /// Change nothing: compare the tables in RESULTS.md with what the code
+    /// gives, at the printed precision, and fail (exit 4) if any differs.
+    #[arg(long)]
+    pub check: bool,
+    /// Write the tables only, no figures.
+    #[arg(long)]
+    pub no_figures: bool,
 }
 
 /// `fingerlab rigs`.

@@ -1,5 +1,6 @@
 //! `fingerlab`: the command-line tool. Offline, it runs the paper's
-//! experiments on the digital twin (`sim`, `compare`, `sweep`, `identify`);
+//! experiments on the digital twin (`sim`, `compare`, `sweep`, `identify`)
+//! and regenerates `docs/RESULTS.md` from them (`report`);
 //! remotely, it operates any rig over zenoh (`rigs`, `status`, `watch`,
 //! `upload`, `gains`, `method`, `run`, `estop`, `runs`, `fetch`,
 //! `experiment`).
@@ -30,6 +31,7 @@ pub fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Compare(a) => commands::compare::run(a),
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Identify(a) => commands::identify::run(a),
+        Command::Report(a) => commands::report::run(a),
         Command::Rigs(a) => commands::remote::rigs(a),
         Command::Status(a) => commands::remote::status(a),
         Command::Watch(a) => commands::remote::watch(a),

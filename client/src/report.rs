@@ -1,9 +1,18 @@
-//! The comparison summary: section 8 scores per method, mean and standard
-//! deviation over seeds, as Markdown, JSON and a terminal table.
+//! The comparison summary: `docs/MODEL.md` §8 scores per method, mean and
+//! standard deviation over seeds, as Markdown, JSON and a terminal table.
 
 use fingerlab_control::Method;
-use fingerlab_control::score::Scores;
+use fingerlab_control::score::{MIN_HOLD_S, MIN_STEP_RAD, Scores};
 use serde::Serialize;
+
+/// What the summary table's numbers are, for the line under its intro.
+pub fn table_legend() -> String {
+    format!(
+        "Mean ± standard deviation over seeds; scores of docs/MODEL.md §8 against the measured angle (the last two \
+         columns: against the twin's true angle θ). Overshoot, settling and the error after settling are over the holds that \
+         follow a step of at least {MIN_STEP_RAD} rad and last at least {MIN_HOLD_S} s; `-` where a run has none."
+    )
+}
 
 /// Mean and sample standard deviation of one metric over the seeds where it exists.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -31,7 +40,7 @@ impl Stat {
 }
 
 /// The metrics of the summary, in table order: (key, column title).
-pub const METRICS: [(&str, &str); 8] = [
+pub const METRICS: [(&str, &str); 9] = [
     ("rmse_rad", "RMSE (rad)"),
     ("iae_rad_s", "IAE (rad s)"),
     ("max_error_after_settling_rad", "max err. settled (rad)"),
@@ -40,6 +49,7 @@ pub const METRICS: [(&str, &str); 8] = [
     ("unsettled_steps", "unsettled steps"),
     ("vibration_rad", "vibration TV(y)-TV(r) (rad)"),
     ("truth_rmse_rad", "RMSE vs truth (rad)"),
+    ("truth_vibration_rad", "vibration of θ (rad)"),
 ];
 
 fn metric(key: &str, s: &Scores, truth: &Scores) -> Option<f64> {
@@ -52,6 +62,7 @@ fn metric(key: &str, s: &Scores, truth: &Scores) -> Option<f64> {
         "unsettled_steps" => Some(s.unsettled_steps as f64),
         "vibration_rad" => Some(s.vibration_rad),
         "truth_rmse_rad" => Some(truth.rmse_rad),
+        "truth_vibration_rad" => Some(truth.vibration_rad),
         _ => None,
     }
 }
@@ -98,13 +109,20 @@ impl MethodSummary {
         Self { method: name, paper_name: description, seeds: runs.iter().map(|r| r.seed).collect(), metrics, runs }
     }
 
-    fn stat(&self, key: &str) -> Option<Stat> {
+    /// The mean of metric `key` over the seeds where it exists.
+    pub fn mean(&self, key: &str) -> Option<f64> {
+        self.stat(key).map(|s| s.mean)
+    }
+
+    /// The stat of metric `key`.
+    pub fn stat(&self, key: &str) -> Option<Stat> {
         let v = self.metrics.get(key)?;
         Some(Stat { mean: v.get("mean")?.as_f64()?, sd: v.get("sd")?.as_f64()?, n: v.get("n")?.as_u64()? as usize })
     }
 }
 
-fn cell(stat: Option<Stat>) -> String {
+/// A table cell: `mean ± sd` over several seeds, the value for one, `-` for none.
+pub fn cell(stat: Option<Stat>) -> String {
     match stat {
         Some(s) if s.n > 1 => format!("{} ± {}", short(s.mean), short(s.sd)),
         Some(s) => short(s.mean),
@@ -112,7 +130,8 @@ fn cell(stat: Option<Stat>) -> String {
     }
 }
 
-fn short(x: f64) -> String {
+/// A number at the precision the tables print.
+pub fn short(x: f64) -> String {
     if x == 0.0 {
         "0".into()
     } else if x.abs() >= 100.0 {

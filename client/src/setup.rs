@@ -1,17 +1,26 @@
 //! From command-line arguments to validated configurations: the edge where
-//! every value is checked once, with the spec's error codes.
+//! every value is checked once, with the stable error codes of `fingerlab-control`.
 
 use std::path::Path;
 
 use fingerlab_control::identify::IdentifiedModel;
 use fingerlab_control::twin::{DisturbanceParams, Twin};
-use fingerlab_control::{ControllerConfig, Finger, GainUpdate, Gains, Method, PiParams, Trajectory, TwinParams, U_MAX_PA};
+use fingerlab_control::{
+    ControllerConfig, Finger, GainUpdate, Gains, Method, PiParams, RegulatorParams, Scenario, Trajectory, TwinParams, U_MAX_PA,
+};
 
 use crate::cli::{ControlArgs, ReferenceArgs, TwinArgs};
 use crate::failure::{Failure, read_text};
 
 /// Longest run accepted (s): a day.
 pub const MAX_DURATION_S: f64 = 86_400.0;
+
+/// A named scenario (docs/MODEL.md §11).
+pub fn scenario(id: &str) -> Result<Scenario, Failure> {
+    Scenario::get(id).ok_or_else(|| {
+        Failure::refused("scenario.unknown", format!("unknown scenario '{id}'; the scenarios are {}", Scenario::ids().join(", ")))
+    })
+}
 
 /// Parses a method id.
 pub fn method(id: &str) -> Result<Method, Failure> {
@@ -84,6 +93,12 @@ pub fn twin(args: &TwinArgs, dt_s: f64) -> Result<TwinParams, Failure> {
         delay_samples: args.delay_samples,
         disturbance,
         hysteresis,
+        regulator: RegulatorParams {
+            gain: args.regulator_gain,
+            gain_drift_per_s: args.regulator_drift_per_s,
+            offset_pa: args.regulator_offset_kpa * 1e3,
+            dead_band_pa: args.regulator_dead_band_kpa * 1e3,
+        },
         ..TwinParams::default()
     };
     Twin::new(&params, dt_s, 0).map_err(|e| Failure::refused(e.code(), e.to_string()))?;

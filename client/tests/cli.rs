@@ -153,12 +153,13 @@ fn compare_writes_runs_summary_and_figures() {
             assert!(std::fs::metadata(&f).unwrap().len() > 1000, "{f:?}");
         }
     }
-    for fig in ["fig09_proposed_angle", "fig10_proposed_command", "fig12_rcf_disturbance", "fig18_errors"] {
-        let png = std::fs::read(out.join(format!("figures/{fig}.png"))).unwrap();
-        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        let svg = std::fs::read_to_string(out.join(format!("figures/{fig}.svg"))).unwrap();
-        assert!(svg.contains("time t (s)"), "{fig} has its axis label");
-    }
+    let png = std::fs::read(out.join("figures/errors.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(out.join("figures/errors.svg")).unwrap();
+    assert!(svg.contains("time t (s)"), "the error figure has its axis label");
+    // without a scenario nothing is named after a paper figure: these settings are not the paper's
+    let names: Vec<String> = std::fs::read_dir(out.join("figures")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+    assert!(!names.iter().any(|n| n.starts_with("fig")), "{names:?}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let methods = summary["methods"].as_array().unwrap();
     assert_eq!(methods.len(), 6);
@@ -171,6 +172,81 @@ fn compare_writes_runs_summary_and_figures() {
     let json = ok(&["compare", "--seeds", "1", "--methods", "proposed,rcf", "--json", "--out", s(&dir.path().join("j"))]);
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(v["methods"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn each_paper_scenario_runs_with_its_settings_and_names_its_figure() {
+    let dir = tmp();
+    let cases: [(&str, &[&str], &str, u64, usize); 5] = [
+        ("fig09", &["rcf"], "fig09_rcf_angle", 1, 0),
+        ("fig10", &["rcf"], "fig10_rcf_command", 1, 0),
+        ("fig11", &["proposed"], "fig11_disturbance", 1, 1),
+        ("fig13", &["proposed"], "fig13_proposed", 5, 1),
+        ("fig16", &["c-pd-rcf"], "fig16_c-pd-rcf", 5, 1),
+    ];
+    for (id, methods, figure, seeds, delay) in cases {
+        let out = dir.path().join(id);
+        ok(&["compare", "--scenario", id, "--out", s(&out)]);
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let settings = &summary["scenario"];
+        assert_eq!(settings["scenario"], id);
+        assert_eq!(settings["seeds"].as_array().unwrap().len() as u64, seeds, "{id}");
+        assert_eq!(settings["twin"]["delay_samples"], delay, "{id}");
+        assert_eq!(settings["gains"]["kp"], -0.63, "{id}: Table 1");
+        let got: Vec<&str> = summary["methods"].as_array().unwrap().iter().map(|m| m["method"].as_str().unwrap()).collect();
+        assert_eq!(got, methods, "{id}");
+        let png = std::fs::read(out.join(format!("figures/{figure}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{id}");
+    }
+    // the simulated figures have no disturbance; the experiments have the poor regulator
+    let fig09: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("fig09/summary.json")).unwrap()).unwrap();
+    assert!(fig09["scenario"]["twin"]["disturbance"]["ou"].is_null());
+    assert_eq!(fig09["scenario"]["twin"]["noise_rad"], 0.0);
+    let fig13: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("fig13/summary.json")).unwrap()).unwrap();
+    assert_eq!(fig13["scenario"]["twin"]["disturbance"]["ou"]["sigma_rad"], 0.04);
+    // a scenario sets the twin, the methods and the seeds itself; unknown ones are refused
+    let out = fingerlab(&["compare", "--scenario", "fig13", "--seeds", "2", "--out", s(&dir.path().join("x"))]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let e = fails(&["compare", "--scenario", "fig14", "--out", s(&dir.path().join("y"))], 4, "scenario.unknown");
+    assert!(e.contains("fig13") && e.contains("regulator-sticking"), "{e}");
+}
+
+#[test]
+fn a_faulty_regulator_is_selectable_and_checked() {
+    let clean = ["sim", "--disturbance", "none", "--noise-rad", "0", "--duration", "20"];
+    let healthy = ok(&clean);
+    let sticking = ok(&[&clean[..], &["--regulator-dead-band-kpa", "2"]].concat());
+    let drifting = ok(&[&clean[..], &["--regulator-drift-per-s", "-0.01", "--regulator-offset-kpa", "1"]].concat());
+    assert_ne!(healthy, sticking);
+    assert_ne!(healthy, drifting);
+    // the healthy regulator's flags at their defaults change nothing at all
+    let explicit = ok(&[&clean[..], &["--regulator-gain", "1", "--regulator-dead-band-kpa", "0"]].concat());
+    assert_eq!(healthy, explicit);
+    fails(&["sim", "--regulator-gain", "-1"], 4, "twin.param_out_of_range");
+    let e = fails(&["sim", "--regulator-dead-band-kpa", "-0.5"], 4, "twin.param_out_of_range");
+    assert!(e.contains("regulator.dead_band_pa"), "{e}");
+    // and the comparison records it with the twin
+    let dir = tmp();
+    let out = dir.path().join("reg");
+    ok(&["compare", "--scenario", "regulator-sticking", "--out", s(&out)]);
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["scenario"]["twin"]["regulator"]["dead_band_pa"], 1000.0);
+}
+
+#[test]
+fn k_has_no_effect_on_the_command() {
+    let column = |csv: &str, name: &str| -> Vec<f64> {
+        let mut lines = csv.lines();
+        let i = lines.next().unwrap().split(',').position(|h| h == name).unwrap();
+        lines.map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
+    };
+    let a = ok(&["sim", "--k", "0.5", "--seed", "2"]);
+    let b = ok(&["sim", "--k", "2.0", "--seed", "2"]);
+    let (ua, ub) = (column(&a, "command_kpa"), column(&b, "command_kpa"));
+    assert_eq!(ua.len(), 600);
+    let worst = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-9, "K changed the command by {worst} kPa");
+    assert!(ok(&["sim", "--help"]).contains("K cancels"));
 }
 
 #[test]
@@ -209,7 +285,7 @@ fn sweep_identify_and_use_the_model() {
 
 #[test]
 fn every_command_has_help_with_an_example() {
-    for cmd in ["sim", "compare", "sweep", "identify"] {
+    for cmd in ["sim", "compare", "sweep", "identify", "report"] {
         let help = ok(&[cmd, "--help"]);
         assert!(help.contains("Example:\n  fingerlab "), "{cmd}: {help}");
     }
@@ -218,3 +294,71 @@ fn every_command_has_help_with_an_example() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+
+/// The repository's docs folder.
+fn docs() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs")
+}
+
+#[test]
+fn committed_results_are_what_the_code_gives() {
+    // the generation test: every table of docs/RESULTS.md, at its printed precision
+    let printed = ok(&["report", "--check", "--out", s(&docs())]);
+    assert!(printed.contains("generated blocks are what the code gives"), "{printed}");
+}
+
+#[test]
+fn report_regenerates_results_and_check_catches_a_changed_number() {
+    let dir = tmp();
+    let committed = std::fs::read_to_string(docs().join("RESULTS.md")).unwrap();
+    std::fs::write(dir.path().join("RESULTS.md"), &committed).unwrap();
+    ok(&["report", "--no-figures", "--out", s(dir.path())]);
+    let regenerated = std::fs::read_to_string(dir.path().join("RESULTS.md")).unwrap();
+    assert_eq!(regenerated, committed, "regenerating the committed file changes nothing");
+    // prose outside the blocks is the writer's: changing it is not stale
+    let prose = committed.replacen("# Results on the digital twin", "# Results on the digital twin (edited)", 1);
+    std::fs::write(dir.path().join("RESULTS.md"), &prose).unwrap();
+    ok(&["report", "--check", "--out", s(dir.path())]);
+    // one digit inside the fig18 table is
+    let start = committed.find("<!-- generated: fig18").unwrap();
+    let row = start + committed[start..].find("| `proposed` |").unwrap();
+    let digit = row + committed[row..].find(|c: char| c.is_ascii_digit()).unwrap();
+    let mut changed = committed.clone();
+    let d = committed.as_bytes()[digit];
+    changed.replace_range(digit..digit + 1, if d == b'9' { "8" } else { "9" });
+    std::fs::write(dir.path().join("RESULTS.md"), &changed).unwrap();
+    let e = fails(&["report", "--check", "--out", s(dir.path())], 4, "report.stale");
+    assert!(e.contains("fig18"), "{e}");
+    // a folder with no RESULTS.md gets every block, and its figures
+    let fresh = dir.path().join("fresh");
+    ok(&["report", "--out", s(&fresh)]);
+    let text = std::fs::read_to_string(fresh.join("RESULTS.md")).unwrap();
+    for id in ["settings", "findings", "fig18", "clean", "figures", "poles", "grid", "model-error", "regulator", "scores"] {
+        assert!(text.contains(&format!("<!-- generated: {id} ")), "{id}");
+    }
+    for link in image_links(&text) {
+        let png = std::fs::read(fresh.join(&link)).unwrap_or_else(|e| panic!("{link}: {e}"));
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{link}");
+    }
+}
+
+fn image_links(md: &str) -> Vec<String> {
+    md.match_indices("](figures/").map(|(i, _)| md[i + 2..].split(')').next().unwrap().to_string()).collect()
+}
+
+#[test]
+fn every_figure_results_shows_is_committed_and_the_tables_come_from_their_commands() {
+    let committed = std::fs::read_to_string(docs().join("RESULTS.md")).unwrap();
+    let links = image_links(&committed);
+    assert!(links.len() >= 16, "{links:?}");
+    for link in &links {
+        assert!(docs().join(link).is_file(), "{link} is linked from RESULTS.md but not in docs/");
+    }
+    // the command above the fig18 table prints exactly that table
+    let dir = tmp();
+    let printed = ok(&["compare", "--scenario", "fig18", "--out", s(&dir.path().join("fig18"))]);
+    let table: String = printed.lines().filter(|l| l.starts_with('|')).map(|l| format!("{l}\n")).collect();
+    let block = &committed[committed.find("<!-- generated: fig18").unwrap()..committed.find("<!-- end: fig18 -->").unwrap()];
+    assert!(block.contains("`fingerlab compare --scenario fig18 --out out/fig18`"));
+    assert!(block.contains(&table), "{table}");
+}

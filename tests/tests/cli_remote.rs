@@ -63,7 +63,7 @@ fn every_remote_command_against_the_twin() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let printed = String::from_utf8(out.stdout).unwrap();
     assert!(printed.contains("| `cli` |") && printed.contains("| `proposed` |"), "{printed}");
-    assert!(cmp.join("figures/run_cli.png").exists() && cmp.join("figures/fig18_errors.svg").exists());
+    assert!(cmp.join("figures/run_cli.png").exists() && cmp.join("figures/errors.svg").exists());
     // stop and estop
     ok(&server, &["run", "twin", "start", "--duration", "30"]);
     ok(&server, &["run", "twin", "stop"]);
@@ -164,7 +164,7 @@ fn experiment_runs_a_two_method_plan_and_writes_the_comparison() {
     assert!(printed.contains("| `proposed` |") && printed.contains("| `c-rcf` |"), "{printed}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["methods"].as_array().unwrap().len(), 2);
-    assert!(out_dir.join("figures/fig18_errors.png").exists());
+    assert!(out_dir.join("figures/errors.png").exists());
     assert!(out_dir.join("figures/method_proposed.png").exists() && out_dir.join("figures/method_c-rcf.png").exists());
     let fetched: Vec<_> = std::fs::read_dir(out_dir.join("fetched")).unwrap().collect();
     assert_eq!(fetched.len(), 2);

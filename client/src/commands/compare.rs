@@ -1,18 +1,22 @@
 //! `fingerlab compare`: every method on the same seeds, and any recorded runs
-//! beside them, scored by control.md section 8 and drawn as the paper's figures.
+//! beside them, scored by `docs/MODEL.md` §8 and drawn. With `--scenario` the
+//! settings are those of one of the paper's figures (§11) and the figure file
+//! is named after it; without, the figures have generic names, because a
+//! comparison with other settings is not the paper's figure.
 //! A fetched hardware or remote run goes through exactly the same scoring and
 //! plotting as a simulated one.
 
 use std::io::IsTerminal;
 use std::path::Path;
 
-use fingerlab_control::Method;
+use fingerlab_control::scenario::{Plot, Scenario};
 use fingerlab_control::sim::{Sample, compare, score_measured, score_truth};
+use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::CompareArgs;
 use crate::failure::{Failure, read_text, write_file};
-use crate::plots::{Chart, PALETTE, Series};
+use crate::plots::{Chart, Figure, PALETTE, Series};
 use crate::report::{MethodSummary, SeedScores, markdown_table};
 use crate::{run_csv, setup};
 
@@ -83,66 +87,136 @@ pub fn recorded(path: &Path) -> Result<Entry, Failure> {
     Ok(entry)
 }
 
+/// What to simulate: from a scenario or from the flags.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The scenario, when one was named.
+    pub scenario: Option<Scenario>,
+    /// Methods.
+    pub methods: Vec<Method>,
+    /// Seeds.
+    pub seeds: Vec<u64>,
+    /// The plant.
+    pub twin: TwinParams,
+    /// The reference and its name.
+    pub reference: (Trajectory, String),
+    /// Run length (s).
+    pub duration_s: f64,
+}
+
+impl Plan {
+    /// A scenario's plan.
+    pub fn of(scenario: Scenario) -> Self {
+        Self {
+            methods: scenario.methods.clone(),
+            seeds: scenario.seed_list(),
+            twin: scenario.twin.clone(),
+            reference: (scenario.reference.clone(), scenario.reference_name.to_string()),
+            duration_s: scenario.duration_s,
+            scenario: Some(scenario),
+        }
+    }
+
+    /// Runs every method on every seed.
+    pub fn simulate(&self, base: &ControllerConfig, progress: impl FnMut()) -> Result<Vec<Entry>, Failure> {
+        let runs = compare(base, &self.twin, &self.reference.0, self.duration_s, &self.methods, &self.seeds, progress)
+            .map_err(super::refused)?;
+        Ok(runs
+            .into_iter()
+            .map(|r| Entry {
+                name: r.method.id().into(),
+                description: r.method.paper_name().into(),
+                method: Some(r.method),
+                seed: r.seed,
+                samples: r.samples,
+            })
+            .collect())
+    }
+
+    /// The line above a table that says what made it.
+    pub fn intro(&self, base: &ControllerConfig) -> String {
+        let what = match &self.scenario {
+            Some(s) => format!("Scenario `{}` ({}): ", s.id, s.title),
+            None => String::new(),
+        };
+        let t = &self.twin;
+        format!(
+            "{what}reference `{}`, {} s at dt = {} s, seeds {:?}; twin K_s {}, tau_p {} s, {} frame(s) of delay, noise {} rad, {}{}.",
+            self.reference.1,
+            self.duration_s,
+            base.dt_s,
+            self.seeds,
+            t.k_s,
+            t.tau_p_s,
+            t.delay_samples,
+            t.noise_rad,
+            match t.disturbance.ou {
+                Some(ou) if ou.sigma_rad > 0.0 => format!("OU output disturbance sigma {} rad, tau {} s", ou.sigma_rad, ou.tau_s),
+                _ if t.disturbance.sinusoids.is_empty() && t.disturbance.steps.is_empty() => "no output disturbance".into(),
+                _ => "an output disturbance from a file".into(),
+            },
+            if t.regulator.is_healthy() { String::new() } else { format!(", regulator {:?}", t.regulator) },
+        )
+    }
+}
+
 /// Runs the command.
 pub fn run(args: &CompareArgs) -> Result<(), Failure> {
-    let methods = if args.methods == "none" { vec![] } else { setup::methods(&args.methods)? };
-    if methods.is_empty() && args.runs.is_empty() {
+    let base = setup::controller(&args.control, Method::Proposed)?;
+    let plan = match &args.scenario {
+        Some(id) => Plan::of(setup::scenario(id)?),
+        None => {
+            let methods = if args.methods == "none" { vec![] } else { setup::methods(&args.methods)? };
+            if !(1..=1000).contains(&args.seeds) {
+                return Err(Failure::refused("compare.seeds_out_of_range", format!("--seeds {}: must be in 1..=1000", args.seeds)));
+            }
+            let (trajectory, duration_s) = setup::reference(&args.reference, &base.gains)?;
+            Plan {
+                scenario: None,
+                methods,
+                seeds: (0..args.seeds).collect(),
+                twin: setup::twin(&args.twin, base.dt_s)?,
+                reference: (trajectory, args.reference.reference.clone()),
+                duration_s,
+            }
+        }
+    };
+    if plan.methods.is_empty() && args.runs.is_empty() {
         return Err(Failure::refused("compare.nothing", "nothing to compare: give --methods or --runs"));
     }
-    if !(1..=1000).contains(&args.seeds) {
-        return Err(Failure::refused("compare.seeds_out_of_range", format!("--seeds {}: must be in 1..=1000", args.seeds)));
-    }
-    let base = setup::controller(&args.control, Method::Proposed)?;
-    let twin = setup::twin(&args.twin, base.dt_s)?;
-    let (trajectory, duration) = setup::reference(&args.reference, &base.gains)?;
-    let seeds: Vec<u64> = (0..args.seeds).collect();
-
-    let bar = progress((methods.len() * seeds.len()) as u64);
-    let runs = compare(&base, &twin, &trajectory, duration, &methods, &seeds, || bar.inc(1)).map_err(super::refused)?;
+    let bar = progress((plan.methods.len() * plan.seeds.len()) as u64);
+    let mut entries = plan.simulate(&base, || bar.inc(1))?;
     bar.finish_and_clear();
-    let mut entries: Vec<Entry> = runs
-        .into_iter()
-        .map(|r| Entry { name: r.method.id().into(), description: r.method.paper_name().into(), method: Some(r.method), seed: r.seed, samples: r.samples })
-        .collect();
     for path in &args.runs {
         entries.push(recorded(path)?);
     }
     let scenario = serde_json::json!({
-        "reference": args.reference.reference,
-        "duration_s": duration,
+        "scenario": plan.scenario.as_ref().map(|s| s.id),
+        "reference": plan.reference.1,
+        "duration_s": plan.duration_s,
         "dt_s": base.dt_s,
-        "seeds": seeds,
+        "seeds": plan.seeds,
         "gains": base.gains,
-        "twin": twin,
+        "twin": plan.twin,
         "recorded_runs": args.runs,
         "version": env!("CARGO_PKG_VERSION"),
     });
-    let intro = format!(
-        "Reference `{}`, {} s at dt = {} s, seeds {:?}, twin K_s {}, disturbance `{}`{}.",
-        args.reference.reference,
-        duration,
-        base.dt_s,
-        seeds,
-        twin.k_s,
-        args.twin.disturbance,
-        if args.runs.is_empty() { String::new() } else { format!(", plus {} recorded run(s)", args.runs.len()) }
-    );
-    write_comparison(&args.out, &entries, scenario, &intro, args.json)
+    let mut intro = plan.intro(&base);
+    if !args.runs.is_empty() {
+        intro.push_str(&format!(" Plus {} recorded run(s).", args.runs.len()));
+    }
+    write_scenario_comparison(&args.out, &entries, plan.scenario.as_ref(), scenario, &intro, args.json)
 }
 
-/// Writes CSVs, summary.md, summary.json and the figures of `entries` to
-/// `out`, and prints the table (or the JSON summary).
-pub fn write_comparison(out: &Path, entries: &[Entry], scenario: serde_json::Value, intro: &str, json: bool) -> Result<(), Failure> {
-    for e in entries {
-        write_file(&out.join("runs").join(format!("{}_seed{}.csv", e.name, e.seed)), run_csv::to_csv(&e.samples))?;
-    }
+/// The summaries of `entries`, one per name (method or recorded run), in order.
+pub fn summaries(entries: &[Entry]) -> Vec<MethodSummary> {
     let mut names: Vec<&str> = vec![];
     for e in entries {
         if !names.contains(&e.name.as_str()) {
             names.push(&e.name);
         }
     }
-    let summaries: Vec<MethodSummary> = names
+    names
         .iter()
         .map(|&name| {
             let group: Vec<&Entry> = entries.iter().filter(|e| e.name == name).collect();
@@ -152,17 +226,38 @@ pub fn write_comparison(out: &Path, entries: &[Entry], scenario: serde_json::Val
                 .collect();
             MethodSummary::named(name.to_string(), group[0].description.clone(), per_seed)
         })
-        .collect();
+        .collect()
+}
+
+/// Writes CSVs, summary.md, summary.json and the figures of `entries` to
+/// `out`, and prints the table (or the JSON summary).
+pub fn write_comparison(out: &Path, entries: &[Entry], settings: serde_json::Value, intro: &str, json: bool) -> Result<(), Failure> {
+    write_scenario_comparison(out, entries, None, settings, intro, json)
+}
+
+/// [`write_comparison`], plus the paper figure `scenario` stands for.
+pub fn write_scenario_comparison(
+    out: &Path,
+    entries: &[Entry],
+    scenario: Option<&Scenario>,
+    settings: serde_json::Value,
+    intro: &str,
+    json: bool,
+) -> Result<(), Failure> {
+    for e in entries {
+        write_file(&out.join("runs").join(format!("{}_seed{}.csv", e.name, e.seed)), run_csv::to_csv(&e.samples))?;
+    }
+    let summaries = summaries(entries);
     let table = markdown_table(&summaries);
-    let doc = serde_json::json!({"schema": 1, "scenario": scenario, "methods": summaries});
+    let doc = serde_json::json!({"schema": 1, "scenario": settings, "methods": summaries});
     write_file(&out.join("summary.json"), serde_json::to_string_pretty(&doc).expect("summary serialises"))?;
-    let md = format!(
-        "# Method comparison\n\n{intro}\nMean ± standard deviation over seeds; scores of control.md section 8 against the measured angle \
-         (last column: against the twin's true angle).\n\n{table}"
-    );
+    let md = format!("# Method comparison\n\n{intro}\n{}\n\n{table}", crate::report::table_legend());
     write_file(&out.join("summary.md"), md)?;
     let figures = out.join("figures");
     write_figures(&figures, entries)?;
+    if let Some(chart) = scenario.and_then(|s| paper_figure(s, entries)) {
+        chart.1.write(&figures.join(chart.0))?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&doc).expect("summary serialises"));
     } else {
@@ -184,18 +279,6 @@ fn progress(total: u64) -> ProgressBar {
     bar
 }
 
-/// The paper's figure number for a method's tracking plot (Figs. 12-17).
-fn figure_number(m: Method) -> Option<u32> {
-    match m {
-        Method::Rcf => Some(12),
-        Method::Proposed => Some(13),
-        Method::CRcf => Some(15),
-        Method::CPdRcf => Some(16),
-        Method::HsCPdRcf => Some(17),
-        Method::ProposedInverse => None,
-    }
-}
-
 fn col(e: &Entry, f: impl Fn(&Sample) -> f64) -> Vec<f64> {
     e.samples.iter().map(f).collect()
 }
@@ -204,64 +287,107 @@ fn file_safe(name: &str) -> String {
     name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
 }
 
-fn write_figures(dir: &Path, entries: &[Entry]) -> Result<(), Failure> {
-    // one entry per group: the first seed
-    let mut firsts: Vec<&Entry> = vec![];
+/// The first entry of every group (the first seed).
+fn firsts(entries: &[Entry]) -> Vec<&Entry> {
+    let mut out: Vec<&Entry> = vec![];
     for e in entries {
-        if !firsts.iter().any(|f| f.name == e.name) {
-            firsts.push(e);
+        if !out.iter().any(|f| f.name == e.name) {
+            out.push(e);
         }
     }
-    let simulated = |m: Method| firsts.iter().copied().find(|e| e.method == Some(m) && e.name == m.id());
+    out
+}
+
+/// The file stem of the paper figure a scenario stands for: named after the
+/// figure and what it draws (`fig13_proposed`), `None` for other scenarios.
+pub fn paper_figure_stem(s: &Scenario) -> Option<String> {
+    let n = s.figure?;
+    Some(match s.plot {
+        Plot::Angle(m) if n <= 10 => format!("fig{n:02}_{m}_angle"),
+        Plot::Angle(m) => format!("fig{n:02}_{m}"),
+        Plot::Command(m) => format!("fig{n:02}_{m}_command"),
+        Plot::Disturbance => format!("fig{n:02}_disturbance"),
+        Plot::Errors => format!("fig{n:02}_errors"),
+        Plot::None => return None,
+    })
+}
+
+/// The paper figure's analogue for a scenario, drawn from its simulated
+/// entries (first seed): `(file stem, chart)`.
+pub fn paper_figure(s: &Scenario, entries: &[Entry]) -> Option<(String, Chart)> {
+    let stem = paper_figure_stem(s)?;
+    let n = s.figure?;
+    let first = |m: Method| entries.iter().find(|e| e.method == Some(m) && e.name == m.id());
     let t = |e: &Entry| col(e, |s| s.t_s);
-    if let Some(r) = simulated(Method::Proposed) {
-        let note = format!("seed {}", r.seed);
-        Chart {
-            title: format!("Fig. 9 analogue: proposed method, reference and angle ({note})"),
-            x_label: "time t (s)".into(),
-            y_label: "bending angle (rad)".into(),
-            series: vec![
-                Series::new("reference r", PALETTE[7], t(r), col(r, |s| s.reference_rad)),
-                Series::new("measured angle y", PALETTE[0], t(r), col(r, |s| s.angle_rad)),
-                Series::new("true angle (twin)", PALETTE[2], t(r), col(r, |s| s.true_angle_rad)),
-            ],
+    let chart = match s.plot {
+        Plot::Angle(m) => {
+            let e = first(m)?;
+            let mut series = vec![
+                Series::new("reference r", PALETTE[7], t(e), col(e, |s| s.reference_rad)),
+                Series::new("measured angle y", PALETTE[0], t(e), col(e, |s| s.angle_rad)),
+                Series::new("true angle θ (twin)", PALETTE[2], t(e), col(e, |s| s.true_angle_rad)),
+            ];
+            if e.samples.iter().any(|s| s.disturbance_rad != 0.0) {
+                series.push(Series::new("output disturbance Δd", PALETTE[4], t(e), col(e, |s| s.disturbance_rad)));
+            }
+            let what = if s.twin.delay_samples == 0 && s.twin.disturbance.ou.is_none() {
+                "simulated without delay, disturbance or noise".to_string()
+            } else {
+                format!("under the output disturbance, seed {}", e.seed)
+            };
+            Chart { title: format!("Fig. {n} analogue: {m}, {what}"), x_label: "time t (s)".into(), y_label: "bending angle (rad)".into(), series }
         }
-        .write(&dir.join("fig09_proposed_angle"))?;
-        Chart {
-            title: format!("Fig. 10 analogue: proposed method, command and pressure ({note})"),
-            x_label: "time t (s)".into(),
-            y_label: "pressure (kPa)".into(),
-            series: vec![
-                Series::new("command u", PALETTE[1], t(r), col(r, |s| s.command_pa / 1e3)),
-                Series::new("pressure in finger p (twin)", PALETTE[0], t(r), col(r, |s| s.pressure_pa / 1e3)),
-            ],
+        Plot::Command(m) => {
+            let e = first(m)?;
+            Chart {
+                title: format!("Fig. {n} analogue: {m}, command and pressure, simulated"),
+                x_label: "time t (s)".into(),
+                y_label: "pressure (kPa)".into(),
+                series: vec![
+                    Series::new("command u", PALETTE[1], t(e), col(e, |s| s.command_pa / 1e3)),
+                    Series::new("pressure in the finger p (twin)", PALETTE[0], t(e), col(e, |s| s.pressure_pa / 1e3)),
+                ],
+            }
         }
-        .write(&dir.join("fig10_proposed_command"))?;
-    }
-    if let Some(r) = simulated(Method::Rcf) {
-        Chart {
-            title: format!("Fig. 12 analogue: RCF without F under output disturbance (seed {})", r.seed),
-            x_label: "time t (s)".into(),
-            y_label: "angle (rad)".into(),
-            series: vec![
-                Series::new("reference r", PALETTE[7], t(r), col(r, |s| s.reference_rad)),
-                Series::new("measured angle y", PALETTE[3], t(r), col(r, |s| s.angle_rad)),
-                Series::new("disturbance Δd", PALETTE[4], t(r), col(r, |s| s.disturbance_rad)),
-            ],
+        Plot::Disturbance => {
+            let e = entries.first()?;
+            Chart {
+                title: format!("Fig. {n} analogue: the twin's output disturbance, seed {}", e.seed),
+                x_label: "time t (s)".into(),
+                y_label: "output disturbance Δd (rad)".into(),
+                series: vec![Series::new("Δd", PALETTE[4], t(e), col(e, |s| s.disturbance_rad))],
+            }
         }
-        .write(&dir.join("fig12_rcf_disturbance"))?;
-    }
+        Plot::Errors => {
+            let series: Vec<Series> = s
+                .plotted
+                .iter()
+                .enumerate()
+                .filter_map(|(i, &m)| first(m).map(|e| Series::new(m.id(), PALETTE[i % PALETTE.len()], t(e), col(e, |s| s.error_rad))))
+                .collect();
+            Chart {
+                title: format!("Fig. {n} analogue: tracking error of the paper's methods, seed 0"),
+                x_label: "time t (s)".into(),
+                y_label: "error r - y (rad)".into(),
+                series,
+            }
+        }
+        Plot::None => return None,
+    };
+    Some((stem, chart))
+}
+
+/// Generic figures: each group's angle, and every group's error.
+fn write_figures(dir: &Path, entries: &[Entry]) -> Result<(), Failure> {
+    let firsts = firsts(entries);
+    let t = |e: &Entry| col(e, |s| s.t_s);
     for (i, e) in firsts.iter().enumerate() {
-        let fig = match e.method {
-            Some(m) if e.name == m.id() => figure_number(m).map(|n| format!("Fig. {n} analogue: ")).unwrap_or_default(),
-            _ => String::new(),
-        };
         let stem = match e.method {
             Some(m) if e.name == m.id() => format!("method_{m}"),
             _ => format!("run_{}", file_safe(&e.name)),
         };
         Chart {
-            title: format!("{fig}{} (seed {})", e.description, e.seed),
+            title: format!("{} (seed {})", e.description, e.seed),
             x_label: "time t (s)".into(),
             y_label: "bending angle (rad)".into(),
             series: vec![
@@ -274,13 +400,8 @@ fn write_figures(dir: &Path, entries: &[Entry]) -> Result<(), Failure> {
     let series: Vec<Series> =
         firsts.iter().enumerate().map(|(i, e)| Series::new(e.name.clone(), PALETTE[i % PALETTE.len()], t(e), col(e, |s| s.error_rad))).collect();
     if !series.is_empty() {
-        Chart {
-            title: "Fig. 18 analogue: tracking error of every method".into(),
-            x_label: "time t (s)".into(),
-            y_label: "error r - y (rad)".into(),
-            series,
-        }
-        .write(&dir.join("fig18_errors"))?;
+        Chart { title: "tracking error of every run (first seed)".into(), x_label: "time t (s)".into(), y_label: "error r - y (rad)".into(), series }
+            .write(&dir.join("errors"))?;
     }
     Ok(())
 }

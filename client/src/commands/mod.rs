@@ -5,6 +5,7 @@ pub mod compare;
 pub mod experiment;
 pub mod identify;
 pub mod remote;
+pub mod report;
 pub mod sim;
 pub mod sweep;
 
