@@ -92,10 +92,10 @@ pub fn model_error_plants(k_s: f64) -> Vec<(&'static str, &'static str, PiParams
     };
     let narrow = Density { alpha: paper.alpha * 10.0, ..paper };
     vec![
-        ("paper", "the paper's density, 64 thresholds (the controller's own model)", PiParams::paper(k_s, 64)),
+        ("paper", "the paper's density, 64 thresholds: the controller's own model", PiParams::paper(k_s, 64)),
         ("uniform", "equal weights on 64 thresholds", shaped(64, &|_| 1.0)),
-        ("narrow", "the paper's density with alpha x 10 (hysteresis in small thresholds)", shaped(64, &|h| narrow.rho(h))),
-        ("wide", "weights rising with the threshold (w ~ h: wide loops)", shaped(64, &|h| h)),
+        ("narrow", "the paper's density with alpha x 10: hysteresis in small thresholds", shaped(64, &|h| narrow.rho(h))),
+        ("wide", "weights rising with the threshold, w ~ h: wide loops", shaped(64, &|h| h)),
         ("n16", "the paper's density on 16 thresholds", PiParams::paper(k_s, 16)),
         ("n256", "the paper's density on 256 thresholds", PiParams::paper(k_s, 256)),
     ]

@@ -302,8 +302,7 @@ fn improved_pd(s: &Studies) -> String {
                 let v = |m: Method| s.cell(m, d, tau, r).map(|c| c.vibration_rad).unwrap_or(f64::NAN);
                 let (p, h, rc) = (v(Method::Proposed), v(Method::HsCPdRcf), v(Method::Rcf));
                 cells += 1;
-                // "less" by more than 1 %: equal loops print equal vibrations
-                let less = |a: f64, b: f64| a < 0.99 * b;
+                let less = findings::vibrates_less;
                 rcf_less += usize::from(less(rc, h));
                 both += usize::from(less(p, h) && less(rc, h));
                 if less(p, h) {

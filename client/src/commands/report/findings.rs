@@ -45,6 +45,22 @@ pub struct Finding {
     pub mechanism: String,
 }
 
+/// "Vibrates less" in the grid: by more than 1 %, since equal loops print equal vibrations.
+pub fn vibrates_less(a: f64, b: f64) -> bool {
+    a < 0.99 * b
+}
+
+/// The grid cells where `proposed` vibrates less than `hs-c-pd-rcf`.
+pub fn improved_pd_wins(s: &Studies) -> Vec<&fingerlab_control::robustness::GridCell> {
+    s.grid
+        .iter()
+        .filter(|c| c.method == Proposed)
+        .filter(|c| {
+            s.cell(HsCPdRcf, c.delay, c.tau_p_s, c.ratio).is_some_and(|h| vibrates_less(c.vibration_rad, h.vibration_rad))
+        })
+        .collect()
+}
+
 fn radius(m: Method, delay: usize) -> f64 {
     LinearLoop::new(&ControllerConfig::paper(m), 0.1, 0.75, delay, OperatingPoint::default()).spectral_radius()
 }
@@ -151,7 +167,12 @@ pub fn findings(s: &Studies) -> Vec<Finding> {
             short(vib(clean, CPdRcf)),
             short(over(clean, CPdRcf))
         ),
-        mechanism: "with Kp < 0, F subtracts from the loop's integrator (c0 = 1 + Kp = 0.37, §5.4); K_F < 1 at a large error scales F down, so c0 rises toward the marginal loop's 1: with one frame of delay or more that moves the largest pole out (`poles`, K_F table), with none it leaves it at sqrt(a). In no cell of the grid does `proposed` vibrate less (`improved-pd`)".into(),
+        mechanism: format!(
+            "with Kp < 0, F subtracts from the loop's integrator (c0 = 1 + Kp = {}, §5.4); K_F < 1 at a large error scales F down, so c0 rises toward the marginal loop's 1: with one frame of delay or more that moves the largest pole out (`poles`, K_F table), with none it leaves it at sqrt(a). `proposed` vibrates less in {} of the grid's {} plants (`improved-pd`)",
+            short(1.0 + s.base.gains.kp()),
+            improved_pd_wins(s).len(),
+            s.grid.iter().filter(|c| c.method == Proposed).count()
+        ),
     });
 
     // 6. the proposed method is best
