@@ -507,8 +507,7 @@ mod tests {
 
     #[test]
     fn bad_params_are_refused() {
-        let mut params = TwinParams::default();
-        params.tau_p_s = -1.0;
+        let params = TwinParams { tau_p_s: -1.0, ..TwinParams::default() };
         assert_eq!(Twin::new(&params, 0.1, 0).unwrap_err().code(), "twin.param_out_of_range");
         assert!(Twin::new(&TwinParams::default(), f64::NAN, 0).is_err());
     }

@@ -54,6 +54,8 @@ fn controller_twin_and_simulation_steps_allocate_nothing() {
     }
     // and the counter works
     let before = allocations();
+    // a heap allocation on purpose: the counter must see it
+    #[allow(clippy::useless_vec)]
     let v = vec![1u8; 16];
     assert!(allocations() > before && v.len() == 16);
 }
