@@ -6,6 +6,7 @@ pub mod experiment;
 pub mod identify;
 pub mod lease;
 pub mod remote;
+pub mod report;
 pub mod sim;
 pub mod sweep;
 
