@@ -209,8 +209,9 @@ pub struct HttpConfig {
     pub request_timeout_s: f64,
     /// Origins other sites' pages may call the API from (CORS); none by default.
     pub cors_origins: Vec<String>,
-    /// The built dashboard (`web/dist`), served at `/`.
-    pub web_dir: PathBuf,
+    /// A folder to serve the dashboard from instead of the one built into the
+    /// binary (for dashboard development, e.g. `web/dist`); none by default.
+    pub web_dir: Option<PathBuf>,
     /// Samples a stream client may fall behind by before its oldest are dropped (and counted).
     pub stream_queue: usize,
 }
@@ -223,7 +224,7 @@ impl Default for HttpConfig {
             body_limit_bytes: fingerlab_proto::validate::MAX_REFERENCE_BYTES,
             request_timeout_s: 30.0,
             cors_origins: vec![],
-            web_dir: PathBuf::from("web/dist"),
+            web_dir: None,
             stream_queue: 8192,
         }
     }

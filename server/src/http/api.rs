@@ -29,6 +29,8 @@ use crate::recorder::RunManifest;
     info(title = "fingerlab rig server", description = "REST mirror of the zenoh interface of one rig (system.md, HTTP interface). \
         Writes need `Authorization: Bearer <operator token>` when the server has tokens; errors are `{schema, ok: false, code, message, field}`."),
     modifiers(&BearerAuth),
+    // the WebSocket stream's payloads (no route returns them, so they are named here for the dashboard's types)
+    components(schemas(fingerlab_proto::StateMsg, fingerlab_proto::EventMsg, fingerlab_proto::AngleMsg, fingerlab_proto::PressureMsg)),
     tags((name = "commands", description = "Writes: the zenoh cmd/* queries"), (name = "queries", description = "Reads"), (name = "runs", description = "Recorded runs"))
 )]
 struct ApiDoc;
@@ -454,20 +456,6 @@ async fn get_openapi(State(app): State<AppState>) -> Response {
 /// Unknown API paths: a JSON 404.
 pub async fn not_found(uri: axum::http::Uri) -> Response {
     error(&ProtoError::new("http.not_found", format!("no route {}; see /api/v1/openapi.json", uri.path())))
-}
-
-/// `/` when the dashboard is not built.
-pub async fn no_dashboard(State(app): State<AppState>, uri: axum::http::Uri) -> Response {
-    if uri.path().starts_with("/api/") {
-        return not_found(uri).await;
-    }
-    let dir = app.config.http.web_dir.display().to_string();
-    let page = format!(
-        "<!doctype html><title>fingerlab</title><p>The dashboard is not built in <code>{dir}</code>. \
-         Run <code>bash scripts/serve.sh</code> (or <code>cd web &amp;&amp; npm ci &amp;&amp; npm run build</code>). \
-         The API is at <a href=\"/api/v1/status\">/api/v1/status</a>, described at <a href=\"/api/v1/openapi.json\">/api/v1/openapi.json</a>.</p>"
-    );
-    (StatusCode::NOT_FOUND, [(header::CONTENT_TYPE, "text/html; charset=utf-8")], page).into_response()
 }
 
 #[cfg(test)]

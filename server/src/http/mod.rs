@@ -4,15 +4,22 @@
 //! `/metrics`, the OpenAPI document generated from the routes, and the
 //! dashboard at `/`.
 //!
+//! Every response, whatever produced it (a route, a refusal, a 404, a
+//! timeout, the dashboard's files, a refused WebSocket upgrade), carries the
+//! security headers of [`SECURITY_HEADERS`] (system.md, Security; quality.md
+//! R8): a strict Content-Security-Policy, `nosniff` and no referrer.
+//!
 //! It runs on its own small tokio runtime beside the zenoh adapter; the loop
 //! never waits for it (the stream reads a non-blocking tap of the telemetry).
 //!
 //! - [`api`]: the routes and their OpenAPI annotations;
 //! - [`reply`]: bodies, bearer tokens, error codes to HTTP statuses;
 //! - [`stream`]: the WebSocket hub, decimated per client, bounded queues;
-//! - [`metrics`]: the Prometheus text.
+//! - [`metrics`]: the Prometheus text;
+//! - [`dashboard`]: the dashboard's files, built in or from `http.web_dir`.
 
 pub mod api;
+pub mod dashboard;
 pub mod metrics;
 pub mod reply;
 pub mod stream;
@@ -21,16 +28,41 @@ use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use anyhow::Context;
+use axum::handler::HandlerWithoutStateExt;
 use axum::http::{HeaderName, HeaderValue, Method, StatusCode};
 use tower_http::cors::{AllowOrigin, CorsLayer};
-use tower_http::services::{ServeDir, ServeFile};
+use tower_http::services::ServeDir;
+use tower_http::set_header::SetResponseHeaderLayer;
 use tower_http::timeout::TimeoutLayer;
 
 use crate::config::{HttpConfig, ServerConfig};
 use crate::handler::Handler;
 use crate::rt_loop::{LoopShared, TelemetryTap};
 use crate::runs::Runs;
+use dashboard::Source;
 use stream::StreamHub;
+
+/// The Content-Security-Policy of every response. Scripts, styles, images
+/// and connections come from this server only: no inline script or style, no
+/// `eval`, no plugin, no `<base>`, no framing by another page, forms post
+/// nowhere (the login form is handled by the script). Camera frames are shown
+/// from `blob:` URLs. Trusted Types with no policy make every HTML-parsing
+/// sink (`innerHTML` and its kin) throw in browsers that enforce them, so a
+/// dashboard bug that would insert data as markup fails loudly instead.
+/// uPlot sets element styles through the CSSOM (`el.style.x = ..`), which
+/// `style-src` does not govern.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; \
+    connect-src 'self'; font-src 'self'; manifest-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'; \
+    object-src 'none'; require-trusted-types-for 'script'; trusted-types 'none'";
+
+/// The headers every response carries (names and values).
+pub const SECURITY_HEADERS: [(&str, &str); 4] = [
+    ("content-security-policy", CONTENT_SECURITY_POLICY),
+    ("x-content-type-options", "nosniff"),
+    ("referrer-policy", "no-referrer"),
+    // for browsers that predate `frame-ancestors`
+    ("x-frame-options", "DENY"),
+];
 
 /// The latest camera frame as a JPEG with the detected markers drawn, if there is one.
 pub type CameraSnapshot = Arc<dyn Fn() -> Option<Vec<u8>> + Send + Sync>;
@@ -51,6 +83,8 @@ pub struct App {
     pub camera: Option<CameraSnapshot>,
     /// The OpenAPI document (set once the router is built).
     pub openapi: OnceLock<String>,
+    /// Where the dashboard's files come from.
+    pub dashboard: Source,
 }
 
 /// Shared state of the routes.
@@ -69,20 +103,34 @@ pub struct HttpAdapter {
 /// The router and its OpenAPI document, from one list of routes.
 pub fn router(app: AppState) -> (axum::Router, utoipa::openapi::OpenApi) {
     let (api, openapi) = api::routes().split_for_parts();
-    let _ = app.openapi.set(serde_json::to_string_pretty(&openapi).unwrap_or_default());
+    let _ = app.openapi.set(openapi_json(&openapi));
     let cfg = &app.config.http;
-    let mut router = api.fallback(api::not_found);
-    let index = cfg.web_dir.join("index.html");
-    router = if index.exists() {
-        router.fallback_service(ServeDir::new(&cfg.web_dir).append_index_html_on_directories(true).fallback(ServeFile::new(index)))
-    } else {
-        router.fallback(api::no_dashboard)
+    // an unknown path under /api/ is a JSON 404, never the dashboard's page
+    let router = api.route("/api/{*rest}", axum::routing::any(api::not_found));
+    let router = match &app.dashboard {
+        Source::Embedded => router.fallback(dashboard::embedded),
+        Source::Dir(dir) => router.fallback_service(ServeDir::new(dir).not_found_service(api::not_found.into_service())),
     };
     let router = router.with_state(app.clone()).layer(TimeoutLayer::with_status_code(
         StatusCode::REQUEST_TIMEOUT,
         Duration::from_secs_f64(cfg.request_timeout_s),
     ));
-    (with_cors(router, cfg), openapi)
+    (with_security_headers(with_cors(router, cfg)), openapi)
+}
+
+/// The OpenAPI document as `/api/v1/openapi.json` serves it (and as
+/// `web/openapi.json`, from which the dashboard's types are generated, holds it).
+pub fn openapi_json(openapi: &utoipa::openapi::OpenApi) -> String {
+    serde_json::to_string_pretty(openapi).unwrap_or_default()
+}
+
+/// [`SECURITY_HEADERS`] on every response, set last so that nothing inside
+/// (a route, a fallback, CORS, the timeout) can leave them out.
+fn with_security_headers(mut router: axum::Router) -> axum::Router {
+    for (name, value) in SECURITY_HEADERS {
+        router = router.layer(SetResponseHeaderLayer::overriding(HeaderName::from_static(name), HeaderValue::from_static(value)));
+    }
+    router
 }
 
 /// CORS: closed (no headers, browsers refuse other sites) unless origins are configured.
@@ -108,6 +156,10 @@ impl HttpAdapter {
         camera: Option<CameraSnapshot>,
     ) -> anyhow::Result<Self> {
         let cfg = &config.http;
+        let dashboard = Source::from_config(cfg.web_dir.as_deref())?;
+        if dashboard == Source::Embedded && !dashboard::is_built() {
+            tracing::warn!("the dashboard is not built into this server: / says how to build it");
+        }
         let listener = std::net::TcpListener::bind(&cfg.listen).with_context(|| format!("http: cannot listen on {}", cfg.listen))?;
         listener.set_nonblocking(true)?;
         let local_addr = listener.local_addr()?;
@@ -121,6 +173,7 @@ impl HttpAdapter {
             config: config.clone(),
             camera,
             openapi: OnceLock::new(),
+            dashboard,
         });
         let (router, _) = router(app);
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).thread_name("http").enable_all().build()?;
@@ -153,6 +206,44 @@ impl HttpAdapter {
         }
         if let Some(rt) = self.runtime.take() {
             rt.shutdown_timeout(Duration::from_millis(500));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `web/openapi.json` is what the dashboard's TypeScript types are
+    /// generated from (`npm run build`): it must be the document this server
+    /// serves. After a change of the API, write it anew with
+    /// `FINGERLAB_UPDATE_OPENAPI=1 cargo test -p fingerlab-server openapi_snapshot`.
+    #[test]
+    fn openapi_snapshot_for_the_dashboard_is_current() {
+        let served = openapi_json(&api::routes().split_for_parts().1);
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../web/openapi.json");
+        if std::env::var_os("FINGERLAB_UPDATE_OPENAPI").is_some() {
+            std::fs::write(&path, format!("{served}\n")).unwrap();
+        }
+        let snapshot = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            snapshot.trim_end() == served,
+            "web/openapi.json differs from the document the server serves; write it anew with \
+             FINGERLAB_UPDATE_OPENAPI=1 cargo test -p fingerlab-server openapi_snapshot, then npm run build in web/"
+        );
+    }
+
+    #[test]
+    fn the_csp_is_strict() {
+        let d: Vec<&str> = CONTENT_SECURITY_POLICY.split(';').map(str::trim).collect();
+        for want in ["default-src 'none'", "script-src 'self'", "style-src 'self'", "frame-ancestors 'none'", "object-src 'none'", "base-uri 'none'"] {
+            assert!(d.contains(&want), "{want} missing from {CONTENT_SECURITY_POLICY}");
+        }
+        assert!(!CONTENT_SECURITY_POLICY.contains("unsafe"), "{CONTENT_SECURITY_POLICY}");
+        // header values must be valid, or the layer could not be built
+        for (name, value) in SECURITY_HEADERS {
+            HeaderName::from_static(name);
+            HeaderValue::from_static(value);
         }
     }
 }
