@@ -1,5 +1,7 @@
 // The server's HTTP interface (system.md, HTTP interface): bearer token from
-// the session only, JSON replies `{ok, code, message, field, data}`.
+// the tab's session storage only, JSON replies `{ok, code, message, field, data}`.
+
+import type { Bound, Reply } from "./types";
 
 const TOKEN_KEY = "fingerlab.token";
 
@@ -19,18 +21,14 @@ function headers(extra: Record<string, string> = {}): Record<string, string> {
   return h;
 }
 
-export interface Reply {
-  ok: boolean;
-  code?: string;
-  message?: string;
-  field?: string;
-  data?: any;
-}
-
-export async function getJson<T = any>(path: string): Promise<T> {
+/** A GET whose JSON body is one of the documented responses; a refusal throws with its message. */
+export async function getJson<T>(path: string): Promise<T> {
   const r = await fetch(path, { headers: headers() });
-  const body = await r.json();
-  if (!r.ok) throw Object.assign(new Error(body.message ?? r.statusText), body);
+  const body: unknown = await r.json();
+  if (!r.ok) {
+    const reply = body as Partial<Reply>;
+    throw new Error(`${reply.message ?? r.statusText}${reply.code ? ` (${reply.code})` : ""}`);
+  }
   return body as T;
 }
 
@@ -40,35 +38,8 @@ export async function command(name: string, body: string, contentType = "applica
     const r = await fetch(`/api/v1/${name}`, { method: "POST", headers: headers({ "Content-Type": contentType }), body });
     return (await r.json()) as Reply;
   } catch (e) {
-    return { ok: false, code: "http.unreachable", message: `the server did not answer: ${e}` };
+    return { schema: 1, ok: false, code: "http.unreachable", message: `the server did not answer: ${e}` };
   }
-}
-
-export interface Session {
-  client: string;
-  role: string | null;
-  can_write: boolean;
-  tokens_required: boolean;
-  refusal: string | null;
-}
-
-export interface Bound {
-  field: string;
-  min: number | null;
-  min_inclusive: boolean;
-  max: number | null;
-  rule: string;
-}
-
-export interface Limits {
-  gains: Bound[];
-  reference_limit_rad: number;
-  methods: string[];
-  presets: string[];
-  u_max_kpa: number;
-  rate_hz: number;
-  max_label_chars: number;
-  max_reference_bytes: number;
 }
 
 /** The in-page check of a gain against the server's bounds (control.md section 4). */
@@ -76,7 +47,9 @@ export function checkGain(b: Bound, text: string): string | null {
   if (text.trim() === "") return null;
   const v = Number(text);
   if (!Number.isFinite(v)) return `${b.field} must be a finite number`;
-  if (b.min !== null && (b.min_inclusive ? v < b.min : v <= b.min)) return `${b.field} = ${v} breaks ${b.rule}`;
-  if (b.max !== null && v >= b.max) return `${b.field} = ${v} breaks ${b.rule}`;
+  const min = b.min ?? null;
+  const max = b.max ?? null;
+  if (min !== null && (b.min_inclusive ? v < min : v <= min)) return `${b.field} = ${v} breaks ${b.rule}`;
+  if (max !== null && v >= max) return `${b.field} = ${v} breaks ${b.rule}`;
   return null;
 }
