@@ -144,6 +144,14 @@ fn an_installed_server_serves_its_built_in_dashboard_from_an_empty_folder_with_t
         assert_security_headers(&again, &format!("{a} (304)"));
     }
     assert_eq!(index.header("cache-control"), Some("no-cache"));
+    // carried by the binary itself, not read from the checkout at run time
+    // (rust-embed without `debug-embed` reads its folder in debug builds)
+    let exe = std::fs::read(binary("fingerlab-server")).unwrap();
+    for a in names.iter().chain(std::iter::once(&"/index.html".to_string())) {
+        let file = std::fs::read(dist.join(a.trim_start_matches('/'))).unwrap();
+        let needle = &file[file.len() / 2..(file.len() / 2 + 64).min(file.len())];
+        assert!(exe.windows(needle.len()).any(|w| w == needle), "{a} is not inside the fingerlab-server binary");
+    }
     // the working folder held nothing to serve: the server made only its data folder there
     let made: Vec<String> = std::fs::read_dir(cwd.path()).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
     assert!(made.iter().all(|n| n == "data"), "{made:?}");

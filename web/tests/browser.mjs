@@ -5,7 +5,9 @@
 //   node tests/browser.mjs            (after `npm run build` and `cargo build -p fingerlab-server`)
 //
 // Env: FINGERLAB_SERVER (server binary; default ../target/debug/fingerlab-server),
-//      CHROMIUM (default /usr/bin/chromium).
+//      CHROMIUM (default /usr/bin/chromium),
+//      FINGERLAB_BROWSER_ONLY (a regular expression: only the tests whose names match; the
+//      tests on the first server build on each other, the others stand alone).
 //
 // Nothing here waits a fixed time before it counts: every wait is for a
 // condition with a deadline (harness.mjs `waitFor`), and a run must
@@ -85,10 +87,13 @@ test("a staircase dropped on the page runs to completion and the plotted angle f
   await page.fill("[data-testid=label]", "stairs-browser");
   const run = await runToCompletion(base, () => page.click("[data-testid=start]"), { what: "staircase" });
   // the plot window holds every sample of this run, and the checks read only those
+  let seen = [];
   const idx = await waitFor(`all ${run.samples} samples of run ${run.run_id} in the plots`, async () => {
-    const i = await samplesOf(page, run.run_number);
-    return i.length === run.samples && i;
-  }, 5000);
+    seen = await samplesOf(page, run.run_number);
+    return seen.length === run.samples && seen;
+  }, 5000).catch((e) => {
+    throw new Error(`${e.message}: ${seen.length} of them are`);
+  });
   assert.ok(run.samples >= 1200, `${run.samples} samples in a 12 s run at 100 Hz`);
   const [, ref, angle] = await page.evaluate(() => window.fingerlab.plots().angle.slice(0, 3));
   // the end of each step: the plotted angle is within 0.1 rad of the reference
@@ -289,7 +294,8 @@ layoutTests(test, { page, out });
 
 const results = [];
 try {
-  for (const [name, f] of tests) {
+  const only = process.env.FINGERLAB_BROWSER_ONLY ? new RegExp(process.env.FINGERLAB_BROWSER_ONLY) : null;
+  for (const [name, f] of tests.filter(([name]) => !only || only.test(name))) {
     const t0 = Date.now();
     try {
       await f();

@@ -136,6 +136,7 @@ export function securityTests(test, { browser, server, out }) {
           assert.ok(r.body.message.includes(p), `the refusal quotes the field: ${r.body.message}`);
         }
         const events = await waitFor("the refusals in the events list", async () => {
+          assert.deepEqual(dialogs, [], "a payload in an event message opened a dialog");
           const items = await page.$$eval("[data-testid=events] li", (lis) => lis.map((li) => li.textContent));
           return PAYLOADS.every((p) => items.some((t) => t.includes(p))) && items;
         });
@@ -147,6 +148,9 @@ export function securityTests(test, { browser, server, out }) {
         for (const id of [templateId, ...ids]) await page.check(`[data-testid='select-${id}']`);
         await page.click("[data-testid=compare]");
         await waitFor("the scores of 4 runs", async () => (await page.$$("#scores tr")).length === 5);
+        // nothing ran and nothing was parsed as markup (checked first: it is what the test is for)
+        assert.deepEqual(dialogs, [], "a payload opened a dialog");
+        assert.deepEqual(await injected(page), clean, `CSP ${bypassCSP ? "bypassed" : "enforced"}: markup from the data`);
         const scoreLabels = await page.$$eval("#scores tr td:first-child", (tds) => tds.map((td) => td.textContent));
         for (const p of PAYLOADS) assert.ok(scoreLabels.includes(`${p} (${template.method})`), `scores row for ${p}: ${scoreLabels}`);
         const legend = await page.$$eval("#plot-compare .u-legend .u-label", (ls) => ls.map((l) => l.textContent));
