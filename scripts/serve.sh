@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The main job: builds the dashboard if needed, then runs the server on the
-# digital twin (with the camera) from this folder, so that it serves web/dist
-# at / and prints the dashboard URL. Arguments go to fingerlab-server, e.g.
+# The main job: builds the dashboard if needed, then builds (with the
+# dashboard inside) and runs the server on the digital twin with the camera;
+# it prints the dashboard URL. Arguments go to fingerlab-server, e.g.
 #   bash scripts/serve.sh --config deploy/twin.toml
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -13,16 +13,22 @@ if ! command -v c++ >/dev/null; then
   $as_root apt-get update -qq && $as_root apt-get install -y -qq g++
 fi
 
+# The dashboard first: its npm packages and build (types generated from
+# web/openapi.json, the HTML-sink lint, tsc, vite) into web/dist, which the
+# server binary embeds when cargo builds it below.
+(cd web && npm ci --no-audit --no-fund && npm run build)
+
 # Unit, property and end-to-end tests, and the benchmarks once in test mode.
 # Building the tests also builds every binary the end-to-end tests start
-# (each binary's package has integration tests of its own).
-cargo test --workspace --all-targets --locked
+# (each binary's package has integration tests of its own). The dashboard
+# test fails if the server was built without the dashboard.
+FINGERLAB_REQUIRE_DASHBOARD=1 cargo test --workspace --all-targets --locked
 
 # The dashboard in a browser: Debian's Chromium (never a downloaded browser),
-# the dashboard's npm packages and build, then the browser tests against the
-# server binary built above (screenshots in web/test-output/).
+# then the browser tests against the server binary built above
+# (screenshots in web/test-output/).
 if [ ! -x /usr/bin/chromium ]; then
   as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
   $as_root apt-get update -qq && $as_root apt-get install -y -qq chromium
 fi
-(cd web && npm ci --no-audit --no-fund && npm run build && node tests/browser.mjs)
+(cd web && node tests/browser.mjs)

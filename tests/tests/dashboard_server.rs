@@ -180,6 +180,10 @@ fn every_kind_of_response_carries_the_security_headers() {
     }
     // an unknown API path is the API's JSON 404, never the dashboard's page
     assert_eq!(cases[3].1.json()["code"], "http.not_found");
+    // docs/HTTP.md quotes the policy the server sends
+    let csp = cases[0].1.header("content-security-policy").unwrap();
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/HTTP.md")).unwrap();
+    assert!(doc.contains(&format!("`{csp}`")), "docs/HTTP.md does not quote the CSP the server sends: {csp}");
 }
 
 #[test]
