@@ -15,8 +15,10 @@ fi
 
 # The dashboard first: its npm packages and build (types generated from
 # web/openapi.json, the HTML-sink lint, tsc, vite) into web/dist, which the
-# server binary embeds when cargo builds it below.
-(cd web && npm ci --no-audit --no-fund && npm run build)
+# server binary embeds when cargo builds it below (skipped when web/dist is
+# newer than every source, so that an unchanged dashboard does not make
+# cargo rebuild the server).
+bash scripts/web.sh
 
 # Unit, property and end-to-end tests, and the benchmarks once in test mode.
 # Building the tests also builds every binary the end-to-end tests start

@@ -8,6 +8,6 @@ cd "$(dirname "$0")/../web"
 if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then
   npm ci --no-audit --no-fund
 fi
-if [ ! -f dist/index.html ] || [ -n "$(find src index.html openapi.json package-lock.json vite.config.ts tsconfig.json -newer dist/index.html -not -path 'src/generated/*' -print -quit)" ]; then
+if [ ! -f dist/index.html ] || [ -n "$(find src index.html openapi.json package.json package-lock.json vite.config.ts tsconfig.json tests/no-html-sinks.mjs -newer dist/index.html -not -path 'src/generated/*' -print -quit)" ]; then
   npm run build
 fi
