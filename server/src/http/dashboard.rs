@@ -9,6 +9,7 @@
 //! built before the dashboard serves [`not_built`], a page that says how to
 //! build it, so that `cargo build` and `cargo test` work without npm.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use axum::body::Body;
@@ -44,15 +45,6 @@ impl Source {
             ),
         }
     }
-
-    /// What the start banner and the logs say.
-    pub fn describe(&self) -> String {
-        match self {
-            Self::Embedded if is_built() => "built into the binary".into(),
-            Self::Embedded => "not built (a page at / says how to build it)".into(),
-            Self::Dir(d) => format!("from {}", d.display()),
-        }
-    }
 }
 
 /// Whether this binary was built with the dashboard in it.
@@ -86,7 +78,12 @@ fn file_response(path: &str, file: rust_embed::EmbeddedFile, headers: &HeaderMap
     let mut r = if headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| v.split(',').any(|t| t.trim() == etag)) {
         StatusCode::NOT_MODIFIED.into_response()
     } else {
-        let mut r = Response::new(Body::from(file.data.into_owned()));
+        // embedded files are `'static`: served without a copy
+        let body = match file.data {
+            Cow::Borrowed(bytes) => Body::from(bytes),
+            Cow::Owned(bytes) => Body::from(bytes),
+        };
+        let mut r = Response::new(body);
         if let Ok(v) = HeaderValue::from_str(&content_type(file.metadata.mimetype())) {
             r.headers_mut().insert(header::CONTENT_TYPE, v);
         }
