@@ -316,5 +316,6 @@ try {
 }
 
 const failed = results.filter((r) => r[1] !== "ok");
-console.log(`\nbrowser tests: ${results.length - failed.length} passed, ${failed.length} failed; screenshots in ${out}`);
+console.log(`\nscreenshots in ${out}`);
+console.log(`browser: ${results.length - failed.length} passed, ${failed.length} failed`);
 process.exit(failed.length ? 1 : 0);
