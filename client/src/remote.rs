@@ -5,13 +5,17 @@
 //! maps to its route, the token travels as `Authorization: Bearer`, and the
 //! replies and codes are the same.
 //!
-//! The token comes from `--token` or `FINGERLAB_TOKEN`; it is sent only in
-//! the attachment (or the bearer header) and never printed.
+//! The token comes from `--token` or `FINGERLAB_TOKEN`. Over zenoh it is
+//! never sent: each command carries a proof made with its key
+//! (`fingerlab_proto::sign`), and only replies the rig proved are taken. Over
+//! HTTP it is the bearer token (HTTPS beyond loopback). It is never printed.
 
 use std::time::Duration;
 
 use clap::Args;
+use fingerlab_proto::sign::{CommandProof, Key, ReplyProof, now_ms};
 use fingerlab_proto::{Command, Keys, RigId};
+use zenoh::query::{ConsolidationMode, QueryTarget};
 use serde_json::Value;
 use zenoh::Wait;
 
@@ -23,7 +27,7 @@ pub struct RemoteArgs {
     /// zenoh endpoint of a rig or router.
     #[arg(long, env = "FINGERLAB_CONNECT", value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
     pub connect: String,
-    /// Access token (or FINGERLAB_TOKEN); sent in the query attachment, never printed.
+    /// Access token (or FINGERLAB_TOKEN): over zenoh it signs each command and is never sent; over HTTP it is the bearer token. Never printed.
     #[arg(long, env = "FINGERLAB_TOKEN", hide_env_values = true, value_name = "TOKEN")]
     pub token: Option<String>,
     /// Name shown as the control lease holder [default: user@host].
@@ -42,9 +46,33 @@ pub struct Remote {
     /// The zenoh session (`None` over HTTP).
     pub session: Option<zenoh::Session>,
     http: Option<HttpRemote>,
-    attachment: String,
+    identity: Identity,
     timeout: Duration,
     endpoint: String,
+}
+
+/// Who this client says it is over zenoh, and the key of its token (the token
+/// itself is never sent: commands carry a proof made with its key).
+struct Identity {
+    client: String,
+    host: Option<String>,
+    key: Option<Key>,
+}
+
+impl Identity {
+    /// The attachment of a write to `key_expr` with `payload`, and the nonce
+    /// its reply must be proven for (when there is a token).
+    fn attachment(&self, key_expr: &str, payload: &[u8]) -> Result<(String, Option<String>), Failure> {
+        let Some(key) = &self.key else {
+            // a rig without tokens (loopback only): the name is all there is
+            return Ok((serde_json::json!({ "client": self.client, "host": self.host }).to_string(), None));
+        };
+        let mut nonce = [0u8; 16];
+        getrandom::fill(&mut nonce).map_err(|e| Failure::new(Exit::Internal, "io.random", format!("no random bytes for the command's nonce: {e}")))?;
+        let proof = CommandProof::sign(key, key_expr, &self.client, self.host.as_deref(), now_ms(), &nonce, payload);
+        let n = proof.nonce.clone();
+        Ok((proof.to_json(), Some(n)))
+    }
 }
 
 /// The name this client gives itself when `--client` is not set: the user's
@@ -71,6 +99,11 @@ fn client_of(args: &RemoteArgs) -> Result<String, Failure> {
     }
 }
 
+/// Whether `body` is a refusal of the caller's credentials (`auth.*`).
+fn is_auth_refusal(body: &[u8]) -> bool {
+    serde_json::from_slice::<Value>(body).is_ok_and(|v| v["ok"] == false && v["code"].as_str().is_some_and(|c| c.starts_with("auth.")))
+}
+
 /// Checks a rig id.
 pub fn rig(id: &str) -> Result<Keys, Failure> {
     RigId::new(id).map(|r| Keys::new(&r)).map_err(|e| Failure::refused(&e.code.to_string(), e.message))
@@ -89,15 +122,12 @@ impl Remote {
             .map_err(|e| unreachable(format!("bad endpoint: {e}")))?;
         c.insert_json5("scouting/multicast/enabled", "false").map_err(|e| unreachable(e.to_string()))?;
         let client = client_of(args)?;
-        let session = zenoh::open(c).wait().map_err(|e| unreachable(e.to_string()))?;
-        let mut att = serde_json::json!({ "client": client, "host": host_name() });
-        if let Some(t) = &args.token {
-            att["token"] = Value::String(t.clone());
-        }
         if !(args.timeout.is_finite() && args.timeout > 0.0) {
             return Err(Failure::refused("config.timeout_out_of_range", "--timeout must be > 0 s"));
         }
-        Ok(Self { session: Some(session), http: None, attachment: att.to_string(), timeout: Duration::from_secs_f64(args.timeout), endpoint: args.connect.clone() })
+        let session = zenoh::open(c).wait().map_err(|e| unreachable(e.to_string()))?;
+        let identity = Identity { client, host: host_name(), key: args.token.as_deref().map(Key::of_token) };
+        Ok(Self { session: Some(session), http: None, identity, timeout: Duration::from_secs_f64(args.timeout), endpoint: args.connect.clone() })
     }
 
     fn connect_http(args: &RemoteArgs, url: &str) -> Result<Self, Failure> {
@@ -111,29 +141,77 @@ impl Remote {
         let timeout = Duration::from_secs_f64(args.timeout);
         let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(timeout)).build().into();
         let client = client_of(args)?;
-        let http = HttpRemote { agent, base: base.clone(), token: args.token.clone(), client };
-        Ok(Self { session: None, http: Some(http), attachment: String::new(), timeout, endpoint: base })
+        let http = HttpRemote { agent, base: base.clone(), token: args.token.clone(), client: client.clone() };
+        Ok(Self { session: None, http: Some(http), identity: Identity { client, host: None, key: None }, timeout, endpoint: base })
     }
 
-    /// Sends a query and returns the payload of the first reply.
+    /// Sends a query and returns the payload of the rig's reply. A write
+    /// (`with_token`) carries this client's proof and is sent to every
+    /// queryable on the key; with a token, only a reply the rig proved with
+    /// the same key is taken — any other (a peer answering in the rig's
+    /// place) is passed over, and if no proven reply comes the command fails.
     pub fn get_raw(&self, key: &str, payload: Option<Vec<u8>>, with_token: bool) -> Result<Vec<u8>, Failure> {
         let Some(session) = &self.session else {
             return self.http.as_ref().map_or_else(|| Err(Failure::refused("rig.no_transport", "no transport")), |h| h.send(key, payload));
         };
         let mut get = session.get(key).timeout(self.timeout);
+        let mut expect = None;
+        if with_token {
+            let (attachment, nonce) = self.identity.attachment(key, payload.as_deref().unwrap_or_default())?;
+            get = get.attachment(attachment.into_bytes()).target(QueryTarget::All).consolidation(ConsolidationMode::None);
+            expect = nonce.zip(self.identity.key.clone());
+        }
         if let Some(p) = payload {
             get = get.payload(p);
         }
-        if with_token {
-            get = get.attachment(self.attachment.clone().into_bytes());
-        }
         let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
         let replies = get.wait().map_err(|_| no_reply())?;
-        let reply = replies.recv().ok().ok_or_else(no_reply)?;
-        match reply.into_result() {
-            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-            Err(e) => Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
+        let mut unproven = 0;
+        // A refusal for the credentials themselves (an unknown token, a bad
+        // proof) cannot be proven: the rig has no key to prove it with. It is
+        // kept to report if nothing proven comes — a forged one can only
+        // deny, never make a command appear to succeed.
+        let mut auth_refusal = None;
+        while let Ok(reply) = replies.recv() {
+            let sample = match reply.into_result() {
+                Ok(sample) => sample,
+                Err(e) if expect.is_none() => {
+                    return Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes()))));
+                }
+                Err(_) => {
+                    unproven += 1;
+                    continue;
+                }
+            };
+            let body = sample.payload().to_bytes().into_owned();
+            let Some((nonce, k)) = &expect else { return Ok(body) };
+            let proven = sample
+                .attachment()
+                .and_then(|a| serde_json::from_slice::<ReplyProof>(&a.to_bytes()).ok())
+                .is_some_and(|p| p.verify(k, key, nonce, &body));
+            if proven {
+                return Ok(body);
+            }
+            if auth_refusal.is_none() && is_auth_refusal(&body) {
+                auth_refusal = Some(body);
+            }
+            unproven += 1;
         }
+        if let Some(body) = auth_refusal {
+            return Ok(body);
+        }
+        if unproven > 0 {
+            return Err(Failure::new(
+                Exit::Auth,
+                "rig.unproven_reply",
+                format!(
+                    "{key}: {unproven} repl{} came, none proven by the rig with this token's key: a peer that is not the rig answered, \
+                     or the token is not this rig's",
+                    if unproven == 1 { "y" } else { "ies" }
+                ),
+            ));
+        }
+        Err(no_reply())
     }
 
     /// Sends a query and returns the reply's `data`, or the rig's refusal as a [`Failure`].

@@ -98,6 +98,14 @@ codes! {
     AuthForbidden = "auth.forbidden" => 403,
     /// An attachment that is neither a token nor the credentials JSON.
     AuthBadAttachment = "auth.bad_attachment" => 400,
+    /// A token sent in the clear over zenoh: send a proof of it instead.
+    AuthTokenInClear = "auth.token_in_clear" => 401,
+    /// A command proof whose MAC is wrong for its key, key expression or payload.
+    AuthBadProof = "auth.bad_proof" => 401,
+    /// A command proof made too long ago (or in the future) by the rig's clock.
+    AuthStaleProof = "auth.stale_proof" => 401,
+    /// A command proof seen before: a replay.
+    AuthReplayed = "auth.replayed" => 401,
     /// A client or host name outside the allowed characters.
     ClientBadName = "client.bad_name" => 400,
     /// A payload without `"schema"`.

@@ -3,7 +3,8 @@
 //! validation of every incoming value ([`validate`]) with stable error codes
 //! ([`error`]), the write commands and roles ([`command`]), the trajectory
 //! file forms ([`trajectory`], CSV and JSON with line and column) and the
-//! strict JSON reader every payload goes through ([`json`]), so that the
+//! strict JSON reader every payload goes through ([`json`]), the command
+//! proof that keeps tokens off the network ([`sign`]), so that the
 //! CLI, the server and any adapter share one vocabulary and one parser.
 //!
 //! What this crate is not: it knows nothing of zenoh, HTTP or files; it turns
@@ -18,6 +19,7 @@ pub mod keys;
 pub mod manifest;
 pub mod messages;
 pub mod run_csv;
+pub mod sign;
 pub mod trajectory;
 pub mod validate;
 

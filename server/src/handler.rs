@@ -146,8 +146,9 @@ impl Handler {
     }
 
     /// Who a caller is, from what its adapter read.
-    pub fn caller(&self, credentials: &Credentials, interface: Interface) -> Caller {
-        self.auth.identify(credentials, interface)
+    /// `signed`: the key expression and payload a command proof must cover.
+    pub fn caller(&self, credentials: &Credentials, interface: Interface, signed: Option<(&str, &[u8])>) -> Caller {
+        self.auth.identify(credentials, interface, signed)
     }
 
     /// Whether writes need tokens.

@@ -18,6 +18,8 @@ use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{Query, Queryable};
 
+use fingerlab_proto::sign::ReplyProof;
+
 use crate::auth::zenoh_credentials;
 use crate::config::ZenohConfig;
 use crate::handler::{Command, Handler, Outlet};
@@ -129,15 +131,24 @@ impl ZenohAdapter {
 
         let runs_prefix = keys.runs();
         let h = handler.clone();
+        let rig_keys = keys.clone();
         let worker = std::thread::Builder::new().name("zenoh-commands".into()).spawn(move || {
             for job in job_rx {
                 match job {
                     Job::Command(cmd, query) => {
                         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
                         let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
-                        let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh);
-                        let reply = h.command(cmd, &payload, &caller);
-                        send_reply(&query, &reply);
+                        // a proof covers this rig's own key of the command, never a wildcard the query used
+                        let key = cmd.key(&rig_keys);
+                        let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh, Some((&key, &payload)));
+                        let reply = h.command(cmd, &payload, &caller).to_json();
+                        // the reply is proven with the key the command was: a client takes no other
+                        let proof = caller.proven.as_ref().map(|(k, nonce)| ReplyProof::sign(k, &key, nonce, reply.as_bytes()).to_json());
+                        let mut r = query.reply(query.key_expr().clone(), reply).encoding(Encoding::APPLICATION_JSON);
+                        if let Some(p) = proof {
+                            r = r.attachment(p);
+                        }
+                        let _ = r.wait();
                     }
                     Job::Status(query) => {
                         let reply = Reply::accepted(serde_json::to_value(h.status()).ok());

@@ -179,6 +179,20 @@ pub fn query(s: &zenoh::Session, key: &str, payload: Option<&[u8]>, attachment: 
     serde_json::from_slice(&bytes).unwrap_or_else(|_| serde_json::json!({"_text": String::from_utf8_lossy(&bytes)}))
 }
 
+/// The attachment of a write to `key_expr` with `payload` signed with
+/// `token`'s key, as the CLI makes it (docs/ZENOH.md, Access): a command
+/// proof, never the token.
+pub fn proof(token: &str, client: &str, key_expr: &str, payload: &[u8]) -> String {
+    use fingerlab_proto::sign::{CommandProof, Key, now_ms};
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    let mut nonce = [0u8; 16];
+    nonce[..8].copy_from_slice(&n.to_le_bytes());
+    nonce[8..].copy_from_slice(&(t ^ u64::from(std::process::id())).to_le_bytes());
+    CommandProof::sign(&Key::of_token(token), key_expr, client, None, now_ms(), &nonce, payload).to_json()
+}
+
 /// The status data (panics if the query is refused).
 pub fn status(s: &zenoh::Session) -> Value {
     let r = query(s, "fingerlab/twin/status", None, None);

@@ -78,19 +78,30 @@ fn with_tokens_the_holder_is_the_token_s_name_and_the_refusal_sends_to_an_admin(
     let server = ServerProc::start(20.0, &tokens);
     let s = session(&server.endpoint());
     // ada from two interfaces is one holder (one person, one token)
-    let ada = r#"{"token":"ada-token","client":"lab-pc","host":"bench-3"}"#;
-    assert_eq!(cmd(&s, "gains", br#"{"schema":1,"kp":-0.5}"#, Some(ada))["ok"], true);
+    let key = "fingerlab/twin/cmd/gains";
+    let ada = fingerlab_proto::sign::CommandProof::sign(
+        &fingerlab_proto::sign::Key::of_token("ada-token"),
+        key,
+        "lab-pc",
+        Some("bench-3"),
+        fingerlab_proto::sign::now_ms(),
+        &[42; 16],
+        br#"{"schema":1,"kp":-0.5}"#,
+    );
+    assert_eq!(cmd(&s, "gains", br#"{"schema":1,"kp":-0.5}"#, Some(&ada.to_json()))["ok"], true);
     assert_eq!(status(&s)["lease"]["description"], "ada (lab-pc) via zenoh from bench-3");
     let h = Http::new(&server.http_url());
     assert_eq!(h.cmd("gains", br#"{"schema":1,"kp":-0.55}"#, Some("ada-token")).status, 200, "ada through HTTP holds it too");
     // bob is refused, told who and what to do; a name bob gives himself does not pass for ada
-    let r = cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some(r#"{"token":"bob-token","client":"ada"}"#));
+    let payload = br#"{"schema":1,"method":"rcf"}"#;
+    let r = cmd(&s, "method", payload, Some(&fingerlab_tests::proof("bob-token", "ada", "fingerlab/twin/cmd/method", payload)));
     assert_eq!(r["code"], "lease.held", "{r}");
     let m = r["message"].as_str().unwrap();
     assert!(m.contains("held by ada via http from 127.0.0.1;") && m.contains("ask an admin to take it over"), "{m}");
     assert!(seconds_left(m) > 20.0, "{m}");
     // the take-over needs an admin here
-    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("bob-token"))["code"], "auth.forbidden");
+    let payload = br#"{"schema":1,"action":"take"}"#;
+    assert_eq!(cmd(&s, "lease", payload, Some(&fingerlab_tests::proof("bob-token", "bob", "fingerlab/twin/cmd/lease", payload)))["code"], "auth.forbidden");
 }
 
 #[test]

@@ -12,6 +12,12 @@ fn cmd(s: &zenoh::Session, name: &str, payload: &[u8], attachment: Option<&str>)
     query(s, &format!("fingerlab/twin/cmd/{name}"), Some(payload), attachment)
 }
 
+/// A write signed with `token` (a command proof: the token is never sent).
+fn signed(s: &zenoh::Session, name: &str, payload: &[u8], token: &str, client: &str) -> Value {
+    let key = format!("fingerlab/twin/cmd/{name}");
+    query(s, &key, Some(payload), Some(&fingerlab_tests::proof(token, client, &key, payload)))
+}
+
 #[test]
 fn every_hostile_input_is_refused_with_its_code_and_changes_nothing() {
     let server = ServerProc::start(20.0, "");
@@ -52,7 +58,7 @@ fn writes_need_an_operator_token_and_the_lease() {
     let s = session(&server.endpoint());
     let before = settable(&status(&s));
     let gains = br#"{"schema":1,"kp":-0.5}"#;
-    for (att, code) in [(None, "auth.missing_token"), (Some("wrong"), "auth.bad_token"), (Some("vic-token"), "auth.forbidden")] {
+    for (token, code) in [(None, "auth.missing_token"), (Some("wrong"), "auth.bad_token"), (Some("vic-token"), "auth.forbidden")] {
         for name in ["gains", "method", "reference", "run", "estop", "lease"] {
             let payload: &[u8] = match name {
                 "method" => br#"{"schema":1,"method":"rcf"}"#,
@@ -62,29 +68,32 @@ fn writes_need_an_operator_token_and_the_lease() {
                 "estop" => b"",
                 _ => gains,
             };
-            let r = cmd(&s, name, payload, att);
-            assert_eq!(r["code"], code, "cmd/{name} with {att:?}: {r}");
+            let r = match token {
+                Some(t) => signed(&s, name, payload, t, "tester"),
+                None => cmd(&s, name, payload, None),
+            };
+            assert_eq!(r["code"], code, "cmd/{name} with {token:?}: {r}");
         }
         assert_eq!(settable(&status(&s)), before);
     }
     // ada writes and so holds the lease; bob is refused, except for an emergency stop
-    let ada = r#"{"token":"ada-token","client":"ada-laptop"}"#;
-    assert_eq!(cmd(&s, "gains", gains, Some(ada))["ok"], true);
+    let ada = |name: &str, payload: &[u8]| signed(&s, name, payload, "ada-token", "ada-laptop");
+    assert_eq!(ada("gains", gains)["ok"], true);
     // the token names the holder; the client name says through what
     assert_eq!(status(&s)["lease"]["holder"], "ada");
     assert_eq!(status(&s)["lease"]["description"], "ada (ada-laptop) via zenoh");
-    let r = cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some("bob-token"));
+    let r = signed(&s, "method", br#"{"schema":1,"method":"rcf"}"#, "bob-token", "bob");
     assert_eq!(r["code"], "lease.held", "{r}");
     assert!(r["message"].as_str().unwrap().contains("ada (ada-laptop) via zenoh"), "{r}");
-    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("bob-token"))["code"], "auth.forbidden");
-    assert_eq!(cmd(&s, "estop", b"", Some("bob-token"))["ok"], true, "estop is always honoured");
+    assert_eq!(signed(&s, "lease", br#"{"schema":1,"action":"take"}"#, "bob-token", "bob")["code"], "auth.forbidden");
+    assert_eq!(signed(&s, "estop", b"", "bob-token", "bob")["ok"], true, "estop is always honoured");
     assert_eq!(status(&s)["lease"]["holder"], "ada", "estop does not take the lease");
     // an admin takes over
-    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"take"}"#, Some("root-token"))["ok"], true);
+    assert_eq!(signed(&s, "lease", br#"{"schema":1,"action":"take"}"#, "root-token", "root")["ok"], true);
     assert_eq!(status(&s)["lease"]["holder"], "root");
-    assert_eq!(cmd(&s, "gains", gains, Some(ada))["code"], "lease.held");
-    assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"release"}"#, Some("root-token"))["ok"], true);
-    assert_eq!(cmd(&s, "gains", gains, Some(ada))["ok"], true);
+    assert_eq!(ada("gains", gains)["code"], "lease.held");
+    assert_eq!(signed(&s, "lease", br#"{"schema":1,"action":"release"}"#, "root-token", "root")["ok"], true);
+    assert_eq!(ada("gains", gains)["ok"], true);
     // R5: no token text in anything the server printed
     drop(s);
     let mut printed = server.banner.join("\n") + &server.log();

@@ -94,7 +94,7 @@ async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body
         Ok(p) => p,
         Err(e) => return error(&e),
     };
-    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http);
+    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
     let handler = app.handler.clone();
     // a million-point reference is parsed off the async threads
     let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, &caller)).await;
@@ -207,7 +207,7 @@ struct SessionInfo {
 /// The caller's role from its bearer token (never echoes the token).
 #[utoipa::path(get, path = "/api/v1/session", tag = "queries", security((), ("bearer" = [])), responses((status = 200, body = SessionInfo)))]
 async fn get_session(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap) -> Response {
-    let c = app.handler.caller(&credentials(&headers, peer), Interface::Http);
+    let c = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
     ok_json(&SessionInfo {
         description: c.describe(),
         client: c.name,

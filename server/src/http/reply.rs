@@ -59,7 +59,7 @@ pub fn credentials(headers: &HeaderMap, peer: std::net::SocketAddr) -> Credentia
         Some(Ok(c)) => (Some(c.to_string()), false),
         Some(Err(_)) => (None, true),
     };
-    Credentials { token, client, host: Some(peer.ip().to_string()), malformed }
+    Credentials { token, client, host: Some(peer.ip().to_string()), malformed, ..Credentials::default() }
 }
 
 /// Refuses a write (or a stream) from another site's page (CSRF): a browser
