@@ -2,6 +2,11 @@
 //! binary on a free loopback port with its own data folder, open zenoh
 //! client sessions to it (explicit endpoint, no multicast), send commands.
 //! Every process a test starts is killed when its handle drops.
+//!
+//! Waiting is for a condition with a deadline ([`wait_for`]), never a fixed
+//! sleep before a count. A machine stall that trips the loop's deadline
+//! watchdog is told apart from a failure: [`Stalled`] and
+//! [`rerun_once_if_stalled`].
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -12,6 +17,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use zenoh::Wait;
 
+pub mod camera;
 pub mod corpus;
 pub mod http;
 
@@ -111,6 +117,13 @@ impl ServerProc {
             }
         }
         Self { child, port, http_port, data_dir: data.to_path_buf(), config, log, stdout: rx, banner, _tmp: None }
+    }
+
+    /// The loop's scheduling as the server reported it in its start banner
+    /// (what the OS granted, e.g. "loop thread runs SCHED_FIFO priority 50",
+    /// or that it refused), not what the configuration asked for.
+    pub fn scheduling(&self) -> &str {
+        self.banner.iter().find(|l| l.contains("SCHED_FIFO") || l.contains("default scheduler")).map_or("(not reported)", String::as_str)
     }
 
     /// Everything the server wrote to stderr (its log) so far.
@@ -223,4 +236,51 @@ pub fn wait_for(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
         std::thread::sleep(Duration::from_millis(20));
     }
     false
+}
+
+/// A timing-sensitive attempt ended because the machine stalled the loop:
+/// the deadline watchdog tripped (`safety.deadline_missed`), which a busy
+/// machine can cause without any fault in the code under test.
+#[derive(Debug, Clone)]
+pub struct Stalled(pub String);
+
+/// `Err(Stalled)` if `events` hold a `safety.deadline_missed` trip.
+pub fn check_stalled(events: &Collected) -> Result<(), Stalled> {
+    match events.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|e| e["kind"] == "safety_trip" && e["code"] == "safety.deadline_missed") {
+        Some(e) => Err(Stalled(format!("deadline watchdog trip at step {}: {}", e["seq"], e["message"]))),
+        None => Ok(()),
+    }
+}
+
+/// Runs `attempt`; if it ended in [`Stalled`] (and only then) says so and runs
+/// it once more. A second stall fails, and so does anything else `attempt`
+/// asserts.
+pub fn rerun_once_if_stalled(name: &str, mut attempt: impl FnMut() -> Result<(), Stalled>) {
+    if let Err(Stalled(why)) = attempt() {
+        println!("{name}: the machine stalled the loop ({why}); this is not the failure under test, running it once more");
+        if let Err(Stalled(why)) = attempt() {
+            panic!("{name}: the loop's deadline watchdog tripped on the rerun too ({why})");
+        }
+    }
+}
+
+/// A run's recording as the server keeps it (`runs/<id>/samples`): the
+/// header and the rows, split at commas.
+pub fn recording(s: &zenoh::Session, run_id: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let r = query(s, &format!("fingerlab/twin/runs/{run_id}/samples"), None, None);
+    let text = r["_text"].as_str().unwrap_or_else(|| panic!("no recording of {run_id}: {r}"));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
+    (header, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+/// Waits until run `run_id`'s manifest is closed (any status but `running`) and returns it.
+pub fn closed_manifest(s: &zenoh::Session, run_id: &str, timeout: Duration) -> Value {
+    let mut m = Value::Null;
+    let closed = wait_for(timeout, || {
+        m = query(s, &format!("fingerlab/twin/runs/{run_id}"), None, None)["data"].clone();
+        m["status"].is_string() && m["status"] != "running"
+    });
+    assert!(closed, "run {run_id} was not closed: {m}");
+    m
 }

@@ -1,10 +1,12 @@
 //! The `fingerlab` CLI against the real server: every remote command, the
 //! experiment, and each error path's exit code.
 
-use std::process::{Command, Output};
-use std::time::Duration;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
-use fingerlab_tests::{ServerProc, binary, free_port};
+use fingerlab_tests::{ServerProc, binary, free_port, wait_for};
 use serde_json::Value;
 
 fn fl(server: &ServerProc, args: &[&str]) -> Output {
@@ -69,9 +71,14 @@ fn every_remote_command_against_the_twin() {
     ok(&server, &["run", "twin", "stop"]);
     ok(&server, &["run", "twin", "start", "--duration", "30"]);
     assert!(ok(&server, &["estop", "twin"]).contains("EMERGENCY STOP"));
-    std::thread::sleep(Duration::from_millis(200));
-    let v: Value = serde_json::from_str(&ok(&server, &["status", "twin", "--json"])).unwrap();
-    assert_eq!(v["safety"]["code"], "safety.estop");
+    // the loop takes it at its next step and reports back: wait for that, as a user of `status` would
+    let mut v = Value::Null;
+    let tripped = wait_for(Duration::from_secs(10), || {
+        v = serde_json::from_str(&ok(&server, &["status", "twin", "--json"])).unwrap();
+        v["safety"]["code"] == "safety.estop"
+    });
+    assert!(tripped, "status after the estop: {v}");
+    assert_eq!((v["safety"]["state"].as_str(), v["run"]["active"].as_bool()), (Some("tripped"), Some(false)), "{v}");
     // completions
     let out = Command::new(binary("fingerlab")).args(["completions", "bash"]).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("fingerlab"));
@@ -138,18 +145,87 @@ fn auth_failures_exit_5_and_tokens_are_never_echoed() {
     assert!(!String::from_utf8_lossy(&out.stdout).contains("s3cret"));
 }
 
+/// `fingerlab watch` running, its lines as they come.
+struct Watching {
+    child: std::process::Child,
+    lines: mpsc::Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Watching {
+    fn start(server: &ServerProc, extra: &[&str]) -> Self {
+        let mut child = Command::new(binary("fingerlab"))
+            .args(["watch", "twin", "--duration", "120", "--connect", &server.endpoint()])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("run fingerlab watch");
+        let out = child.stdout.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(out).lines().map_while(Result::ok) {
+                if tx.send(l).is_err() {
+                    break;
+                }
+            }
+        });
+        Self { child, lines, seen: vec![] }
+    }
+
+    /// Reads lines until `done` holds for what was printed (or `timeout`).
+    fn until(&mut self, timeout: Duration, mut done: impl FnMut(&[String]) -> bool) -> bool {
+        let deadline = Instant::now() + timeout;
+        while !done(&self.seen) {
+            match self.lines.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                Ok(l) => self.seen.push(l),
+                Err(_) => return false,
+            }
+        }
+        true
+    }
+}
+
+impl Drop for Watching {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 #[test]
 fn watch_prints_every_sample_without_gaps() {
     let server = ServerProc::start(100.0, "");
-    let out = ok(&server, &["watch", "twin", "--duration", "10"]);
-    let seqs: Vec<u64> = out.lines().map(|l| l.split_whitespace().nth(1).unwrap().parse().unwrap()).collect();
-    assert!(seqs.len() >= 950, "{} lines in 10 s at 100 Hz", seqs.len());
-    for w in seqs.windows(2) {
-        assert_eq!(w[1], w[0] + 1, "gap in seq");
+    let z = fingerlab_tests::session(&server.endpoint());
+    let (events, _ev) = fingerlab_tests::collect(&z, "fingerlab/twin/events");
+    // a run of known length while `watch --json` prints: every one of its samples, as the server recorded them
+    let mut w = Watching::start(&server, &["--json"]);
+    assert!(w.until(Duration::from_secs(20), |l| !l.is_empty()), "watch printed nothing");
+    let r = fingerlab_tests::query(&z, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","duration_s":3}"#), None);
+    assert_eq!(r["ok"], true, "{r}");
+    let (run, run_id) = (r["data"]["run"].as_u64().unwrap(), r["data"]["run_id"].as_str().unwrap().to_string());
+    let m = fingerlab_tests::closed_manifest(&z, &run_id, Duration::from_secs(30));
+    let stop = events.lock().unwrap().iter().find(|e| e["kind"] == "run_stop").cloned().expect("a run_stop event");
+    let last = stop["seq"].as_u64().unwrap();
+    let json = |l: &String| serde_json::from_str::<Value>(l).unwrap();
+    assert!(w.until(Duration::from_secs(20), |l| l.last().is_some_and(|l| json(l)["seq"].as_u64() > Some(last))), "watch stopped before step {last}");
+    let lines: Vec<Value> = w.seen.iter().map(json).collect();
+    drop(w);
+    let seqs: Vec<u64> = lines.iter().map(|v| v["seq"].as_u64().unwrap()).collect();
+    for pair in seqs.windows(2) {
+        assert_eq!(pair[1], pair[0] + 1, "gap in seq");
     }
-    let json = ok(&server, &["watch", "twin", "--duration", "1", "--json"]);
-    let first: Value = serde_json::from_str(json.lines().next().unwrap()).unwrap();
-    assert!(first["angle_rad"].is_number() && first["command_kpa"].is_number());
+    let of_run: Vec<&Value> = lines.iter().filter(|v| v["run"] == run).collect();
+    assert_eq!(of_run.len() as u64, m["samples"].as_u64().unwrap(), "watch printed every sample the server recorded ({m})");
+    assert_eq!(of_run.len(), 300);
+    assert!(of_run.iter().all(|v| v["angle_rad"].is_number() && v["command_kpa"].is_number() && v["reference_rad"].is_number()));
+    // the plain form: one line per sample, with its step
+    let mut w = Watching::start(&server, &[]);
+    assert!(w.until(Duration::from_secs(20), |l| l.len() >= 50), "watch printed {} lines", w.seen.len());
+    let seqs: Vec<u64> = w.seen.iter().map(|l| l.split_whitespace().nth(1).unwrap().parse().unwrap()).collect();
+    for pair in seqs.windows(2) {
+        assert_eq!(pair[1], pair[0] + 1, "gap in seq");
+    }
+    assert!(w.seen.iter().all(|l| l.starts_with("seq ") && l.contains(" kPa")), "{:?}", &w.seen[..3]);
 }
 
 #[test]

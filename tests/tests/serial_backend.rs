@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use fingerlab_control::sim::simulate;
 use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
-use fingerlab_tests::{Collected, ServerProc, binary, collect, query, session, status, wait_for};
+use fingerlab_tests::{Collected, ServerProc, Stalled, binary, check_stalled, collect, query, rerun_once_if_stalled, session, status, wait_for};
 use serde_json::Value;
 
 /// A simulated board on a pseudo-terminal, reachable at `link`.
@@ -119,11 +119,6 @@ impl Watch {
         self.events.lock().unwrap().iter().find(|e| e["kind"] == kind && e["code"] == code).cloned()
     }
 
-    /// The last step of run `run`.
-    fn last_sample(&self, run: u64) -> Option<u64> {
-        self.angle.lock().unwrap().iter().filter(|m| m["run"] == run).filter_map(|m| m["seq"].as_u64()).max()
-    }
-
     /// The last step before `step` that the board answered (its pressure read-back came;
     /// the loop holds the last angle over a missing reply, so the angle stream does not tell).
     fn last_answered(&self, step: u64) -> u64 {
@@ -146,9 +141,13 @@ fn tmp_link() -> (tempfile::TempDir, PathBuf) {
 
 #[test]
 fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_counted() {
+    let _one = one_at_a_time();
+    rerun_once_if_stalled("the staircase on the simulated board", staircase_on_the_board);
+}
+
+fn staircase_on_the_board() -> Result<(), Stalled> {
     // the paper's staircase (the server's default reference, 60 s) at the paper's 10 Hz
     let rate = 10.0;
-    let _one = one_at_a_time();
     let (_dir, link) = tmp_link();
     let _board = Board::start(&link, rate);
     let srv = server(rate, &link);
@@ -157,14 +156,19 @@ fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_count
     let w = watch(&s);
     assert_eq!(status(&s)["reference"]["duration_s"], 60.0, "the staircase preset is installed at start");
     let run = start_run(&s, r#"{"schema":1,"action":"start","label":"serial","seed":11}"#);
-    assert!(wait_for(Duration::from_secs(90), || status(&s)["run"]["active"] == false), "run did not end");
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(wait_for(Duration::from_secs(150), || status(&s)["run"]["active"] == false), "run did not end");
+    check_stalled(&w.events)?;
     let st = status(&s);
     assert_eq!(st["backend"], "serial");
     assert_eq!(st["safety"]["state"], "ok", "{st}");
-
+    // the server's record of the run's last step; samples arrive in order, so
+    // once a later step has come every sample of the run has
+    assert!(wait_for(Duration::from_secs(5), || w.event("run_stop", "run.completed").is_some()), "no run_stop event");
+    let last = w.event("run_stop", "run.completed").unwrap()["seq"].as_u64().unwrap();
+    assert!(wait_for(Duration::from_secs(10), || w.angle.lock().unwrap().iter().any(|m| m["seq"].as_u64().is_some_and(|q| q > last))));
     let samples: Vec<Value> = w.angle.lock().unwrap().iter().filter(|m| m["run"] == run).cloned().collect();
     assert_eq!(samples.len(), 600, "every sample of the run");
+    assert_eq!(samples.last().and_then(|m| m["seq"].as_u64()), Some(last));
     let rmse = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
     let board: Vec<f64> = samples.iter().map(|m| m["error_rad"].as_f64().unwrap()).collect();
     let tr = Trajectory::preset("staircase").unwrap();
@@ -195,11 +199,21 @@ fn a_staircase_on_the_simulated_board_matches_the_twin_run_and_the_link_is_count
     let sent = m.lines().find_map(|l| l.strip_prefix("fingerlab_link_frames_sent_total ")).and_then(|v| v.parse::<u64>().ok());
     assert!(sent.is_some_and(|n| n >= 200), "no link counters in /metrics: {m}");
     assert!(m.contains("fingerlab_link_bad_checksum_total 0") && m.contains("fingerlab_link_connected 1"), "{m}");
+    Ok(())
 }
 
 #[test]
 fn each_link_fault_trips_the_safe_state_within_three_periods() {
     let _one = one_at_a_time();
+    rerun_once_if_stalled("link faults", each_link_fault_trips);
+}
+
+/// Waits until run `run` has `n` samples on the angle stream.
+fn run_has_samples(w: &Watch, run: u64, n: usize) -> bool {
+    wait_for(Duration::from_secs(10), || w.angle.lock().unwrap().iter().filter(|m| m["run"] == run).count() >= n)
+}
+
+fn each_link_fault_trips() -> Result<(), Stalled> {
     let (_dir, link) = tmp_link();
     let mut board = Board::start(&link, 20.0);
     let srv = server(20.0, &link);
@@ -215,10 +229,12 @@ fn each_link_fault_trips_the_safe_state_within_three_periods() {
         w.events.lock().unwrap().clear();
         let before = status(&s)["link"][counter].as_u64().unwrap();
         let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
-        assert!(wait_for(Duration::from_secs(5), || w.last_sample(run).is_some()), "run {run} has no samples");
-        std::thread::sleep(Duration::from_millis(300));
+        // the run is under way, the board answering, before the fault
+        assert!(run_has_samples(&w, run, 6), "run {run} has no samples");
         board.fault(fault);
-        assert!(wait_for(Duration::from_secs(5), || w.event("safety_trip", code).is_some()), "{fault}: no {code} trip");
+        let tripped = wait_for(Duration::from_secs(5), || w.event("safety_trip", code).is_some() || w.event("safety_trip", "safety.deadline_missed").is_some());
+        check_stalled(&w.events)?;
+        assert!(tripped, "{fault}: no {code} trip");
         let trip = w.event("safety_trip", code).unwrap()["seq"].as_u64().unwrap();
         let last = w.last_answered(trip);
         assert!(trip - last <= 3, "{fault}: last answered step {last}, safe state at step {trip}");
@@ -227,17 +243,18 @@ fn each_link_fault_trips_the_safe_state_within_three_periods() {
         assert_eq!(st["run"]["active"], false);
         assert_eq!(st["safety"]["code"], code);
         assert!(st["link"][counter].as_u64().unwrap() > before, "{fault}: {counter} not counted: {}", st["link"]);
-        std::thread::sleep(Duration::from_millis(200));
-        let zero = w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip).all(|m| m["command_kpa"] == 0.0);
-        assert!(zero, "{fault}: a command above 0 kPa after the trip");
+        let after = |w: &Watch| w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip).map(|m| m["command_kpa"].clone()).collect::<Vec<_>>();
+        assert!(wait_for(Duration::from_secs(5), || after(&w).len() >= 3), "{fault}: no samples after the trip");
+        assert!(after(&w).iter().all(|u| *u == 0.0), "{fault}: a command above 0 kPa after the trip: {:?}", after(&w));
         println!("{fault}: last answered step {last}, {code} at step {trip}");
         board.fault("normal");
     }
     // the board is back to normal: a run goes on
     let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
-    std::thread::sleep(Duration::from_millis(800));
+    assert!(run_has_samples(&w, run, 16), "run {run} does not go on");
+    check_stalled(&w.events)?;
     assert_eq!(status(&s)["run"]["active"], true);
-    assert!(w.last_sample(run).is_some());
+    Ok(())
 }
 
 #[test]
@@ -250,21 +267,25 @@ fn line_noise_single_lost_replies_and_a_board_restart_are_survived() {
     start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
     board.fault("noise on");
     board.fault("drop 4");
-    std::thread::sleep(Duration::from_secs(2));
+    // until both have happened (and been survived)
+    let counted = |st: &Value| st["link"]["bad_frames"].as_u64().unwrap() > 0 && st["link"]["timeouts"].as_u64().unwrap() > 0;
+    assert!(wait_for(Duration::from_secs(20), || counted(&status(&s))), "no noise or loss counted: {}", status(&s)["link"]);
     let st = status(&s);
     assert_eq!(st["run"]["active"], true, "the link survives noise and single losses: {st}");
     assert_eq!(st["safety"]["state"], "ok");
-    assert!(st["link"]["bad_frames"].as_u64().unwrap() > 0, "{}", st["link"]);
-    assert!(st["link"]["timeouts"].as_u64().unwrap() > 0, "{}", st["link"]);
     // the board restarts (configuration lost): the server configures it again and the run goes on
     board.fault("normal");
     board.fault("reboot");
     assert!(board.wait_line(Duration::from_secs(2), |l| l == "configured").is_some(), "not configured again: {:?}", board.seen);
-    std::thread::sleep(Duration::from_millis(500));
+    // the server counted the board's NOT_CONFIGURED and configured it again, and then steps go on
+    let steps = status(&s)["link"]["frames_received"].as_u64().unwrap();
+    let again = wait_for(Duration::from_secs(10), || {
+        let st = status(&s);
+        st["link"]["board_errors"].as_u64().unwrap() > 0 && st["link"]["configured"] == true && st["link"]["frames_received"].as_u64().unwrap() >= steps + 10
+    });
+    assert!(again, "{}", status(&s)["link"]);
     let st = status(&s);
     assert_eq!(st["run"]["active"], true, "{st}");
-    assert!(st["link"]["board_errors"].as_u64().unwrap() > 0, "{}", st["link"]);
-    assert_eq!(st["link"]["configured"], true);
 }
 
 #[test]
@@ -276,8 +297,7 @@ fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
     let s = session(&srv.endpoint());
     let w = watch(&s);
     let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
-    assert!(wait_for(Duration::from_secs(5), || w.last_sample(run).is_some()));
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(run_has_samples(&w, run, 6), "run {run} has no samples");
     board.unplug();
     let code = "safety.backend_disconnected";
     assert!(wait_for(Duration::from_secs(5), || w.event("safety_trip", code).is_some()), "no {code} trip");
@@ -298,11 +318,10 @@ fn an_unplugged_board_trips_and_plugged_back_in_takes_a_new_run() {
     assert!(st["link"]["reconnects"].as_u64().unwrap() >= 1, "{}", st["link"]);
     assert!(wait_for(Duration::from_secs(2), || w.event("link", "link.up").is_some()), "no link.up event");
     let run = start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
-    std::thread::sleep(Duration::from_millis(800));
+    assert!(run_has_samples(&w, run, 16), "the new run does not measure");
     let st = status(&s);
     assert_eq!(st["run"]["active"], true, "{st}");
     assert_eq!(st["safety"]["state"], "ok");
-    assert!(w.last_sample(run).is_some(), "the new run measures");
 }
 
 #[test]
@@ -316,7 +335,9 @@ fn heartbeats_keep_a_slow_loop_alive_and_the_board_vents_when_the_server_goes_qu
     let w = watch(&s);
     start_run(&s, r#"{"schema":1,"action":"start","duration_s":60}"#);
     assert!(wait_for(Duration::from_secs(5), || w.pressure.lock().unwrap().last().is_some_and(|p| p["command_kpa"].as_f64().unwrap() > 1.0)));
-    std::thread::sleep(Duration::from_secs(2));
+    // four more set-points (2 s at 2 Hz), each gap longer than the board's 0.3 s vent timeout
+    let n = w.pressure.lock().unwrap().len();
+    assert!(wait_for(Duration::from_secs(10), || w.pressure.lock().unwrap().len() >= n + 4));
     assert!(board.wait_line(Duration::ZERO, |l| l.starts_with("vented")).is_none(), "vented between set-points: {:?}", board.seen);
     assert_eq!(status(&s)["safety"]["state"], "ok");
     let l = status(&s)["link"].clone();

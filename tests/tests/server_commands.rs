@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use fingerlab_tests::corpus::hostile;
-use fingerlab_tests::{Collected, ServerProc, collect, query, session, settable, status, wait_for};
+use fingerlab_tests::{Collected, ServerProc, Stalled, check_stalled, collect, query, rerun_once_if_stalled, session, settable, status, wait_for};
 use serde_json::Value;
 use zenoh::Wait;
 
@@ -103,8 +103,7 @@ fn lease_expires_when_its_holder_goes_silent() {
     let b = r#"{"client":"bruno"}"#;
     assert_eq!(cmd(&s, "lease", br#"{"schema":1,"action":"acquire"}"#, Some(a))["ok"], true);
     assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some(b))["code"], "lease.held");
-    std::thread::sleep(Duration::from_millis(1300));
-    assert!(status(&s)["lease"].is_null(), "expired lease not shown");
+    assert!(wait_for(Duration::from_secs(10), || status(&s)["lease"].is_null()), "expired lease still shown: {}", status(&s)["lease"]);
     assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"rcf"}"#, Some(b))["ok"], true);
     assert_eq!(status(&s)["lease"]["holder"], "bruno");
 }
@@ -133,54 +132,85 @@ fn start_long_run(s: &zenoh::Session) {
 
 #[test]
 fn emergency_stop_zeroes_the_next_command() {
+    rerun_once_if_stalled("emergency stop", emergency_stop);
+}
+
+fn emergency_stop() -> Result<(), Stalled> {
     let server = ServerProc::start(20.0, "");
     let s = session(&server.endpoint());
     let w = watch(&s);
     start_long_run(&s);
     // wait until the finger is pressurised
     assert!(wait_for(Duration::from_secs(10), || w.pressure.lock().unwrap().last().is_some_and(|p| p["command_kpa"].as_f64().unwrap() > 1.0)));
-    let seq_before = w.pressure.lock().unwrap().last().unwrap()["seq"].as_u64().unwrap();
     assert_eq!(cmd(&s, "estop", b"", None)["ok"], true);
-    assert!(wait_for(Duration::from_secs(5), || event(&w, "safety_trip", Some("safety.estop")).is_some()));
-    let trip_seq = event(&w, "safety_trip", Some("safety.estop")).unwrap()["seq"].as_u64().unwrap();
-    // honoured within one sample period of its arrival (the loop took it at the next step)
-    assert!(trip_seq <= seq_before + 2, "estop at step {trip_seq}, request after step {seq_before}");
+    let tripped = wait_for(Duration::from_secs(5), || event(&w, "safety_trip", None).is_some());
+    check_stalled(&w.events)?;
+    assert!(tripped, "no trip");
+    let trip_seq = event(&w, "safety_trip", Some("safety.estop")).expect("an estop trip")["seq"].as_u64().unwrap();
+    // the server's own record: the loop step the handler saw when it queued the estop
+    let taken = event(&w, "estop", Some("safety.estop")).expect("the estop event")["seq"].as_u64().unwrap();
+    println!("estop queued at step {taken}, safe state at step {trip_seq}");
+    // honoured within one sample period of its arrival: the loop took it at its next step
+    assert!((taken..=taken + 1).contains(&trip_seq), "estop queued at step {taken}, taken at step {trip_seq}");
     assert!(wait_for(Duration::from_secs(5), || w.pressure.lock().unwrap().iter().any(|p| p["seq"].as_u64().unwrap() > trip_seq + 2)));
     let p = w.pressure.lock().unwrap();
     let at_trip = p.iter().find(|m| m["seq"] == trip_seq).expect("the trip step was published");
     assert_eq!(at_trip["command_kpa"], 0.0, "the command of the step that took the estop is 0 kPa");
+    let before = p.iter().find(|m| m["seq"].as_u64() == Some(trip_seq - 1)).expect("the step before the trip was published");
+    assert!(before["command_kpa"].as_f64().unwrap() > 0.0, "the finger was pressurised until the estop: {before}");
     assert!(p.iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).all(|m| m["command_kpa"] == 0.0));
     drop(p);
     let st = status(&s);
     assert_eq!(st["safety"]["state"], "tripped");
     assert_eq!(st["safety"]["code"], "safety.estop");
     assert_eq!(st["run"]["active"], false);
-    assert!(event(&w, "run_stop", Some("safety.estop")).is_some());
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "run_stop", Some("safety.estop")).is_some()));
     // a new run clears the safe state
     start_long_run(&s);
     assert_eq!(status(&s)["safety"]["state"], "ok");
+    Ok(())
+}
+
+/// Waits until `n` samples after step `after` have been published.
+fn steps_after(w: &Watch, after: u64, n: usize) -> bool {
+    wait_for(Duration::from_secs(10), || w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().is_some_and(|q| q > after)).count() >= n)
 }
 
 #[test]
 fn watchdogs_trip_within_three_periods_and_the_server_serves_on() {
+    rerun_once_if_stalled("watchdogs", watchdogs);
+}
+
+fn watchdogs() -> Result<(), Stalled> {
     let server = ServerProc::start(20.0, "");
     let s = session(&server.endpoint());
     let w = watch(&s);
     // backend goes silent
     start_long_run(&s);
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(wait_for(Duration::from_secs(10), || event(&w, "run_start", None).is_some()));
+    let started = event(&w, "run_start", None).unwrap()["seq"].as_u64().unwrap();
+    assert!(steps_after(&w, started, 5), "the run does not go on");
     let r = cmd(&s, "fault", br#"{"schema":1,"fault":"stall_backend"}"#, None);
     assert_eq!(r["ok"], true, "{r}");
-    assert!(wait_for(Duration::from_secs(5), || event(&w, "safety_trip", Some("safety.backend_silent")).is_some()));
+    let tripped = wait_for(Duration::from_secs(5), || event(&w, "safety_trip", None).is_some());
+    check_stalled(&w.events)?;
+    assert!(tripped, "no trip");
     let injected = event(&w, "fault_injected", None).unwrap()["seq"].as_u64().unwrap();
-    let tripped = event(&w, "safety_trip", Some("safety.backend_silent")).unwrap()["seq"].as_u64().unwrap();
-    assert!(tripped - injected <= 4, "fault queued after step {injected}, trip at step {tripped}");
-    assert_eq!(status(&s)["run"]["active"], false);
+    let tripped = event(&w, "safety_trip", Some("safety.backend_silent")).expect("a backend_silent trip")["seq"].as_u64().unwrap();
+    println!("stall queued at step {injected}, backend_silent at step {tripped}");
+    // taken at step `injected` or the next, then 3 silent periods
+    assert!(tripped - injected <= 3, "fault queued at step {injected}, trip at step {tripped}");
+    assert!(wait_for(Duration::from_secs(5), || status(&s)["run"]["active"] == false));
+    assert!(steps_after(&w, tripped, 3), "no samples after the trip");
     assert!(w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= tripped).all(|m| m["command_kpa"] == 0.0));
     // the backend comes back: a new run starts without restarting the server
     assert_eq!(cmd(&s, "fault", br#"{"schema":1,"fault":"resume_backend"}"#, None)["ok"], true);
+    w.events.lock().unwrap().clear();
     start_long_run(&s);
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(wait_for(Duration::from_secs(10), || event(&w, "run_start", None).is_some()));
+    let started = event(&w, "run_start", None).unwrap()["seq"].as_u64().unwrap();
+    assert!(steps_after(&w, started, 5), "the new run does not go on");
+    check_stalled(&w.events)?;
     assert_eq!(status(&s)["run"]["active"], true);
     // the loop overruns its deadlines
     assert_eq!(cmd(&s, "fault", br#"{"schema":1,"fault":"overrun","samples":6}"#, None)["ok"], true);
@@ -188,6 +218,7 @@ fn watchdogs_trip_within_three_periods_and_the_server_serves_on() {
     let st = status(&s);
     assert_eq!(st["run"]["active"], false);
     assert!(st["timing"]["deadline_misses"].as_u64().unwrap() >= 3);
+    Ok(())
 }
 
 #[test]

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use fingerlab_control::sim::simulate;
 use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
-use fingerlab_tests::{ServerProc, collect, query, session, status, wait_for};
+use fingerlab_tests::{Collected, ServerProc, Stalled, check_stalled, closed_manifest, collect, query, rerun_once_if_stalled, session, status, wait_for};
 use serde_json::{Value, json};
 
 /// The staircase of the paper, 1 s a step instead of 10 (so the test takes seconds).
@@ -17,9 +17,14 @@ fn rmse(errors: impl Iterator<Item = f64>) -> f64 {
 
 #[test]
 fn run_streams_every_sample_records_it_and_matches_sim() {
+    rerun_once_if_stalled("a run on the server", run_streams_every_sample);
+}
+
+fn run_streams_every_sample() -> Result<(), Stalled> {
     let server = ServerProc::start(100.0, "");
     let s = session(&server.endpoint());
     let (angles, _sub) = collect(&s, "fingerlab/twin/angle");
+    let (events, _ev) = collect(&s, "fingerlab/twin/events");
     let r = query(&s, "fingerlab/twin/cmd/reference", Some(FAST_STAIRCASE.as_bytes()), None);
     assert_eq!(r["ok"], true, "{r}");
     assert_eq!(r["data"]["points"], 12);
@@ -27,8 +32,17 @@ fn run_streams_every_sample_records_it_and_matches_sim() {
     assert_eq!(r["ok"], true, "{r}");
     let run_id = r["data"]["run_id"].as_str().unwrap().to_string();
     assert_eq!(r["data"]["planned_samples"], 600);
-    assert!(wait_for(Duration::from_secs(20), || status(&s)["run"]["active"] == false), "run did not end");
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(wait_for(Duration::from_secs(60), || status(&s)["run"]["active"] == false), "run did not end");
+    check_stalled(&events)?;
+    // the server's own record of where the run ended
+    let stop = wait_for(Duration::from_secs(5), || events.lock().unwrap().iter().any(|e| e["kind"] == "run_stop"));
+    assert!(stop, "no run_stop event");
+    let stop = events.lock().unwrap().iter().find(|e| e["kind"] == "run_stop").cloned().unwrap();
+    assert_eq!(stop["code"], "run.completed", "{stop}");
+    let last = stop["seq"].as_u64().unwrap();
+    // samples arrive in order: once a step after the run's last has come, every one before it has
+    let past_the_end = |a: &Collected| a.lock().unwrap().iter().any(|v| v["seq"].as_u64().is_some_and(|q| q > last));
+    assert!(wait_for(Duration::from_secs(10), || past_the_end(&angles)), "no sample after step {last} arrived");
 
     // every seq exactly once, in order (over the whole subscription)
     let got = angles.lock().unwrap().clone();
@@ -39,6 +53,7 @@ fn run_streams_every_sample_records_it_and_matches_sim() {
     }
     let run: Vec<&Value> = got.iter().filter(|v| v["run"] == 1).collect();
     assert_eq!(run.len(), 600, "every run sample is published");
+    assert_eq!(run.last().and_then(|v| v["seq"].as_u64()), Some(last), "the run's last sample is the step of its run_stop");
     let streamed_rmse = rmse(run.iter().map(|v| v["error_rad"].as_f64().unwrap()));
 
     // the same loop offline: `fingerlab sim --dt 0.01 --seed 5` with this reference
@@ -51,9 +66,8 @@ fn run_streams_every_sample_records_it_and_matches_sim() {
     assert!((streamed_rmse - offline_rmse).abs() <= 0.1 * offline_rmse, "server {streamed_rmse} vs sim {offline_rmse}");
 
     // the recording: every sample, and a manifest naming method, gains and version
-    let manifest = query(&s, &format!("fingerlab/twin/runs/{run_id}"), None, None);
-    assert_eq!(manifest["ok"], true, "{manifest}");
-    let m = &manifest["data"];
+    // (closed by the recorder thread once the loop reports the run's end)
+    let m = &closed_manifest(&s, &run_id, Duration::from_secs(10));
     assert_eq!(m["samples"], 600);
     assert_eq!(m["status"], "completed");
     assert_eq!(m["method"], "proposed");
@@ -71,4 +85,5 @@ fn run_streams_every_sample_records_it_and_matches_sim() {
     let list = query(&s, "fingerlab/twin/runs", None, None);
     assert!(list["data"].as_array().unwrap().iter().any(|r| r["run_id"] == json!(run_id)));
     assert!(server.banner.iter().any(|l| l.contains("loopback only")), "{:?}", server.banner);
+    Ok(())
 }
