@@ -1,0 +1,266 @@
+//! The loop through real images, as scenarios the end-to-end tests
+//! (`tests/camera_loop.rs`, at the paper's 10 Hz) and the camera bench
+//! (`benches/camera_loop.rs`, at the main job's 30 Hz) both run: the server
+//! measures on frames a separate camera process renders from the twin's
+//! truth and hands over through iceoryx2 shared memory. Each scenario takes
+//! the loop rate and asserts the same things at every rate; it returns
+//! [`Stalled`] where the machine tripped the loop's deadline watchdog.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use fingerlab_control::sim::simulate;
+use fingerlab_control::{ControllerConfig, Method, Trajectory, TwinParams};
+use serde_json::Value;
+
+use crate::{Collected, ServerProc, Stalled, binary, check_stalled, closed_manifest, collect, query, recording, session, status, wait_for};
+
+fn rmse(errors: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = errors.collect();
+    (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+/// A link prefix no other test shares.
+pub fn prefix(tag: &str) -> String {
+    format!("fingerlab-test/{tag}-{}-{}", std::process::id(), crate::free_port())
+}
+
+/// A camera process started by the test (killed when dropped).
+pub struct CameraProc(Child);
+
+impl CameraProc {
+    /// Starts `fingerlab-server camera --prefix PREFIX EXTRA..`.
+    pub fn start(prefix: &str, extra: &[&str]) -> Self {
+        let child = Command::new(binary("fingerlab-server"))
+            .args(["camera", "--prefix", prefix])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start the camera process");
+        Self(child)
+    }
+
+    /// Kills it and waits.
+    pub fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for CameraProc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The events with `code`.
+pub fn events_with(events: &Collected, code: &str) -> Vec<Value> {
+    events.lock().unwrap().iter().filter(|e| e["code"] == code).cloned().collect()
+}
+
+/// The angle stream's samples of run number `run`.
+fn run_samples(angles: &Collected, run: u64) -> Vec<Value> {
+    angles.lock().unwrap().iter().filter(|v| v["run"] == run).cloned().collect()
+}
+
+/// Trailing rows of a recording measured on a held angle (the loop holds the
+/// last angle while no new frame comes): the same `angle_rad` as the row before.
+fn trailing_held(rows: &[Vec<String>]) -> usize {
+    rows.windows(2).rev().take_while(|w| w[0][2] == w[1][2]).count()
+}
+
+/// The paper's staircase (`proposed`, seed 9; all 60 s, or its first
+/// `duration_s`) measured through images at `rate`, against the no-camera
+/// twin with one frame of delay on the same seed: RMSE within 25 %, every
+/// sample streamed and recorded, no frame lost or refused, safety ok.
+pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<(), Stalled> {
+    let p = prefix(&format!("loop{rate}"));
+    let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nprefix = \"{p}\"\n"));
+    assert!(server.banner.iter().any(|l| l.starts_with("camera: frames over iceoryx2")), "{:?}", server.banner);
+    let s = session(&server.endpoint());
+    assert!(wait_for(Duration::from_secs(15), || status(&s)["camera"]["calibrated"] == true), "the camera never calibrated: {}", status(&s));
+    let st = status(&s);
+    let cam = &st["camera"];
+    assert_eq!(cam["spawned"], true);
+    assert!(cam["red_pixels"].as_u64().unwrap() > 1000 && cam["blue_pixels"].as_u64().unwrap() > 1000, "{cam}");
+    assert!(cam["base_dir_rad"].as_f64().unwrap().abs() < 0.01, "the rendered finger points along +x: {cam}");
+
+    // the dashboard's camera view: the newest frame with the markers drawn, as a JPEG
+    let h = crate::http::Http::new(&server.http_url());
+    let jpeg = h.get("/api/v1/camera.jpg", None);
+    assert_eq!((jpeg.status, jpeg.content_type.as_str()), (200, "image/jpeg"), "{}", jpeg.text());
+    let img = image::load_from_memory(&jpeg.body).expect("a JPEG");
+    assert_eq!((img.width(), img.height()), (640, 480));
+
+    let (angles, _sub) = collect(&s, "fingerlab/twin/angle");
+    let (events, _ev) = collect(&s, "fingerlab/twin/events");
+    let received_before = status(&s)["camera"]["frames_received"].as_u64().unwrap();
+    let start = match duration_s {
+        Some(d) => format!(r#"{{"schema":1,"action":"start","label":"through-images","seed":9,"duration_s":{d}}}"#),
+        None => r#"{"schema":1,"action":"start","label":"through-images","seed":9}"#.to_string(),
+    };
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(start.as_bytes()), None);
+    assert_eq!(r["ok"], true, "{r}");
+    let (run, run_id) = (r["data"]["run"].as_u64().unwrap(), r["data"]["run_id"].as_str().unwrap().to_string());
+    let planned = r["data"]["planned_samples"].as_u64().unwrap();
+    assert_eq!(planned as f64, duration_s.unwrap_or(60.0) * rate, "the staircase preset lasts 60 s");
+    // 60 s in real time; the deadline only bounds a hang
+    let ended = wait_for(Duration::from_secs_f64(planned as f64 / rate * 2.0 + 30.0), || status(&s)["run"]["active"] == false);
+    assert!(ended, "the run did not end");
+    check_stalled(&events)?;
+    let st = status(&s);
+    assert_eq!(st["safety"]["state"], "ok", "{st}");
+    let m = closed_manifest(&s, &run_id, Duration::from_secs(10));
+    assert_eq!((m["status"].as_str(), m["samples"].as_u64()), (Some("completed"), Some(planned)), "{m}");
+    // every sample of the run is streamed; they come in order, so wait for all of them
+    assert!(wait_for(Duration::from_secs(10), || run_samples(&angles, run).len() as u64 >= planned), "streamed {} of {planned}", run_samples(&angles, run).len());
+    assert_eq!(run_samples(&angles, run).len() as u64, planned);
+    // the server's own record of the run: the errors scored
+    let (header, rows) = recording(&s, &run_id);
+    assert_eq!((header[2].as_str(), header[4].as_str()), ("angle_rad", "error_rad"));
+    assert_eq!(rows.len() as u64, planned);
+    let camera_rmse = rmse(rows.iter().map(|r| r[4].parse::<f64>().unwrap()));
+    let held = rows.windows(2).filter(|w| w[0][2] == w[1][2]).count();
+
+    // the no-camera twin, same seed, one sample (= one frame) of delay
+    let tr = Trajectory::preset("staircase").unwrap();
+    let mut cfg = ControllerConfig::paper(Method::Proposed);
+    cfg.dt_s = 1.0 / rate;
+    let twin = TwinParams::default();
+    assert_eq!(twin.delay_samples, 1);
+    let offline = simulate(&cfg, &twin, &tr, planned as f64 / rate, 9).unwrap();
+    let twin_rmse = rmse(offline.iter().map(|s| s.error_rad));
+    let cam = &st["camera"];
+    let received = cam["frames_received"].as_u64().unwrap() - received_before;
+    println!(
+        "{rate} Hz: RMSE through images {camera_rmse:.4} rad, no-camera twin {twin_rmse:.4} rad (ratio {:.3}); {planned} samples, \
+         frames received during the run {received}, lost {}, refused {} (since start); samples on a held angle {held}; vision {} us",
+        camera_rmse / twin_rmse,
+        cam["frames_lost"],
+        cam["frames_refused"],
+        cam["vision_us"]
+    );
+    assert!((camera_rmse - twin_rmse).abs() <= 0.25 * twin_rmse, "through images {camera_rmse} vs twin {twin_rmse}");
+    assert_eq!(cam["frames_lost"], 0, "frames the camera sent and the server never saw: {cam}");
+    assert_eq!(cam["frames_refused"], 0, "frames the vision refused: {cam}");
+    Ok(())
+}
+
+/// A camera killed mid-run at loop rate `rate`: `safety.camera_stale` within 3
+/// periods of the last frame (from the server's recording), the command 0 kPa
+/// from the trip on; a camera whose frames the vision refuses trips
+/// `safety.vision_refused` with the reason; a restarted camera takes a new
+/// run without a server restart.
+pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
+    let p = prefix(&format!("kill{rate}"));
+    let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nprefix = \"{p}\"\n"));
+    let s = session(&server.endpoint());
+    let (events, _ev) = collect(&s, "fingerlab/twin/events");
+    let (pressure, _pr) = collect(&s, "fingerlab/twin/pressure");
+
+    // no camera yet: a run is refused with a reason, and nothing changes
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start"}"#), None);
+    assert_eq!(r["code"], "run.no_measurement", "{r}");
+    assert_eq!(status(&s)["run"]["active"], false);
+
+    let mut camera = CameraProc::start(&p, &[]);
+    assert!(wait_for(Duration::from_secs(15), || status(&s)["camera"]["calibrated"] == true), "{}", status(&s));
+    // calibration on demand, at 0 kPa
+    let r = query(&s, "fingerlab/twin/cmd/calibrate", Some(b"{}"), None);
+    assert_eq!(r["ok"], true, "{r}");
+    assert!(r["data"]["base_dir_rad"].as_f64().unwrap().abs() < 0.01, "{r}");
+    assert!(server.data_dir.join("camera-calibration.json").exists());
+
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","duration_s":60}"#), None);
+    assert_eq!(r["ok"], true, "{r}");
+    let run_id = r["data"]["run_id"].as_str().unwrap().to_string();
+    // the step the run began at, as the server reports it
+    assert!(wait_for(Duration::from_secs(10), || events.lock().unwrap().iter().any(|e| e["kind"] == "run_start")), "no run_start event");
+    let start_seq = events.lock().unwrap().iter().find(|e| e["kind"] == "run_start").and_then(|e| e["seq"].as_u64()).unwrap();
+    // calibration is refused during a run
+    let r = query(&s, "fingerlab/twin/cmd/calibrate", Some(b"{}"), None);
+    assert_eq!(r["code"], "calibrate.busy", "{r}");
+    // the run goes on for 20 steps with the finger pressurised before the kill, so that "0 kPa after the trip" means something
+    let pressurised = wait_for(Duration::from_secs(20), || {
+        pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64() >= Some(start_seq) && p["command_kpa"].as_f64().is_some_and(|u| u > 1.0)).count() >= 20
+    });
+    check_stalled(&events)?;
+    assert!(pressurised, "the run never pressurised the finger");
+    camera.kill();
+    // (the loop also trips while idle, e.g. before the first camera: only trips of this run count)
+    let stale = |e: &Value| e["kind"] == "safety_trip" && e["code"] == "safety.camera_stale" && e["seq"].as_u64().is_some_and(|q| q >= start_seq);
+    let tripped = wait_for(Duration::from_secs(10), || events.lock().unwrap().iter().any(|e| stale(e) || e["code"] == "safety.deadline_missed"));
+    check_stalled(&events)?;
+    assert!(tripped, "no camera_stale trip");
+    let trip = events.lock().unwrap().iter().find(|e| stale(e)).cloned().unwrap();
+    let trip_seq = trip["seq"].as_u64().unwrap();
+    assert!(trip["message"].as_str().unwrap().contains("camera"), "{trip}");
+
+    // the bound from the server's own record: the run's recording ends with the
+    // samples it ran on a held angle after the last frame; the trip step itself is not recorded
+    let m = closed_manifest(&s, &run_id, Duration::from_secs(10));
+    assert_eq!((m["status"].as_str(), m["stop_code"].as_str()), (Some("tripped"), Some("safety.camera_stale")), "{m}");
+    let (_, rows) = recording(&s, &run_id);
+    assert_eq!(rows.len() as u64, m["samples"].as_u64().unwrap());
+    assert_eq!(start_seq + rows.len() as u64, trip_seq, "the trip is the step after the last recorded sample");
+    let held = trailing_held(&rows) as u64;
+    let last_frame_step = trip_seq - 1 - held;
+    println!(
+        "{rate} Hz: last step measured on a new frame {last_frame_step}, then {held} on the held angle, camera_stale at step {trip_seq}: {}",
+        trip["message"]
+    );
+    assert!(trip_seq - last_frame_step <= 3, "tripped {} periods after the last frame", trip_seq - last_frame_step);
+
+    // the command is 0 kPa from the trip step on (the pressure stream carries it)
+    assert!(
+        wait_for(Duration::from_secs(5), || pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64().unwrap() >= trip_seq).count() >= 3),
+        "no samples after the trip"
+    );
+    let after: Vec<f64> = pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64().unwrap() >= trip_seq).map(|p| p["command_kpa"].as_f64().unwrap()).collect();
+    assert!(after.iter().all(|u| *u == 0.0), "the command after the trip: {after:?}");
+    let before_trip = pressure.lock().unwrap().iter().find(|p| p["seq"].as_u64() == Some(trip_seq - 1)).map(|p| p["command_kpa"].as_f64().unwrap());
+    assert!(before_trip.is_some_and(|u| u > 0.0), "the step before the trip commanded {before_trip:?} kPa");
+    let st = status(&s);
+    assert_eq!((st["run"]["active"].as_bool(), st["safety"]["code"].as_str()), (Some(false), Some("safety.camera_stale")), "{st}");
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start"}"#), None);
+    assert_eq!(r["code"], "run.no_measurement", "{r}");
+
+    // a camera whose blue marker is hidden: frames arrive, the vision refuses them
+    let mut occluded = CameraProc::start(&p, &["--occlude", "300,0,640,480"]);
+    assert!(wait_for(Duration::from_secs(10), || status(&s)["camera"]["refusal"] == "vision.marker_missing"), "{}", status(&s));
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","duration_s":60}"#), None);
+    assert_eq!(r["ok"], true, "frames arrive and the camera is calibrated: {r}");
+    let refused = |e: &Value| e["kind"] == "safety_trip" && e["code"] == "safety.vision_refused";
+    assert!(wait_for(Duration::from_secs(5), || events.lock().unwrap().iter().any(refused)), "no vision_refused trip");
+    assert!(events.lock().unwrap().iter().any(|e| e["code"] == "vision.marker_missing"), "the refusal reason is published");
+    occluded.kill();
+
+    // the camera restarted: a new run, no server restart
+    let _camera = CameraProc::start(&p, &[]);
+    let started = Instant::now();
+    assert!(wait_for(Duration::from_secs(10), || {
+        let st = status(&s);
+        st["camera"]["frames_arriving"] == true && st["camera"]["refusal"].is_null()
+    }));
+    println!("frames back {:?} after the restart", started.elapsed());
+    let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","duration_s":2}"#), None);
+    assert_eq!(r["ok"], true, "{r}");
+    let last_id = r["data"]["run_id"].as_str().unwrap().to_string();
+    let m = closed_manifest(&s, &last_id, Duration::from_secs(30));
+    check_stalled(&events)?;
+    assert_eq!((m["status"].as_str(), m["samples"].as_f64()), (Some("completed"), Some(2.0 * rate)), "{m}");
+    let st = status(&s);
+    assert_eq!(st["safety"]["state"], "ok", "{st}");
+    let others: Vec<Value> = events
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "safety_trip" && e["seq"].as_u64() > Some(trip_seq) && e["code"] != "safety.vision_refused")
+        .cloned()
+        .collect();
+    assert!(others.is_empty(), "other trips: {others:?}");
+    assert!(st["camera"]["camera_restarts"].as_u64().unwrap() >= 2, "{}", st["camera"]);
+    Ok(())
+}
+
