@@ -112,7 +112,24 @@ pub type Ws = tungstenite::WebSocket<std::net::TcpStream>;
 
 /// Opens `/api/v1/stream?<query>` on `127.0.0.1:port`.
 pub fn stream(port: u16, query: &str) -> Ws {
-    let tcp = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    handshake(std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect"), port, query)
+}
+
+/// Opens the stream like [`stream`], on a connection whose kernel buffers
+/// hold little: a 4 KiB receive buffer and a 536-byte segment size, which the
+/// server's end sizes its send buffer by (loopback's 64 KiB segments give it
+/// megabytes). A client that stops reading then backs the server up within
+/// a second or two instead of after minutes.
+pub fn stream_small_buffers(port: u16, query: &str) -> Ws {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let sock = Socket::new(Domain::IPV4, Type::STREAM, Some(Protocol::TCP)).expect("socket");
+    sock.set_recv_buffer_size(4096).expect("SO_RCVBUF");
+    sock.set_tcp_mss(536).expect("TCP_MAXSEG");
+    sock.connect(&std::net::SocketAddr::from(([127, 0, 0, 1], port)).into()).expect("connect");
+    handshake(sock.into(), port, query)
+}
+
+fn handshake(tcp: std::net::TcpStream, port: u16, query: &str) -> Ws {
     tcp.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
     let url = format!("ws://127.0.0.1:{port}/api/v1/stream?{query}");
     let (ws, _) = tungstenite::client(url, tcp).expect("websocket handshake");

@@ -4,10 +4,12 @@
 //! /metrics, and the OpenAPI document against the routes.
 
 use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use fingerlab_tests::corpus::hostile;
-use fingerlab_tests::http::{Http, next_json, stream};
+use fingerlab_tests::http::{Http, next_json, stream, stream_small_buffers};
 use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
@@ -381,26 +383,77 @@ fn without_tokens_http_binds_loopback_only() {
     assert!(err.contains("loopback") && err.contains("http.listen"), "{err}");
 }
 
+/// A counter's value in `/metrics` text.
+fn metric(text: &str, name: &str) -> Option<u64> {
+    text.lines().find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
+}
+
 #[test]
-fn a_stream_client_that_stops_reading_holds_up_nobody() {
-    let server = ServerProc::start(500.0, "");
+fn a_stream_client_that_stops_reading_loses_its_own_samples_and_holds_up_nobody() {
+    // 1 024 samples of queue per client (8 192 by default): 2 s at 500 Hz, far
+    // more than a reading client falls behind on a busy machine, far less than a stalled one
+    let tmp = tempfile::tempdir().unwrap();
+    let server = ServerProc::start_with_http(&tmp.path().join("data"), tmp.path(), 500.0, "", fingerlab_tests::free_port(), "stream_queue = 1024\n");
     let h = http(&server);
-    // one client never reads; another asks for every sample
-    let mut stalled = stream(server.http_port, "rate_hz=500&frame_hz=50");
+    // one client never reads: once its connection's (small) buffers are full,
+    // the server's send to it waits and its queue overflows
+    let mut stalled = stream_small_buffers(server.http_port, "rate_hz=500&frame_hz=50");
     assert_eq!(next_json(&mut stalled)["type"], "hello");
+    // another takes every sample, reading all along
     let mut ws = stream(server.http_port, "rate_hz=500&frame_hz=50");
     assert_eq!(next_json(&mut ws)["type"], "hello");
-    let mut seqs: Vec<u64> = vec![];
-    while seqs.len() < 1500 {
-        let m = next_json(&mut ws);
-        if m["type"] == "telemetry" {
-            assert_eq!(m["dropped"], 0);
-            seqs.extend(m["seq"].as_array().unwrap().iter().map(|s| s.as_u64().unwrap()));
-        }
+    let stop = Arc::new(AtomicBool::new(false));
+    let newest = Arc::new(AtomicU64::new(0));
+    let reader = {
+        let (stop, newest) = (stop.clone(), newest.clone());
+        std::thread::spawn(move || {
+            let (mut seqs, mut dropped) = (Vec::<u64>::new(), 0u64);
+            while !stop.load(Ordering::Relaxed) {
+                let m = next_json(&mut ws);
+                if m["type"] == "telemetry" {
+                    dropped += m["dropped"].as_u64().unwrap();
+                    seqs.extend(m["seq"].as_array().unwrap().iter().map(|s| s.as_u64().unwrap()));
+                    newest.store(seqs.last().copied().unwrap_or(0), Ordering::Relaxed);
+                }
+            }
+            (seqs, dropped)
+        })
+    };
+    let dropped = || metric(&h.get("/metrics", None).text(), "fingerlab_http_stream_dropped_samples_total").expect("the drop counter in /metrics");
+    // traffic for every client, more than the kernel's buffers for the stalled
+    // connection hold (they grow to a few megabytes): a refused command is an event
+    // to every client, and a refusal names the unknown field it found, here 60 kB long
+    let long_field = format!(r#"{{"schema":1,"{}":1}}"#, "x".repeat(60_000));
+    for _ in 0..100 {
+        let body = h.cmd("gains", long_field.as_bytes(), None).json();
+        assert_eq!(body["code"], "gains.unknown_field");
+        assert!(body["message"].as_str().unwrap().len() > 60_000, "the refusal (and its event) quotes the field");
     }
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "every loop step, in order");
+    // the server's send to the stalled client now waits; its queue overflows
+    // once 1 024 more steps have come (a lag is counted when the client's turn
+    // comes again, and the server gives up on a send after 10 s)
+    let steps = h.status()["timing"]["steps"].as_u64().unwrap();
+    assert!(wait_for(Duration::from_secs(30), || h.status()["timing"]["steps"].as_u64().unwrap() > steps + 1500));
+    assert_eq!(dropped(), 0, "nothing is counted while the client's send waits");
+    // reading at last, the stalled client is told what it lost, and so is /metrics
+    let (mut told, deadline) = (0, std::time::Instant::now() + Duration::from_secs(30));
+    while told == 0 {
+        assert!(std::time::Instant::now() < deadline, "the stalled client was never told of a drop");
+        told += next_json(&mut stalled)["dropped"].as_u64().unwrap_or(0);
+    }
+    assert!(wait_for(Duration::from_secs(5), || dropped() > 0), "the drop is not in /metrics");
+    assert!(dropped() >= told);
+    // meanwhile the reading client went on, and goes on past the drop
+    assert!(wait_for(Duration::from_secs(60), || newest.load(Ordering::Relaxed) > steps + 2000), "the reading client stopped at step {}", newest.load(Ordering::Relaxed));
     let metrics = h.get("/metrics", None).text();
-    assert!(metrics.contains("fingerlab_http_stream_clients 2"), "{metrics}");
-    assert_eq!(h.status()["timing"]["telemetry_dropped"], 0, "the zenoh stream lost nothing");
-    drop(stalled);
+    assert!(metrics.contains("fingerlab_http_stream_clients 2"), "both clients are still connected: {metrics}");
+    stop.store(true, Ordering::Relaxed);
+    let (seqs, reader_dropped) = reader.join().unwrap();
+    println!("the stalled client lost {} samples; the reading one got {} in order, lost {reader_dropped}", dropped(), seqs.len());
+    assert_eq!(reader_dropped, 0, "the reading client lost samples");
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "every loop step, in order");
+    assert!(seqs.first().is_some_and(|f| *f < steps) && seqs.last().is_some_and(|l| *l > steps + 2000));
+    let t = h.status()["timing"].clone();
+    assert_eq!((t["telemetry_dropped"].as_u64(), t["recorder_dropped"].as_u64()), (Some(0), Some(0)), "the loop's own queues lost nothing: {t}");
+    println!("the stalled client's next frames report {told} samples dropped");
 }
