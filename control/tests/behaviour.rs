@@ -52,17 +52,28 @@ fn beyond_reach_saturates_then_settles_without_windup() {
 
 #[test]
 fn method_switch_mid_run_is_bumpless() {
+    // the switch at t = 15 s: mid-way through the staircase's 1.0 rad step (10-20 s), the loop settled
+    const AT: usize = 150;
     let staircase = Trajectory::staircase();
-    // the largest command change of a normal step: the staircase on `proposed`
-    let normal = simulate(&ControllerConfig::paper(Method::Proposed), &TwinParams::deterministic(), &staircase, 60.0, 0).unwrap();
-    let normal_step = normal.windows(2).map(|w| (w[1].command_pa - w[0].command_pa).abs()).fold(0.0, f64::max);
-    for to in Method::ALL {
-        let mut rig = deterministic_rig(Method::Proposed, staircase.clone());
-        let mut samples: Vec<_> = (0..150).map(|_| rig.step()).collect();
-        rig.controller_mut().set_method(to);
-        samples.extend((0..50).map(|_| rig.step()));
-        let jump = (samples[150].command_pa - samples[149].command_pa).abs();
-        assert!(jump <= normal_step, "switch to {to} jumps {jump} Pa > {normal_step} Pa");
+    for from in Method::ALL {
+        // the command's own movement around that sample when nothing is switched
+        let mut rig = deterministic_rig(from, staircase.clone());
+        let plain: Vec<_> = (0..AT + 10).map(|_| rig.step()).collect();
+        let own = plain[AT - 10..].windows(2).map(|w| (w[1].command_pa - w[0].command_pa).abs()).fold(0.0, f64::max);
+        let u = plain[AT - 1].command_pa;
+        assert!(u > 10e3, "{from}: the finger is loaded at the switch ({u} Pa)");
+        for to in Method::ALL.into_iter().filter(|m| *m != from) {
+            let mut rig = deterministic_rig(from, staircase.clone());
+            let before: Vec<_> = (0..AT).map(|_| rig.step()).collect();
+            assert_eq!(before[AT - 1], plain[AT - 1], "the same run up to the switch");
+            rig.controller_mut().set_method(to);
+            let after = rig.step();
+            // the jump at the switch, against the loop's own movement there and 1 % of the command
+            let jump = (after.command_pa - before[AT - 1].command_pa).abs();
+            let bound = own + 0.01 * u;
+            println!("{from} -> {to}: jump {jump:.1} Pa, bound {bound:.1} Pa (own movement {own:.1} Pa, command {u:.0} Pa)");
+            assert!(jump <= bound, "switch {from} -> {to} jumps {jump} Pa > {bound} Pa");
+        }
     }
 }
 
