@@ -13,9 +13,10 @@
 //!     cargo bench -p fingerlab-tests --bench http
 //!
 //! `BENCH_SECONDS` (default 60) sets each loop phase's length;
-//! `BENCH_REALTIME=1` runs every server with `[realtime] priority = 50, cpu = 1`
-//! (SCHED_FIFO and locked memory). Under `cargo test` (no `--bench` argument)
-//! it runs a 2 s smoke version.
+//! `BENCH_REALTIME=1` asks every server for `[realtime] priority = 50, cpu = 1`
+//! (SCHED_FIFO and locked memory); each phase reports the scheduling the
+//! server itself reported in its start banner (what the OS granted). Under
+//! `cargo test` (no `--bench` argument) it runs a 2 s smoke version.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -78,11 +79,12 @@ fn loop_phase(seconds: f64, clients: usize, query: &str) -> Value {
     std::thread::sleep(Duration::from_secs_f64(seconds + 0.3));
     let st = h.status();
     stop.store(true, Ordering::Relaxed);
+    let server_scheduling = server.scheduling().to_string();
     drop(server); // closes the sockets the clients read
     let per_client: Vec<(u64, u64)> = threads.into_iter().map(|t| t.join().unwrap_or((0, 0))).collect();
     let t = &st["timing"];
     json!({
-        "ws_clients": clients, "stream": query, "steps": t["steps"],
+        "scheduling": server_scheduling, "ws_clients": clients, "stream": query, "steps": t["steps"],
         "deadline_misses": t["deadline_misses"].as_u64().unwrap_or(0) - before["deadline_misses"].as_u64().unwrap_or(0),
         "lateness_p50_us": t["lateness_p50_us"], "lateness_p99_us": t["lateness_p99_us"], "lateness_max_us": t["lateness_max_us"],
         "telemetry_dropped": t["telemetry_dropped"], "recorder_dropped": t["recorder_dropped"],
@@ -132,7 +134,7 @@ fn status_load(rate: f64, seconds: f64, workers: usize) -> Value {
     let mut v = lat.lock().unwrap().clone();
     let achieved = v.len() as f64 / seconds;
     json!({
-        "requests": v.len(), "rate_asked": rate, "rate_achieved": achieved, "errors": errors.load(Ordering::Relaxed), "workers": workers,
+        "scheduling": server.scheduling(), "requests": v.len(), "rate_asked": rate, "rate_achieved": achieved, "errors": errors.load(Ordering::Relaxed), "workers": workers,
         "p50_ms": quantile(&mut v, 0.5), "p99_ms": quantile(&mut v, 0.99), "max_ms": quantile(&mut v, 1.0),
     })
 }
@@ -158,7 +160,7 @@ fn upload(points: usize, repeats: usize) -> Value {
     }
     let st = h.status();
     json!({
-        "points": points, "bytes": csv.len(), "repeats": repeats, "seconds": times.clone(),
+        "scheduling": server.scheduling(), "points": points, "bytes": csv.len(), "repeats": repeats, "seconds": times.clone(),
         "median_s": quantile(&mut times, 0.5), "deadline_misses_during": st["timing"]["deadline_misses"].as_u64().unwrap_or(0) - misses_before,
     })
 }
@@ -173,7 +175,7 @@ fn main() {
     let status = status_load(500.0, if bench { 20.0 } else { 1.0 }, 4);
     let p9 = upload(if bench { 1_000_000 } else { 10_000 }, if bench { 5 } else { 1 });
     let report = json!({
-        "realtime": extra(), "loop_no_ws": base, "p6_20_ws_clients": p6, "p6_p99_ratio": ratio(&p6), "p8_100_ws_clients_50hz": p8, "p8_p99_ratio": ratio(&p8),
+        "realtime_asked": extra(), "loop_no_ws": base, "p6_20_ws_clients": p6, "p6_p99_ratio": ratio(&p6), "p8_100_ws_clients_50hz": p8, "p8_p99_ratio": ratio(&p8),
         "p8_status_500_rps": status, "p9_http_upload": p9,
     });
     println!("{}", serde_json::to_string_pretty(&report).unwrap());

@@ -2,7 +2,13 @@
 //!
 //! P6: loop timing at 1 kHz on the twin for 60 s with recording on, without
 //!     clients and with 2 zenoh subscribers: deadline misses, wake-up lateness
-//!     p50/p99/max (from the server's own histogram), and the p99 ratio.
+//!     p50/p99/max (from the server's own histogram), and the p99 ratio. Side
+//!     by side in every phase, a bare timer thread in this process does what
+//!     the loop does with no work (sleep, then spin the last 200 us to each
+//!     absolute 1 ms deadline; the same skip-and-count on a miss, the same
+//!     histogram): its misses are the machine's, not the loop's. Each row is
+//!     labelled with the scheduling the server reported in its start banner
+//!     (what the OS granted), and the timer's with what the OS granted it.
 //! P7: telemetry latency over zenoh to another process at 1 kHz: every sample
 //!     must arrive; p50/p99 against a bare zenoh publisher process sending a
 //!     payload of the same size at the same rate, measured at the same time.
@@ -15,6 +21,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use fingerlab_server::histogram::LatencyHistogram;
 use fingerlab_tests::{ServerProc, free_port, query, status};
 use serde_json::Value;
 use zenoh::Wait;
@@ -62,8 +69,50 @@ fn quantile(v: &mut [u64], q: f64) -> u64 {
     if v.is_empty() { 0 } else { v[((v.len() as f64 * q) as usize).min(v.len() - 1)] }
 }
 
-fn run_phase(seconds: f64, subscribers: usize, extra: &str) -> Value {
-    let server = ServerProc::start(1000.0, extra);
+/// The loop's timing with no work: the same sleep-then-spin to absolute 1 ms
+/// deadlines as `fingerlab-server`'s loop thread (`rt_loop::run`, spin 200 us),
+/// the same skip-and-count on a miss and the same histogram, for `seconds`,
+/// on a thread scheduled as `rt::apply(priority, cpu)` grants.
+fn bare_timer(seconds: f64, priority: i32, cpu: Option<usize>) -> Value {
+    let scheduling = fingerlab_server::rt::apply(priority, cpu);
+    let (period, spin) = (Duration::from_millis(1), Duration::from_micros(200));
+    let lateness = LatencyHistogram::default();
+    let (mut k, mut steps, mut misses) = (0u64, 0u64, 0u64);
+    let start = Instant::now();
+    let end = start + Duration::from_secs_f64(seconds);
+    loop {
+        let deadline = start + Duration::from_nanos(1_000_000 * k);
+        if deadline >= end {
+            break;
+        }
+        let now = Instant::now();
+        if deadline > now + spin {
+            std::thread::sleep(deadline - now - spin);
+        }
+        while Instant::now() < deadline {
+            std::hint::spin_loop();
+        }
+        let late = Instant::now().saturating_duration_since(deadline);
+        lateness.record(late.as_micros() as u64);
+        if late >= period {
+            let skipped = (late.as_nanos() / period.as_nanos()) as u64;
+            misses += skipped;
+            k += skipped;
+        }
+        k += 1;
+        steps += 1;
+    }
+    serde_json::json!({
+        "scheduling": scheduling, "steps": steps, "deadline_misses": misses,
+        "lateness_p50_us": lateness.quantile(0.5), "lateness_p99_us": lateness.quantile(0.99), "lateness_max_us": lateness.max(),
+    })
+}
+
+/// A server at 1 kHz running a `seconds` run with `subscribers` zenoh
+/// subscribers, and a bare timer beside it for the same time.
+fn run_phase(seconds: f64, subscribers: usize, realtime: Option<(i32, usize)>) -> Value {
+    let extra = realtime.map(|(priority, cpu)| format!("[realtime]\npriority = {priority}\ncpu = {cpu}\n")).unwrap_or_default();
+    let server = ServerProc::start(1000.0, &extra);
     let mut sessions = vec![];
     let counts: Arc<Mutex<Vec<u64>>> = Arc::new(Mutex::new(vec![0; subscribers]));
     let mut subs = vec![];
@@ -74,17 +123,24 @@ fn run_phase(seconds: f64, subscribers: usize, extra: &str) -> Value {
         sessions.push(s);
     }
     let ctl = fingerlab_tests::session(&server.endpoint());
+    let before = status(&ctl)["timing"].clone();
     let start = format!(r#"{{"schema":1,"action":"start","duration_s":{seconds}}}"#);
     let r = query(&ctl, "fingerlab/twin/cmd/run", Some(start.as_bytes()), None);
     assert_eq!(r["ok"], true, "{r}");
+    // the timer asks for the loop's priority, on the other CPU (two spinning
+    // SCHED_FIFO threads on one CPU would delay each other)
+    let bare = std::thread::spawn(move || bare_timer(seconds, realtime.map_or(0, |r| r.0), realtime.map(|r| 1 - r.1.min(1))));
     std::thread::sleep(Duration::from_secs_f64(seconds + 0.5));
+    let bare = bare.join().unwrap();
     let st = status(&ctl);
     let t = &st["timing"];
     serde_json::json!({
-        "subscribers": subscribers, "config": extra, "steps": t["steps"], "deadline_misses": t["deadline_misses"],
+        "scheduling": server.scheduling(), "subscribers": subscribers, "steps": t["steps"],
+        "deadline_misses": t["deadline_misses"].as_u64().unwrap_or(0) - before["deadline_misses"].as_u64().unwrap_or(0),
         "lateness_p50_us": t["lateness_p50_us"], "lateness_p99_us": t["lateness_p99_us"], "lateness_max_us": t["lateness_max_us"],
         "telemetry_dropped": t["telemetry_dropped"], "recorder_dropped": t["recorder_dropped"],
         "messages_per_subscriber": *counts.lock().unwrap(),
+        "bare_timer": bare,
     })
 }
 
@@ -147,13 +203,32 @@ fn main() {
     let bench = args.iter().any(|a| a == "--bench");
     let seconds: f64 = if bench { std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(60.0) } else { 2.0 };
     let only_p7 = std::env::var("BENCH_ONLY").is_ok_and(|v| v == "p7");
-    for extra in ["", "[realtime]\npriority = 50\ncpu = 1\n"].into_iter().filter(|_| !only_p7) {
-        let quiet = run_phase(seconds, 0, extra);
-        let loaded = run_phase(seconds, 2, extra);
+    for realtime in [None, Some((50, 1))].into_iter().filter(|_| !only_p7) {
+        let quiet = run_phase(seconds, 0, realtime);
+        let loaded = run_phase(seconds, 2, realtime);
         let ratio = loaded["lateness_p99_us"].as_f64().unwrap() / quiet["lateness_p99_us"].as_f64().unwrap().max(1.0);
         println!("P6 no clients:      {quiet}");
         println!("P6 2 subscribers:   {loaded}");
         println!("P6 p99 lateness ratio (2 subscribers / none): {ratio:.2}");
+        println!("| server's report | clients | steps | misses | p50 | p99 | max | bare timer (its scheduling) | misses | p50 | p99 | max |");
+        for (row, clients) in [(&quiet, "none"), (&loaded, "2 zenoh subscribers")] {
+            let b = &row["bare_timer"];
+            let us = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| {} | {clients} | {} | {} | {:.0} us | {:.0} us | {:.1} ms | {} | {} | {:.0} us | {:.0} us | {:.1} ms |",
+                row["scheduling"].as_str().unwrap_or("?"),
+                row["steps"],
+                row["deadline_misses"],
+                us(&row["lateness_p50_us"]),
+                us(&row["lateness_p99_us"]),
+                us(&row["lateness_max_us"]) / 1e3,
+                b["scheduling"].as_str().unwrap_or("?"),
+                b["deadline_misses"],
+                us(&b["lateness_p50_us"]),
+                us(&b["lateness_p99_us"]),
+                us(&b["lateness_max_us"]) / 1e3,
+            );
+        }
     }
     let p7 = p7(seconds.min(20.0));
     println!("P7: {p7}");

@@ -8,7 +8,9 @@
 //! the trajectory to the loop, which swaps it at its next step), and the same
 //! through `fingerlab upload` (which also validates locally first); and the
 //! loop's deadline misses and lateness during the uploads. Median of 5.
-//! Under `cargo test` it runs once with 100 000 points.
+//! Under `cargo test` it runs once with 100 000 points. `P9_REALTIME=1` asks
+//! for `[realtime] priority = 50, cpu = 1`; the output names the scheduling
+//! the server reported in its start banner.
 
 use std::process::Command;
 use std::time::Instant;
@@ -35,7 +37,8 @@ fn main() {
     let (points, repeats) = if bench { (1_000_000, 5) } else { (100_000, 1) };
     let rt = std::env::var("P9_REALTIME").is_ok();
     let server = ServerProc::start(1000.0, if rt { "[realtime]\npriority = 50\ncpu = 1\n" } else { "" });
-    println!("P9 loop scheduling: {}", if rt { "SCHED_FIFO 50 on CPU 1" } else { "default" });
+    // what the server was granted, as it reported it at start (not what was asked)
+    println!("P9 loop scheduling (the server's report): {}", server.scheduling());
     let s = session(&server.endpoint());
     let text = csv(points);
     let file = server.config.with_file_name("big.csv");
