@@ -7,6 +7,15 @@ cd "$(dirname "$0")/.."
 
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2"
 
+# ---- gates first: formatting (rustfmt.toml) and lints ([workspace.lints],
+# every warning an error), so that a style slip fails in seconds, not after
+# the tests (issue 12).
+for tool in rustfmt clippy; do
+  cargo "${tool/rustfmt/fmt}" --version >/dev/null 2>&1 || rustup component add "$tool"
+done
+cargo fmt --all --check
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
 # A C++ compiler: link/tests/sketch.rs compiles the board's firmware sketch for the host.
 if ! command -v c++ >/dev/null; then
   as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"

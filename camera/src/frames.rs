@@ -76,7 +76,16 @@ pub struct FrameHeader {
 
 impl Default for FrameHeader {
     fn default() -> Self {
-        Self { seq: 0, capture_unix_ns: 0, width: 0, height: 0, pixel_format: PIXEL_RGB8, version: FRAMES_VERSION, truth_seq: u64::MAX, truth_angle_rad: f64::NAN }
+        Self {
+            seq: 0,
+            capture_unix_ns: 0,
+            width: 0,
+            height: 0,
+            pixel_format: PIXEL_RGB8,
+            version: FRAMES_VERSION,
+            truth_seq: u64::MAX,
+            truth_angle_rad: f64::NAN,
+        }
     }
 }
 
@@ -302,6 +311,7 @@ impl FrameSubscriber {
     }
 
     /// The next frame in order, if one is waiting.
+    #[expect(clippy::should_implement_trait, reason = "fallible (`Result<Option<Frame>>`): not an `Iterator`")]
     pub fn next(&mut self) -> anyhow::Result<Option<Frame>> {
         let frame = self.subscriber.receive().map_err(ipc("receive frame"))?;
         if let Some(f) = &frame {
@@ -334,7 +344,8 @@ pub struct TruthPublisher {
 impl TruthPublisher {
     /// Opens (or creates) the truth service and a publisher on it.
     pub fn new(node: &Node<ipc::Service>, cfg: &FramesConfig) -> anyhow::Result<Self> {
-        let publisher = truth_service(node, cfg)?.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(ipc("truth publisher"))?;
+        let publisher =
+            truth_service(node, cfg)?.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(ipc("truth publisher"))?;
         Ok(Self { publisher })
     }
 
@@ -450,10 +461,13 @@ mod tests {
         assert_eq!((seq, publ.sent, publ.incomplete), (None, 0, 2));
         assert!(sub.next().unwrap().is_none(), "nothing reached the subscriber");
         // and the next whole frame takes the next number: none was lost
-        assert_eq!(publ.publish(4, 2, None, |w| {
-            w.fill(3);
-            true
-        }), Some(0));
+        assert_eq!(
+            publ.publish(4, 2, None, |w| {
+                w.fill(3);
+                true
+            }),
+            Some(0)
+        );
         let f = sub.next().unwrap().expect("the whole frame");
         assert_eq!(f.payload(), &[3; 24]);
     }
@@ -466,10 +480,14 @@ mod tests {
         let mut publ = FramePublisher::new(&node, &cfg).unwrap();
         let t0 = std::time::Instant::now();
         for _ in 0..200 {
-            assert!(publ.publish(640, 480, None, |w| {
-                w.fill(7);
-                true
-            }).is_some(), "the pool never runs dry");
+            assert!(
+                publ.publish(640, 480, None, |w| {
+                    w.fill(7);
+                    true
+                })
+                .is_some(),
+                "the pool never runs dry"
+            );
         }
         assert!(t0.elapsed() < std::time::Duration::from_secs(5));
         assert_eq!((publ.sent, publ.dropped), (200, 0));
@@ -477,9 +495,9 @@ mod tests {
         let _ = sub.next().unwrap().expect("frame 198");
         let _ = sub.next().unwrap().expect("frame 199");
         publ.publish(640, 480, None, |w| {
-                w.fill(7);
-                true
-            });
+            w.fill(7);
+            true
+        });
         let f = sub.next().unwrap().expect("frame 200");
         assert_eq!(f.user_header().seq, 200);
         assert_eq!(sub.lost, 0, "counted from the first frame seen");

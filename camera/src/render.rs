@@ -258,7 +258,14 @@ impl Renderer {
     pub fn render_into(&mut self, theta_rad: f64, out: &mut FrameWriter<'_>) {
         let c = &self.config;
         let pixels = c.width * c.height;
-        assert!(out.remaining() >= pixels * BYTES_PER_PIXEL, "a {}x{} frame needs {} bytes, the writer has {}", c.width, c.height, pixels * BYTES_PER_PIXEL, out.remaining());
+        assert!(
+            out.remaining() >= pixels * BYTES_PER_PIXEL,
+            "a {}x{} frame needs {} bytes, the writer has {}",
+            c.width,
+            c.height,
+            pixels * BYTES_PER_PIXEL,
+            out.remaining()
+        );
         let copies = if c.blur_rad > 0.0 { BLUR_COPIES } else { 1 };
         let mut arcs = [Arc::new(c, theta_rad); BLUR_COPIES];
         if copies > 1 {

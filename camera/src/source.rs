@@ -70,7 +70,12 @@ impl FrameSource for Synthetic {
     }
 
     fn write(&mut self, truth: Option<&TruthMsg>, out: &mut FrameWriter<'_>) -> anyhow::Result<bool> {
-        anyhow::ensure!(out.remaining() == self.renderer.frame_len(), "frames.size: {} bytes to write, a synthetic frame has {}", out.remaining(), self.renderer.frame_len());
+        anyhow::ensure!(
+            out.remaining() == self.renderer.frame_len(),
+            "frames.size: {} bytes to write, a synthetic frame has {}",
+            out.remaining(),
+            self.renderer.frame_len()
+        );
         // before the server speaks, the finger is at rest
         let angle = truth.map_or(0.0, |t| t.angle_rad);
         self.renderer.render_into(if angle.is_finite() { angle } else { 0.0 }, out);

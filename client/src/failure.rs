@@ -80,9 +80,8 @@ impl std::error::Error for Failure {}
 /// Reads a text file, mapping errors to a [`Failure`].
 pub fn read_text(path: &Path) -> Result<String, Failure> {
     let bytes = std::fs::read(path).map_err(|e| Failure::io(path, "read", e))?;
-    String::from_utf8(bytes).map_err(|e| {
-        Failure::bad_file(path, "file.not_utf8", format!("byte {} is not valid UTF-8; files must be UTF-8 text", e.utf8_error().valid_up_to()))
-    })
+    String::from_utf8(bytes)
+        .map_err(|e| Failure::bad_file(path, "file.not_utf8", format!("byte {} is not valid UTF-8; files must be UTF-8 text", e.utf8_error().valid_up_to())))
 }
 
 /// Writes a file (creating parent folders), mapping errors to a [`Failure`].

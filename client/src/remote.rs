@@ -15,9 +15,9 @@ use std::time::Duration;
 use clap::Args;
 use fingerlab_proto::sign::{CommandProof, Key, ReplyProof, now_ms};
 use fingerlab_proto::{Command, Keys, RigId};
-use zenoh::query::{ConsolidationMode, QueryTarget};
 use serde_json::Value;
 use zenoh::Wait;
+use zenoh::query::{ConsolidationMode, QueryTarget};
 
 use crate::failure::{Exit, Failure};
 
@@ -185,10 +185,8 @@ impl Remote {
             };
             let body = sample.payload().to_bytes().into_owned();
             let Some((nonce, k)) = &expect else { return Ok(body) };
-            let proven = sample
-                .attachment()
-                .and_then(|a| serde_json::from_slice::<ReplyProof>(&a.to_bytes()).ok())
-                .is_some_and(|p| p.verify(k, key, nonce, &body));
+            let proven =
+                sample.attachment().and_then(|a| serde_json::from_slice::<ReplyProof>(&a.to_bytes()).ok()).is_some_and(|p| p.verify(k, key, nonce, &body));
             if proven {
                 return Ok(body);
             }
@@ -217,8 +215,8 @@ impl Remote {
     /// Sends a query and returns the reply's `data`, or the rig's refusal as a [`Failure`].
     pub fn query(&self, key: &str, payload: Option<Vec<u8>>, with_token: bool) -> Result<Value, Failure> {
         let bytes = self.get_raw(key, payload, with_token)?;
-        let v: Value = serde_json::from_slice(&bytes)
-            .map_err(|e| Failure::new(Exit::Internal, "rig.bad_reply", format!("{key}: the reply is not JSON: {e}")))?;
+        let v: Value =
+            serde_json::from_slice(&bytes).map_err(|e| Failure::new(Exit::Internal, "rig.bad_reply", format!("{key}: the reply is not JSON: {e}")))?;
         if v["ok"] == true {
             return Ok(v["data"].clone());
         }
@@ -256,11 +254,8 @@ impl Remote {
             .timeout(self.timeout.min(Duration::from_secs(3)))
             .wait()
             .map_err(|e| Failure::new(Exit::Unreachable, "rig.unreachable", e.to_string()))?;
-        let mut rigs: Vec<String> = replies
-            .iter()
-            .filter_map(|r| r.into_result().ok())
-            .filter_map(|s| s.key_expr().as_str().split('/').nth(1).map(str::to_string))
-            .collect();
+        let mut rigs: Vec<String> =
+            replies.iter().filter_map(|r| r.into_result().ok()).filter_map(|s| s.key_expr().as_str().split('/').nth(1).map(str::to_string)).collect();
         rigs.sort();
         rigs.dedup();
         Ok(rigs)

@@ -5,9 +5,7 @@ use std::path::Path;
 
 use fingerlab_control::identify::IdentifiedModel;
 use fingerlab_control::twin::{DisturbanceParams, Twin};
-use fingerlab_control::{
-    ControllerConfig, Finger, GainUpdate, Gains, Method, PiParams, RegulatorParams, Scenario, Trajectory, TwinParams, U_MAX_PA,
-};
+use fingerlab_control::{ControllerConfig, Finger, GainUpdate, Gains, Method, PiParams, RegulatorParams, Scenario, Trajectory, TwinParams, U_MAX_PA};
 
 use crate::cli::{ControlArgs, ReferenceArgs, TwinArgs};
 use crate::failure::{Failure, read_text};
@@ -17,9 +15,7 @@ pub const MAX_DURATION_S: f64 = 86_400.0;
 
 /// A named scenario (docs/MODEL.md §11).
 pub fn scenario(id: &str) -> Result<Scenario, Failure> {
-    Scenario::get(id).ok_or_else(|| {
-        Failure::refused("scenario.unknown", format!("unknown scenario '{id}'; the scenarios are {}", Scenario::ids().join(", ")))
-    })
+    Scenario::get(id).ok_or_else(|| Failure::refused("scenario.unknown", format!("unknown scenario '{id}'; the scenarios are {}", Scenario::ids().join(", "))))
 }
 
 /// Parses a method id.
@@ -50,13 +46,7 @@ pub fn model(path: &Path) -> Result<IdentifiedModel, Failure> {
 /// The controller configuration for `method` from the flags.
 pub fn controller(args: &ControlArgs, method: Method) -> Result<ControllerConfig, Failure> {
     let identified = args.model.as_deref().map(model).transpose()?;
-    let update = GainUpdate {
-        k: args.k,
-        lambda: args.lambda,
-        kp: args.kp,
-        kd: args.kd,
-        k_s: args.ks.or(identified.as_ref().map(|m| m.k_s)),
-    };
+    let update = GainUpdate { k: args.k, lambda: args.lambda, kp: args.kp, kd: args.kd, k_s: args.ks.or(identified.as_ref().map(|m| m.k_s)) };
     let gains = update.apply(&Gains::default()).map_err(|e| Failure::refused(e.code(), format!("--{}: {e}", flag_name(e.field()))))?;
     if !(args.dt.is_finite() && args.dt > 0.0 && args.dt <= 10.0) {
         return Err(Failure::refused("config.dt_out_of_range", format!("--dt {} s: the sample period must be in (0, 10] s", args.dt)));
@@ -77,9 +67,8 @@ pub fn twin(args: &TwinArgs, dt_s: f64) -> Result<TwinParams, Failure> {
         file => {
             let path = Path::new(file);
             let text = read_text(path)?;
-            serde_json::from_str::<DisturbanceParams>(&text).map_err(|e| {
-                Failure::bad_file(path, "disturbance.invalid", format!("line {}, column {}: {e}", e.line(), e.column()))
-            })?
+            serde_json::from_str::<DisturbanceParams>(&text)
+                .map_err(|e| Failure::bad_file(path, "disturbance.invalid", format!("line {}, column {}: {e}", e.line(), e.column())))?
         }
     };
     let hysteresis = match &args.twin_model {

@@ -39,9 +39,9 @@ fn sim_writes_the_columns_in_order_one_row_per_sample() {
     assert!(printed.contains("RMSE"), "{printed}");
     let text = std::fs::read_to_string(&out).unwrap();
     let mut lines = text.lines();
-    assert!(lines.next().unwrap().starts_with(
-        "t_s,reference_rad,angle_rad,nominal_rad,error_rad,f_rad,command_kpa,pressure_kpa,true_angle_rad,disturbance_rad"
-    ));
+    assert!(
+        lines.next().unwrap().starts_with("t_s,reference_rad,angle_rad,nominal_rad,error_rad,f_rad,command_kpa,pressure_kpa,true_angle_rad,disturbance_rad")
+    );
     assert_eq!(lines.count(), 600);
 }
 
@@ -107,8 +107,14 @@ fn bad_trajectory_files_say_file_line_and_column() {
         ("order.json", "{\"schema\":1,\"points\":[\n{\"t_s\":1,\"angle_rad\":0.1},\n{\"t_s\":1,\"angle_rad\":0.2}]}", "line 3, column 1"),
         ("bad.json", "{\"schema\":1,\"points\":[{\"t_s\":0,\"angle_rad\":0.1}", "line 1"),
     ];
-    let codes = ["trajectory.not_finite", "trajectory.time_not_increasing", "trajectory.angle_out_of_range", "trajectory.empty",
-        "trajectory.time_not_increasing", "trajectory.syntax"];
+    let codes = [
+        "trajectory.not_finite",
+        "trajectory.time_not_increasing",
+        "trajectory.angle_out_of_range",
+        "trajectory.empty",
+        "trajectory.time_not_increasing",
+        "trajectory.syntax",
+    ];
     for ((name, text, at), code) in cases.iter().zip(codes) {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
@@ -293,7 +299,6 @@ fn every_command_has_help_with_an_example() {
     let out = fingerlab(&["sim", "--no-such-flag"]);
     assert_eq!(out.status.code(), Some(2));
 }
-
 
 /// The repository's docs folder.
 fn docs() -> std::path::PathBuf {

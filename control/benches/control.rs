@@ -19,8 +19,7 @@ use fingerlab_control::{Controller, ControllerConfig, Method, Trajectory, Twin, 
 
 /// (r, y) pairs of a real closed-loop run, so the controller sees realistic states.
 fn closed_loop_inputs() -> Vec<(f64, f64)> {
-    let samples =
-        simulate(&ControllerConfig::paper(Method::Proposed), &TwinParams::default(), &Trajectory::staircase(), 60.0, 1).unwrap();
+    let samples = simulate(&ControllerConfig::paper(Method::Proposed), &TwinParams::default(), &Trajectory::staircase(), 60.0, 1).unwrap();
     samples.iter().map(|s| (s.reference_rad, s.angle_rad)).collect()
 }
 
@@ -76,11 +75,7 @@ fn p2_offline(c: &mut Criterion) {
     let mut group = c.benchmark_group("p2_compare");
     group.sample_size(20);
     group.bench_function("6_methods_x_5_seeds", |b| {
-        b.iter(|| {
-            black_box(
-                compare(&ControllerConfig::paper(Method::Proposed), &twin, &staircase, 60.0, &Method::ALL, &seeds, || {}).unwrap(),
-            )
-        })
+        b.iter(|| black_box(compare(&ControllerConfig::paper(Method::Proposed), &twin, &staircase, 60.0, &Method::ALL, &seeds, || {}).unwrap()))
     });
     group.finish();
 }

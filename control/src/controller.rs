@@ -36,14 +36,7 @@ impl ControllerConfig {
     /// Table 1's design with the paper's hysteresis shape (n = 64) for `method`.
     pub fn paper(method: Method) -> Self {
         let gains = Gains::default();
-        Self {
-            finger: Finger::default(),
-            gains,
-            method,
-            dt_s: 0.1,
-            u_max_pa: U_MAX_PA,
-            model: PiParams::paper(gains.k_s(), 64),
-        }
+        Self { finger: Finger::default(), gains, method, dt_s: 0.1, u_max_pa: U_MAX_PA, model: PiParams::paper(gains.k_s(), 64) }
     }
 }
 
@@ -214,11 +207,8 @@ impl Controller {
         // 5. the RCF loop of Fig. 3: u = B^-1(omega* - A(y_a)), y_a = N(omega*)
         let mut y_a = self.rcf.n(omega_star);
         // D9 (§6): proposed-inverse inverts the controller's own PI model exactly
-        let u_raw = if self.method.uses_inverse() {
-            self.model.inverse(omega_star / self.finger.gamma())
-        } else {
-            self.rcf.b_inv(omega_star - self.rcf.a(y_a))
-        };
+        let u_raw =
+            if self.method.uses_inverse() { self.model.inverse(omega_star / self.finger.gamma()) } else { self.rcf.b_inv(omega_star - self.rcf.a(y_a)) };
         // 6. saturation and anti-windup (D5, §5.2)
         let u = u_raw.clamp(lo, hi);
         let model_out = self.model.step(u);

@@ -104,8 +104,7 @@ impl Density {
     /// the density only shapes the weights and `K_s` is identified separately.
     pub fn raw_integral(&self) -> f64 {
         let s = self.alpha.sqrt();
-        std::f64::consts::PI.sqrt() / (2.0 * s)
-            * (libm::erf(s * (self.h_max + self.beta)) - libm::erf(s * self.beta))
+        std::f64::consts::PI.sqrt() / (2.0 * s) * (libm::erf(s * (self.h_max + self.beta)) - libm::erf(s * self.beta))
     }
 
     /// The midpoint-rule approximation of [`Density::raw_integral`] with `n` points.
@@ -235,13 +234,7 @@ impl PiModel {
             return Err(HysteresisError::ZeroGain(k_s));
         }
         let n = thresholds_pa.len();
-        Ok(Self {
-            thresholds: thresholds_pa.clone(),
-            weights: weights.clone(),
-            state: vec![0.0; n],
-            last_input: 0.0,
-            scratch: vec![(0.0, 0.0); n],
-        })
+        Ok(Self { thresholds: thresholds_pa.clone(), weights: weights.clone(), state: vec![0.0; n], last_input: 0.0, scratch: vec![(0.0, 0.0); n] })
     }
 
     /// The paper's model with gain `k_s` and `n` thresholds ([`PiParams::paper`]).
@@ -319,12 +312,7 @@ impl PiModel {
     /// The output input `u` would give now, without changing the state.
     #[inline]
     pub fn peek(&self, u: f64) -> f64 {
-        self.state
-            .iter()
-            .zip(&self.thresholds)
-            .zip(&self.weights)
-            .map(|((&s, &h), &w)| w * play(h, u, s))
-            .sum()
+        self.state.iter().zip(&self.thresholds).zip(&self.weights).map(|((&s, &h), &w)| w * play(h, u, s)).sum()
     }
 
     /// The exact inverse (`docs/MODEL.md` §1.4, beyond the paper): the input
@@ -347,9 +335,7 @@ impl PiModel {
             return u0;
         }
         let up = target > current;
-        for (slot, ((&s, &h), &w)) in
-            self.scratch.iter_mut().zip(self.state.iter().zip(&self.thresholds).zip(&self.weights))
-        {
+        for (slot, ((&s, &h), &w)) in self.scratch.iter_mut().zip(self.state.iter().zip(&self.thresholds).zip(&self.weights)) {
             *slot = if up { (s + h, w) } else { (s - h, w) };
         }
         insertion_sort(&mut self.scratch, up);

@@ -179,18 +179,9 @@ fn play_matrix(commands_pa: &[f64], thresholds: &[f64]) -> DMatrix<f64> {
 
 /// Fits the PI weights to a sweep: `commands_pa[k]` applied at sample k,
 /// `angles_rad[k]` measured at sample k.
-pub fn identify(
-    finger: &Finger,
-    commands_pa: &[f64],
-    angles_rad: &[f64],
-    options: &IdentifyOptions,
-) -> Result<IdentifiedModel, IdentifyError> {
+pub fn identify(finger: &Finger, commands_pa: &[f64], angles_rad: &[f64], options: &IdentifyOptions) -> Result<IdentifiedModel, IdentifyError> {
     if commands_pa.len() != angles_rad.len() {
-        return Err(IdentifyError::Data(format!(
-            "{} commands but {} angles",
-            commands_pa.len(),
-            angles_rad.len()
-        )));
+        return Err(IdentifyError::Data(format!("{} commands but {} angles", commands_pa.len(), angles_rad.len())));
     }
     if let Some(k) = commands_pa.iter().chain(angles_rad).position(|v| !v.is_finite()) {
         return Err(IdentifyError::Data(format!("value {k} is not finite")));
@@ -227,15 +218,7 @@ pub fn identify(
         return Err(IdentifyError::NoGain);
     }
     let fit_rmse_kpa = residual(&a, &b, &w) / (rows as f64).sqrt() / 1e3;
-    Ok(IdentifiedModel {
-        schema: 1,
-        k_s,
-        thresholds_pa: thresholds,
-        weights: w.iter().copied().collect(),
-        fit_rmse_kpa,
-        lag_samples: lag,
-        samples: rows,
-    })
+    Ok(IdentifiedModel { schema: 1, k_s, thresholds_pa: thresholds, weights: w.iter().copied().collect(), fit_rmse_kpa, lag_samples: lag, samples: rows })
 }
 
 /// The sweep command: for each amplitude, a slow triangle 0 -> A -> 0 with

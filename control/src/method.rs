@@ -41,8 +41,7 @@ impl UnknownMethod {
 
 impl Method {
     /// All methods, in the order of the paper's comparison.
-    pub const ALL: [Method; 6] =
-        [Method::Rcf, Method::CRcf, Method::CPdRcf, Method::HsCPdRcf, Method::Proposed, Method::ProposedInverse];
+    pub const ALL: [Method; 6] = [Method::Rcf, Method::CRcf, Method::CPdRcf, Method::HsCPdRcf, Method::Proposed, Method::ProposedInverse];
 
     /// The id used on every interface.
     pub fn id(self) -> &'static str {

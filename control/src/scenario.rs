@@ -68,8 +68,7 @@ pub struct Scenario {
 pub const PAPER_METHODS: [Method; 5] = [Method::Rcf, Method::CRcf, Method::CPdRcf, Method::HsCPdRcf, Method::Proposed];
 
 /// The methods of the paper's Figs. 12-17 by figure number.
-pub const METHOD_FIGURES: [(u32, Method); 5] =
-    [(12, Method::Rcf), (13, Method::Proposed), (15, Method::CRcf), (16, Method::CPdRcf), (17, Method::HsCPdRcf)];
+pub const METHOD_FIGURES: [(u32, Method); 5] = [(12, Method::Rcf), (13, Method::Proposed), (15, Method::CRcf), (16, Method::CPdRcf), (17, Method::HsCPdRcf)];
 
 /// The faulty regulators compared in `docs/RESULTS.md`: (id, what, parameters).
 /// Round magnitudes of the order of the default output disturbance, chosen
@@ -83,11 +82,7 @@ pub fn regulator_faults() -> [(&'static str, &'static str, RegulatorParams); 3] 
             RegulatorParams { gain_drift_per_s: -0.005, ..RegulatorParams::default() },
         ),
         ("regulator-offset", "a regulator 2 kPa off", RegulatorParams { offset_pa: 2_000.0, ..RegulatorParams::default() }),
-        (
-            "regulator-sticking",
-            "a regulator that sticks within a 1 kPa dead band",
-            RegulatorParams { dead_band_pa: 1_000.0, ..RegulatorParams::default() },
-        ),
+        ("regulator-sticking", "a regulator that sticks within a 1 kPa dead band", RegulatorParams { dead_band_pa: 1_000.0, ..RegulatorParams::default() }),
     ]
 }
 
@@ -108,19 +103,7 @@ impl Scenario {
             Plot::Errors => PAPER_METHODS.iter().copied().filter(|m| methods.contains(m)).collect(),
             Plot::Disturbance | Plot::None => vec![],
         };
-        Self {
-            id,
-            figure,
-            title,
-            methods,
-            plotted,
-            seeds,
-            twin,
-            reference: Trajectory::staircase(),
-            reference_name: "staircase",
-            duration_s: 60.0,
-            plot,
-        }
+        Self { id, figure, title, methods, plotted, seeds, twin, reference: Trajectory::staircase(), reference_name: "staircase", duration_s: 60.0, plot }
     }
 
     /// Every scenario, paper figures first (the readings of **D12**, `docs/MODEL.md` §11).
@@ -144,26 +127,10 @@ impl Scenario {
                 simulation_twin(),
                 Plot::Command(Method::Rcf),
             ),
-            Self::new(
-                "fig11",
-                Some(11),
-                "the output disturbance of the poor regulator",
-                vec![Method::Proposed],
-                1,
-                TwinParams::default(),
-                Plot::Disturbance,
-            ),
+            Self::new("fig11", Some(11), "the output disturbance of the poor regulator", vec![Method::Proposed], 1, TwinParams::default(), Plot::Disturbance),
         ];
         for (n, m) in METHOD_FIGURES {
-            out.push(Self::new(
-                FIGURE_IDS[(n - 9) as usize],
-                Some(n),
-                method_title(m),
-                vec![m],
-                5,
-                TwinParams::default(),
-                Plot::Angle(m),
-            ));
+            out.push(Self::new(FIGURE_IDS[(n - 9) as usize], Some(n), method_title(m), vec![m], 5, TwinParams::default(), Plot::Angle(m)));
         }
         out.sort_by_key(|s| s.figure);
         out.push(Self::new(
@@ -175,15 +142,7 @@ impl Scenario {
             TwinParams::default(),
             Plot::Errors,
         ));
-        out.push(Self::new(
-            "clean",
-            None,
-            "all methods without disturbance or noise, one frame of delay",
-            Method::ALL.to_vec(),
-            1,
-            clean_twin(),
-            Plot::None,
-        ));
+        out.push(Self::new("clean", None, "all methods without disturbance or noise, one frame of delay", Method::ALL.to_vec(), 1, clean_twin(), Plot::None));
         for (id, title, regulator) in regulator_faults() {
             let twin = TwinParams { disturbance: DisturbanceParams::none(), regulator, ..TwinParams::default() };
             out.push(Self::new(id, None, title, Method::ALL.to_vec(), 5, twin, Plot::None));

@@ -283,9 +283,9 @@ mod tests {
                 for k in 0..len {
                     let x = k as f64 / len as f64;
                     let v = match kind {
-                        0 => last + (level - last) * x,                              // ramp
-                        1 => level + 0.2 * (6.0 * x).sin(),                          // sine
-                        _ => level,                                                  // step of any size
+                        0 => last + (level - last) * x,     // ramp
+                        1 => level + 0.2 * (6.0 * x).sin(), // sine
+                        _ => level,                         // step of any size
                     };
                     r.push(v);
                 }

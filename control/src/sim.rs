@@ -113,12 +113,7 @@ pub type Rig = Simulation;
 impl Simulation {
     /// A simulation at the start of a run.
     pub fn new(controller: &ControllerConfig, twin: &TwinParams, trajectory: Trajectory, seed: u64) -> Result<Self, SimError> {
-        Ok(Self {
-            controller: Controller::new(controller)?,
-            twin: Twin::new(twin, controller.dt_s, seed)?,
-            trajectory,
-            seq: 0,
-        })
+        Ok(Self { controller: Controller::new(controller)?, twin: Twin::new(twin, controller.dt_s, seed)?, trajectory, seq: 0 })
     }
 
     /// The controller, e.g. to switch method mid-run.
@@ -152,13 +147,7 @@ pub fn sample_count(duration_s: f64, dt_s: f64) -> usize {
 }
 
 /// Runs `method` on the twin for `duration_s` and returns every sample.
-pub fn simulate(
-    controller: &ControllerConfig,
-    twin: &TwinParams,
-    trajectory: &Trajectory,
-    duration_s: f64,
-    seed: u64,
-) -> Result<Vec<Sample>, SimError> {
+pub fn simulate(controller: &ControllerConfig, twin: &TwinParams, trajectory: &Trajectory, duration_s: f64, seed: u64) -> Result<Vec<Sample>, SimError> {
     let mut run = Simulation::new(controller, twin, trajectory.clone(), seed)?;
     Ok((0..sample_count(duration_s, controller.dt_s)).map(|_| run.step()).collect())
 }
@@ -176,11 +165,7 @@ pub fn score_truth(samples: &[Sample]) -> Scores {
 }
 
 fn columns(samples: &[Sample], y: impl Fn(&Sample) -> f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    (
-        samples.iter().map(|s| s.t_s).collect(),
-        samples.iter().map(|s| s.reference_rad).collect(),
-        samples.iter().map(y).collect(),
-    )
+    (samples.iter().map(|s| s.t_s).collect(), samples.iter().map(|s| s.reference_rad).collect(), samples.iter().map(y).collect())
 }
 
 /// Open loop: applies `commands_pa` to the twin, one per sample, and returns
@@ -231,13 +216,7 @@ pub fn compare(
         for &seed in seeds {
             let config = ControllerConfig { method, ..base.clone() };
             let samples = simulate(&config, twin, trajectory, duration_s, seed)?;
-            runs.push(MethodRun {
-                method,
-                seed,
-                scores: score_measured(&samples),
-                truth_scores: score_truth(&samples),
-                samples,
-            });
+            runs.push(MethodRun { method, seed, scores: score_measured(&samples), truth_scores: score_truth(&samples), samples });
             progress();
         }
     }

@@ -97,13 +97,7 @@ impl LinearLoop {
             Tracking::ImprovedPd => k_f(g.lambda(), g.kp(), point.error_rad),
         };
         let kd_dt = g.kd() / config.dt_s;
-        Self {
-            a: (-config.dt_s / tau_p_s).exp(),
-            g: gain,
-            delay,
-            c0: 1.0 + k_f_frozen * (g.kp() + kd_dt),
-            c1: k_f_frozen * kd_dt,
-        }
+        Self { a: (-config.dt_s / tau_p_s).exp(), g: gain, delay, c0: 1.0 + k_f_frozen * (g.kp() + kd_dt), c1: k_f_frozen * kd_dt }
     }
 
     /// The characteristic polynomial's coefficients, highest power first
@@ -184,12 +178,7 @@ pub fn hysteresis_free(k_s: f64) -> PiParams {
 pub fn simulated_poles(config: &ControllerConfig, twin: &TwinParams, point: OperatingPoint, step_rad: f64, order: usize) -> Option<Vec<Complex<f64>>> {
     let hold = 30.0;
     let (a, b) = (point.angle_rad, point.angle_rad + step_rad);
-    let tr = Trajectory::new(
-        &[(0.0, 0.0), (20.0, a), (hold - 1e-6, a), (hold, b), (hold + 60.0, b)],
-        Interpolation::Linear,
-        std::f64::consts::PI,
-    )
-    .ok()?;
+    let tr = Trajectory::new(&[(0.0, 0.0), (20.0, a), (hold - 1e-6, a), (hold, b), (hold + 60.0, b)], Interpolation::Linear, std::f64::consts::PI).ok()?;
     let mut run = Simulation::new(config, twin, tr, 0).ok()?;
     let settle = (hold / config.dt_s).round() as usize;
     (0..settle).for_each(|_| {
@@ -303,10 +292,7 @@ mod tests {
             let l = LinearLoop::new(&config, tau, k_s_plant, delay, point);
             let linear = l.spectral_radius();
             let simulated = simulated_decay_rate(&config, &twin, point, 0.01, l.dynamic_order()).expect("a decay to measure");
-            assert!(
-                (simulated - linear).abs() < 1e-3,
-                "{method} d={delay} tau={tau} K_s={k_s_plant}: simulated {simulated:.4}, linearised {linear:.4}"
-            );
+            assert!((simulated - linear).abs() < 1e-3, "{method} d={delay} tau={tau} K_s={k_s_plant}: simulated {simulated:.4}, linearised {linear:.4}");
         }
     }
 

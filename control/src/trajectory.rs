@@ -246,8 +246,7 @@ impl Trajectory {
 
     /// The preset `ramp`: 0 to 1.5 rad over 30 s and back to 0 over 30 s.
     pub fn ramp() -> Self {
-        Self::new(&[(0.0, 0.0), (30.0, 1.5), (60.0, 0.0)], Interpolation::Linear, std::f64::consts::PI)
-            .expect("ramp preset is valid")
+        Self::new(&[(0.0, 0.0), (30.0, 1.5), (60.0, 0.0)], Interpolation::Linear, std::f64::consts::PI).expect("ramp preset is valid")
     }
 
     /// The preset names.
@@ -262,7 +261,6 @@ impl Trajectory {
             _ => None,
         }
     }
-
 }
 
 #[cfg(test)]
@@ -275,9 +273,7 @@ mod tests {
         let s = Trajectory::staircase();
         assert_eq!(s.duration(), 60.0);
         let at = |t| s.sample(t);
-        assert_eq!([at(0.0), at(9.9), at(10.0), at(25.0), at(35.0), at(45.0), at(55.0), at(70.0)], [
-            0.5, 0.5, 1.0, 1.5, 1.0, 0.5, 0.0, 0.0
-        ]);
+        assert_eq!([at(0.0), at(9.9), at(10.0), at(25.0), at(35.0), at(45.0), at(55.0), at(70.0)], [0.5, 0.5, 1.0, 1.5, 1.0, 0.5, 0.0, 0.0]);
     }
 
     #[test]

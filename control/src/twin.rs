@@ -241,11 +241,7 @@ impl Twin {
             return Err(TwinError::Param { name, value, allowed });
         }
         if params.delay_samples > 1000 {
-            return Err(TwinError::Param {
-                name: "delay_samples",
-                value: params.delay_samples as f64,
-                allowed: "must be <= 1000",
-            });
+            return Err(TwinError::Param { name: "delay_samples", value: params.delay_samples as f64, allowed: "must be <= 1000" });
         }
         let hysteresis = PiModel::new(&params.hysteresis_params()).map_err(TwinError::Hysteresis)?;
         let substeps = (dt_s / params.substep_s).ceil().max(1.0) as u32;
@@ -332,11 +328,7 @@ impl Twin {
 
     fn deterministic_disturbance(&self, t: f64) -> f64 {
         let d = &self.params.disturbance;
-        let sines: f64 = d
-            .sinusoids
-            .iter()
-            .map(|s| s.amplitude_rad * (2.0 * std::f64::consts::PI * s.frequency_hz * t + s.phase_rad).sin())
-            .sum();
+        let sines: f64 = d.sinusoids.iter().map(|s| s.amplitude_rad * (2.0 * std::f64::consts::PI * s.frequency_hz * t + s.phase_rad).sin()).sum();
         let steps: f64 = d.steps.iter().filter(|s| t >= s.t_s).map(|s| s.size_rad).sum();
         (self.ou + sines + steps).clamp(-d.bound_rad, d.bound_rad)
     }
@@ -451,7 +443,15 @@ mod tests {
 
     #[test]
     fn reset_is_a_fresh_twin() {
-        let run = |twin: &mut Twin| (0..50).map(|k| { let y = twin.measure(); twin.apply(1000.0 * k as f64); y }).collect::<Vec<_>>();
+        let run = |twin: &mut Twin| {
+            (0..50)
+                .map(|k| {
+                    let y = twin.measure();
+                    twin.apply(1000.0 * k as f64);
+                    y
+                })
+                .collect::<Vec<_>>()
+        };
         let mut fresh = Twin::new(&TwinParams::default(), 0.1, 9).unwrap();
         let expected = run(&mut fresh);
         let mut used = Twin::new(&TwinParams::default(), 0.1, 1).unwrap();

@@ -105,4 +105,3 @@ fn same_seed_same_run() {
     assert_eq!(run(3), run(3));
     assert_ne!(run(3), run(4));
 }
-

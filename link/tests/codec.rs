@@ -155,7 +155,12 @@ fn the_stable_fuzz_reaches_the_parsers() {
         .run(&(framed_stream(), 1usize..64), |(data, split)| {
             let o = fuzz_one(&data, split);
             let t = total.get();
-            total.set(Outcomes { decoded: t.decoded + o.decoded, host_ok: t.host_ok + o.host_ok, board_ok: t.board_ok + o.board_ok, refused: t.refused + o.refused });
+            total.set(Outcomes {
+                decoded: t.decoded + o.decoded,
+                host_ok: t.host_ok + o.host_ok,
+                board_ok: t.board_ok + o.board_ok,
+                refused: t.refused + o.refused,
+            });
             Ok(())
         })
         .unwrap();

@@ -16,9 +16,7 @@ pub struct RigId(String);
 impl RigId {
     /// Checks a rig id.
     pub fn new(id: &str) -> Result<Self, ProtoError> {
-        let ok = !id.is_empty()
-            && id.len() <= 64
-            && id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_');
+        let ok = !id.is_empty() && id.len() <= 64 && id.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_');
         if ok {
             Ok(Self(id.to_string()))
         } else {

@@ -118,15 +118,7 @@ pub struct CommandProof {
 fn command_mac(key: &Key, key_expr: &str, client: &str, host: Option<&str>, ts_ms: u64, nonce: &str, payload: &[u8]) -> HmacSha256 {
     let ts = ts_ms.to_string();
     let digest = payload_digest(payload);
-    key.mac(&[
-        b"fingerlab/cmd/v1",
-        key_expr.as_bytes(),
-        client.as_bytes(),
-        host.unwrap_or("").as_bytes(),
-        ts.as_bytes(),
-        nonce.as_bytes(),
-        digest.as_bytes(),
-    ])
+    key.mac(&[b"fingerlab/cmd/v1", key_expr.as_bytes(), client.as_bytes(), host.unwrap_or("").as_bytes(), ts.as_bytes(), nonce.as_bytes(), digest.as_bytes()])
 }
 
 impl CommandProof {
@@ -142,8 +134,7 @@ impl CommandProof {
     /// (time and replay are the verifier's: see [`ReplayGuard`]).
     pub fn verify(&self, key: &Key, key_expr: &str, payload: &[u8]) -> bool {
         let Some(mac) = unhex(&self.mac) else { return false };
-        self.v == PROOF_VERSION
-            && command_mac(key, key_expr, &self.client, self.host.as_deref(), self.ts_ms, &self.nonce, payload).verify_slice(&mac).is_ok()
+        self.v == PROOF_VERSION && command_mac(key, key_expr, &self.client, self.host.as_deref(), self.ts_ms, &self.nonce, payload).verify_slice(&mac).is_ok()
     }
 
     /// The attachment text.

@@ -301,7 +301,10 @@ mod tests {
         assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": \"0\", \"angle_rad\": 0.1}]}").code(), "trajectory.syntax");
         assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": 1e999, \"angle_rad\": 0.1}]}").code(), "trajectory.syntax");
         assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": 0, \"angle_rad\": 9}]}").code(), "trajectory.angle_out_of_range");
-        assert_eq!(err("{\"schema\": 1, \"points\": [{\"t_s\": 0, \"angle_rad\": 0}, {\"t_s\": 1e300, \"angle_rad\": 0.5}]}").code(), "trajectory.time_out_of_range");
+        assert_eq!(
+            err("{\"schema\": 1, \"points\": [{\"t_s\": 0, \"angle_rad\": 0}, {\"t_s\": 1e300, \"angle_rad\": 0.5}]}").code(),
+            "trajectory.time_out_of_range"
+        );
         let e = err("{\"schema\": 1,\n \"points\": [");
         assert_eq!((e.code(), e.line), ("trajectory.syntax", Some(2)));
     }

@@ -35,7 +35,7 @@ pub fn too_large(kind: Command, len: Option<usize>, max: usize) -> ProtoError {
     ProtoError::new(ErrorCode::Payload(kind, PayloadFault::TooLarge), format!("the payload is {size}; at most {max} bytes are accepted"))
 }
 
-fn text<'a>(kind: Command, payload: &'a [u8], max: usize) -> Result<&'a str, ProtoError> {
+fn text(kind: Command, payload: &[u8], max: usize) -> Result<&str, ProtoError> {
     if payload.len() > max {
         return Err(too_large(kind, Some(payload.len()), max));
     }
@@ -67,11 +67,10 @@ fn object(kind: Command, payload: &[u8], allow_empty: bool) -> Result<Map<String
 
 fn only_fields(kind: Command, map: &Map<String, Value>, allowed: &[&str]) -> Result<(), ProtoError> {
     match map.keys().find(|k| k.as_str() != "schema" && !allowed.contains(&k.as_str())) {
-        Some(k) => Err(ProtoError::new(
-            ErrorCode::Payload(kind, PayloadFault::UnknownField),
-            format!("unknown field '{k}'; the fields are {}", allowed.join(", ")),
-        )
-        .field(k.as_str())),
+        Some(k) => {
+            Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::UnknownField), format!("unknown field '{k}'; the fields are {}", allowed.join(", ")))
+                .field(k.as_str()))
+        }
         None => Ok(()),
     }
 }
@@ -83,7 +82,9 @@ fn number(kind: Command, map: &Map<String, Value>, name: &str) -> Result<Option<
             Some(v) if v.is_finite() => Ok(Some(v)),
             _ => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::NotFinite), format!("{name} must be a finite number")).field(name)),
         },
-        Some(other) => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a number, not {}", type_name(other))).field(name)),
+        Some(other) => {
+            Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a number, not {}", type_name(other))).field(name))
+        }
     }
 }
 
@@ -91,7 +92,9 @@ fn string<'a>(kind: Command, map: &'a Map<String, Value>, name: &str) -> Result<
     match map.get(name) {
         None => Ok(None),
         Some(Value::String(s)) => Ok(Some(s)),
-        Some(other) => Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a string, not {}", type_name(other))).field(name)),
+        Some(other) => {
+            Err(ProtoError::new(ErrorCode::Payload(kind, PayloadFault::WrongType), format!("{name} must be a string, not {}", type_name(other))).field(name))
+        }
     }
 }
 
@@ -225,7 +228,9 @@ pub fn label(text: &str) -> Result<String, ProtoError> {
         };
         return Err(ProtoError::new(
             ErrorCode::RunBadLabel,
-            format!("the label is refused: {why}; a label is 1 to {MAX_LABEL_CHARS} letters, digits, spaces and {LABEL_PUNCTUATION:?}, with no space at either end"),
+            format!(
+                "the label is refused: {why}; a label is 1 to {MAX_LABEL_CHARS} letters, digits, spaces and {LABEL_PUNCTUATION:?}, with no space at either end"
+            ),
         )
         .field("label"));
     }
@@ -236,9 +241,8 @@ pub fn label(text: &str) -> Result<String, ProtoError> {
 /// token names it): 1 to [`MAX_CLIENT_CHARS`] ASCII letters, digits and
 /// [`CLIENT_PUNCTUATION`], e.g. `ada@lab-pc`.
 pub fn client_name(text: &str) -> Result<String, ProtoError> {
-    let ok = !text.is_empty()
-        && text.len() <= MAX_CLIENT_CHARS
-        && text.bytes().all(|b| b.is_ascii_alphanumeric() || CLIENT_PUNCTUATION.as_bytes().contains(&b));
+    let ok =
+        !text.is_empty() && text.len() <= MAX_CLIENT_CHARS && text.bytes().all(|b| b.is_ascii_alphanumeric() || CLIENT_PUNCTUATION.as_bytes().contains(&b));
     if !ok {
         return Err(ProtoError::new(
             ErrorCode::ClientBadName,

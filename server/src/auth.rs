@@ -86,8 +86,13 @@ impl Refusal {
             Self::BadClientName => format!(
                 "the client or host name is refused: a name is 1 to {MAX_CLIENT_CHARS} ASCII letters, digits and {CLIENT_PUNCTUATION:?} (e.g. ada@lab-pc)"
             ),
-            Self::BadAttachment => "the query attachment must be a command proof (docs/ZENOH.md, Access) or, on a rig without tokens, JSON {\"client\": .., \"host\": ..}".into(),
-            Self::TokenInClear => "over zenoh a token is never sent: send a command proof made with it (the CLI, the Python example and the gateway do; docs/ZENOH.md, Access)".into(),
+            Self::BadAttachment => {
+                "the query attachment must be a command proof (docs/ZENOH.md, Access) or, on a rig without tokens, JSON {\"client\": .., \"host\": ..}".into()
+            }
+            Self::TokenInClear => {
+                "over zenoh a token is never sent: send a command proof made with it (the CLI, the Python example and the gateway do; docs/ZENOH.md, Access)"
+                    .into()
+            }
             Self::BadProof => "the command proof does not verify: the token is not valid for this rig, or the command was changed on the way".into(),
             Self::StaleProof => format!(
                 "the command proof is more than {} s away from this rig's clock: check both clocks (NTP), then send it again",

@@ -26,7 +26,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use fingerlab_camera::frames::{self, FrameSubscriber, FRAMES_VERSION, FramesConfig, PIXEL_RGB8, TruthMsg, TruthPublisher};
+use fingerlab_camera::frames::{self, FRAMES_VERSION, FrameSubscriber, FramesConfig, PIXEL_RGB8, TruthMsg, TruthPublisher};
 use fingerlab_proto::ProtoError;
 use fingerlab_proto::messages::CameraStatus;
 use serde::{Deserialize, Serialize};
@@ -193,7 +193,11 @@ impl CameraShared {
 
     fn take_truth(&self, last: u64) -> Option<TruthMsg> {
         let seq = self.truth_seq.load(Ordering::Acquire);
-        (seq != u64::MAX && seq != last).then(|| TruthMsg { seq, angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)), unix_ns: frames::unix_ns() })
+        (seq != u64::MAX && seq != last).then(|| TruthMsg {
+            seq,
+            angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)),
+            unix_ns: frames::unix_ns(),
+        })
     }
 
     fn write_measurement(&self, m: Measurement) {
@@ -258,7 +262,8 @@ impl CameraShared {
             return Err(ProtoError::new(ErrorCode::Invalid(o.code()), format!("the newest frame cannot calibrate: {why}")));
         };
         let base = vision::calibrate(&det);
-        self.set_base_dir(base).map_err(|e| ProtoError::new(ErrorCode::CalibrateIo, format!("cannot store the calibration in {}: {e}", self.calibration_file.display())))?;
+        self.set_base_dir(base)
+            .map_err(|e| ProtoError::new(ErrorCode::CalibrateIo, format!("cannot store the calibration in {}: {e}", self.calibration_file.display())))?;
         Ok(base)
     }
 
@@ -561,7 +566,11 @@ impl CameraProcess {
                     std::thread::sleep(Duration::from_millis(50));
                 };
                 shared.pid.store(0, Ordering::Relaxed);
-                backoff = if started.elapsed() > Duration::from_secs(10) { Duration::from_millis(500) } else { (backoff * 2).clamp(Duration::from_millis(500), Duration::from_secs(8)) };
+                backoff = if started.elapsed() > Duration::from_secs(10) {
+                    Duration::from_millis(500)
+                } else {
+                    (backoff * 2).clamp(Duration::from_millis(500), Duration::from_secs(8))
+                };
                 notify("camera.exited", format!("the camera process ended ({status}); starting it again in {:.1} s", backoff.as_secs_f64()));
                 sleep_unless(&s, backoff);
             }

@@ -668,6 +668,7 @@ mod tests {
     }
 
     #[test]
+    #[expect(clippy::field_reassign_with_default, reason = "each case is the default with one field spoilt")]
     fn bad_configs_are_refused() {
         let mut c = ServerConfig::default();
         c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];

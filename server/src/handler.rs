@@ -13,11 +13,10 @@ use std::time::{Instant, SystemTime};
 
 use crossbeam_channel::Sender;
 use fingerlab_control::{Gains, Method, Trajectory};
-use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
 pub use fingerlab_proto::Command;
+use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
 use fingerlab_proto::{
-    EventMsg, GainsMsg, Interface, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, Role, RunState, SCHEMA, SafetyState,
-    StateMsg, StatusMsg,
+    EventMsg, GainsMsg, Interface, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, Role, RunState, SCHEMA, SafetyState, StateMsg, StatusMsg,
 };
 
 use crate::auth::{Auth, Caller, Credentials};
@@ -161,8 +160,7 @@ impl Handler {
     }
 
     fn emit(&self, kind: &str, code: Option<&str>, message: String, seq: Option<u64>, state: &State) {
-        let event =
-            EventMsg { schema: SCHEMA, t_s: self.t_s(), time: now_rfc3339(), kind: kind.into(), code: code.map(str::to_string), message, seq };
+        let event = EventMsg { schema: SCHEMA, t_s: self.t_s(), time: now_rfc3339(), kind: kind.into(), code: code.map(str::to_string), message, seq };
         if let Some(c) = &state.current {
             let _ = self.recorder.send(RecorderMsg::Event { run: c.number, event: event.clone() });
         }
@@ -467,7 +465,10 @@ impl Handler {
         if let Some(camera) = self.camera.get() {
             let st = camera.status(self.stale_after());
             if !st.frames_arriving {
-                return Err(reject(ErrorCode::RunNoMeasurement, "no camera frames are arriving: start the camera process (or wait for the server to restart it)"));
+                return Err(reject(
+                    ErrorCode::RunNoMeasurement,
+                    "no camera frames are arriving: start the camera process (or wait for the server to restart it)",
+                ));
             }
             if !st.calibrated {
                 return Err(reject(ErrorCode::RunUncalibrated, "the camera is not calibrated: send cmd/calibrate with the finger at rest at 0 kPa"));
@@ -557,12 +558,8 @@ impl Handler {
                 }
             }
             LoopEvent::Tripped { trip, seq } => {
-                state.safety = SafetyState {
-                    state: "tripped".into(),
-                    reason: Some(trip.message().into()),
-                    code: Some(trip.code().into()),
-                    trips: state.safety.trips + 1,
-                };
+                state.safety =
+                    SafetyState { state: "tripped".into(), reason: Some(trip.message().into()), code: Some(trip.code().into()), trips: state.safety.trips + 1 };
                 self.emit("safety_trip", Some(trip.code()), trip.message().into(), Some(seq), &state);
             }
             LoopEvent::MethodSwitched { method, seq } => {

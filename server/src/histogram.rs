@@ -87,12 +87,7 @@ impl LatencyHistogram {
 
     /// Bucket lower edges and counts of the non-empty buckets (for /metrics).
     pub fn buckets(&self) -> Vec<(u64, u64)> {
-        self.counts
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (value(i), c.load(Ordering::Relaxed)))
-            .filter(|&(_, c)| c > 0)
-            .collect()
+        self.counts.iter().enumerate().map(|(i, c)| (value(i), c.load(Ordering::Relaxed))).filter(|&(_, c)| c > 0).collect()
     }
 }
 

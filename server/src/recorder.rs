@@ -27,10 +27,9 @@ use fingerlab_control::sim::Sample;
 use fingerlab_proto::EventMsg;
 
 use crate::telemetry::Telemetry;
-use serde::Serialize;
-use fingerlab_proto::run_csv;
 pub use fingerlab_proto::RunManifest;
-
+use fingerlab_proto::run_csv;
+use serde::Serialize;
 
 /// Control messages to the recorder (samples come on their own channel).
 #[derive(Debug)]

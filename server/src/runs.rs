@@ -29,11 +29,8 @@ impl Runs {
     /// Every run's manifest, oldest first.
     pub fn list(&self) -> Vec<RunManifest> {
         let Ok(entries) = std::fs::read_dir(&self.dir) else { return vec![] };
-        let mut out: Vec<RunManifest> = entries
-            .flatten()
-            .filter_map(|e| std::fs::read(e.path().join("manifest.json")).ok())
-            .filter_map(|b| serde_json::from_slice(&b).ok())
-            .collect();
+        let mut out: Vec<RunManifest> =
+            entries.flatten().filter_map(|e| std::fs::read(e.path().join("manifest.json")).ok()).filter_map(|b| serde_json::from_slice(&b).ok()).collect();
         out.sort_by(|a, b| a.run_id.cmp(&b.run_id));
         out
     }
@@ -65,12 +62,13 @@ impl Runs {
             "samples.csv" => "text/csv",
             "events.jsonl" => "application/jsonl",
             _ => {
-                return Err(ProtoError::new(ErrorCode::RunsNotFound, format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'"))
-                    .field("name"));
+                return Err(
+                    ProtoError::new(ErrorCode::RunsNotFound, format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'")).field("name")
+                );
             }
         };
-        let bytes = std::fs::read(self.dir.join(id).join(name))
-            .map_err(|e| ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': {name} unreadable: {e}")))?;
+        let bytes =
+            std::fs::read(self.dir.join(id).join(name)).map_err(|e| ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': {name} unreadable: {e}")))?;
         Ok((bytes, content_type))
     }
 

@@ -11,17 +11,17 @@ use fingerlab_control::{ControllerConfig, Finger, PiParams, Trajectory};
 use fingerlab_proto::{Keys, RigId};
 
 use crate::backend::BackendAngle;
-use crate::camera::{CameraAngle, CameraLink, CameraProcess, CameraShared, Notify};
 use crate::backend::{Backend, TwinBackend};
+use crate::camera::{CameraAngle, CameraLink, CameraProcess, CameraShared, Notify};
 use crate::config::{BackendKind, MeasurementKind, ServerConfig};
-use crate::serial::{LinkCounters, SerialBackend};
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
 use crate::recorder::{Recorder, RecorderMsg};
 use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
-use crate::telemetry::{Steps, TelemetryHub};
 use crate::runs::Runs;
+use crate::serial::{LinkCounters, SerialBackend};
 use crate::supervisor::Supervisor;
+use crate::telemetry::{Steps, TelemetryHub};
 use crate::zenoh_adapter::ZenohAdapter;
 
 /// The camera side of a server.
@@ -61,7 +61,11 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
     handler.set_camera(shared.clone());
     let banner = format!(
         "camera: frames over iceoryx2 on {prefix}/camera/frames, {}; {}",
-        if c.spawn { "the server runs the camera process (restarted if it dies)" } else { "expecting a camera process started separately (camera.spawn = false)" },
+        if c.spawn {
+            "the server runs the camera process (restarted if it dies)"
+        } else {
+            "expecting a camera process started separately (camera.spawn = false)"
+        },
         match shared.base_dir() {
             Some(b) => format!("calibrated base direction {b:.5} rad"),
             None if c.auto_calibrate => "calibrating on the first frame at 0 kPa".into(),

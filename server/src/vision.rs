@@ -230,8 +230,12 @@ pub fn annotated_jpeg(frame: &[u8], width: usize, height: usize, detection: Opti
     if frame.len() < want {
         return Err(VisionError::BadFrame { got: frame.len(), want, width, height });
     }
-    let mut img = image::RgbImage::from_raw(width as u32, height as u32, frame[..want].to_vec())
-        .ok_or(VisionError::BadFrame { got: frame.len(), want, width, height })?;
+    let mut img = image::RgbImage::from_raw(width as u32, height as u32, frame[..want].to_vec()).ok_or(VisionError::BadFrame {
+        got: frame.len(),
+        want,
+        width,
+        height,
+    })?;
     if let Some(d) = detection {
         let mut put = |x: f64, y: f64, c: [u8; 3]| {
             if x >= 0.0 && y >= 0.0 && (x as u32) < width as u32 && (y as u32) < height as u32 {
@@ -253,8 +257,11 @@ pub fn annotated_jpeg(frame: &[u8], width: usize, height: usize, detection: Opti
         }
     }
     let mut out = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
-        .encode_image(&img)
-        .map_err(|_| VisionError::BadFrame { got: frame.len(), want, width, height })?;
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100)).encode_image(&img).map_err(|_| VisionError::BadFrame {
+        got: frame.len(),
+        want,
+        width,
+        height,
+    })?;
     Ok(out)
 }

@@ -84,12 +84,7 @@ fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<
 
 impl ZenohAdapter {
     /// Opens the session and declares every key of the rig.
-    pub fn start(
-        cfg: &ZenohConfig,
-        keys: Keys,
-        handler: Arc<Handler>,
-        telemetry: Receiver<Telemetry>,
-    ) -> anyhow::Result<Self> {
+    pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>) -> anyhow::Result<Self> {
         let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
         handler.add_outlet(Arc::new(outlet));

@@ -90,7 +90,11 @@ fn the_loop_allocates_nothing() {
         let parts = rt_loop::run(parts);
         COUNTING.with(|c| c.set(false));
         drop(parts);
-        TRACES.with(|t| for bt in t.borrow().iter().take(4) { eprintln!("--- allocation on the loop thread:\n{bt}"); });
+        TRACES.with(|t| {
+            for bt in t.borrow().iter().take(4) {
+                eprintln!("--- allocation on the loop thread:\n{bt}");
+            }
+        });
         CALLS.with(Cell::get)
     });
     // everything the loop can be told, built here (allocation is the sender's);

@@ -27,7 +27,8 @@ fn main() {
         let csvs = std::fs::read_dir(out.path().join("runs")).expect("runs/").count();
         assert_eq!(csvs, 30, "6 methods x 5 seeds");
         assert!(out.path().join("summary.json").exists() && out.path().join("summary.md").exists());
-        let figures: Vec<String> = std::fs::read_dir(out.path().join("figures")).expect("figures/").flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        let figures: Vec<String> =
+            std::fs::read_dir(out.path().join("figures")).expect("figures/").flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
         assert!(figures.iter().any(|f| f == "errors.png") && figures.iter().any(|f| f == "errors.svg"), "{figures:?}");
     }
     times.sort_by(f64::total_cmp);

@@ -259,24 +259,33 @@ fn writer_cost(reps: usize) {
     // all four into loaned samples, sent: the path the camera takes
     let render = median_ns(reps, || {
         theta += 1e-3;
-        assert!(publ.publish(w, h, None, |out| {
-            renderer.render_into(theta, out);
-            true
-        }).is_some());
+        assert!(
+            publ.publish(w, h, None, |out| {
+                renderer.render_into(theta, out);
+                true
+            })
+            .is_some()
+        );
     });
     let zero_fill = median_ns(reps, || {
-        assert!(publ.publish(w, h, None, |out| {
-            out.fill(0);
-            true
-        }).is_some());
+        assert!(
+            publ.publish(w, h, None, |out| {
+                out.fill(0);
+                true
+            })
+            .is_some()
+        );
     });
     let through_writer = median_ns(reps, || {
-        assert!(publ.publish(w, h, None, |out| {
-            for i in 0..pixels {
-                out.push_rgb([i as u8, (i >> 8) as u8, (i >> 16) as u8]);
-            }
-            true
-        }).is_some());
+        assert!(
+            publ.publish(w, h, None, |out| {
+                for i in 0..pixels {
+                    out.push_rgb([i as u8, (i >> 8) as u8, (i >> 16) as u8]);
+                }
+                true
+            })
+            .is_some()
+        );
     });
     // the same bytes into a plain initialised slice (a Vec), for the writer's own cost
     let mut plain = vec![0u8; pixels * 3];

@@ -56,7 +56,12 @@ fn main() {
         let r = query(&s, "fingerlab/twin/cmd/lease", Some(br#"{"schema":1,"action":"release"}"#), None);
         assert_eq!(r["ok"], true, "{r}");
         let t0 = Instant::now();
-        let out = Command::new(binary("fingerlab")).args(["upload", "twin"]).arg(&file).args(["--connect", &server.endpoint(), "--client", "bench"]).output().unwrap();
+        let out = Command::new(binary("fingerlab"))
+            .args(["upload", "twin"])
+            .arg(&file)
+            .args(["--connect", &server.endpoint(), "--client", "bench"])
+            .output()
+            .unwrap();
         cli.push(t0.elapsed().as_secs_f64());
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     }

@@ -114,7 +114,11 @@ pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<()
     let m = closed_manifest(&s, &run_id, Duration::from_secs(10));
     assert_eq!((m["status"].as_str(), m["samples"].as_u64()), (Some("completed"), Some(planned)), "{m}");
     // every sample of the run is streamed; they come in order, so wait for all of them
-    assert!(wait_for(Duration::from_secs(10), || run_samples(&angles, run).len() as u64 >= planned), "streamed {} of {planned}", run_samples(&angles, run).len());
+    assert!(
+        wait_for(Duration::from_secs(10), || run_samples(&angles, run).len() as u64 >= planned),
+        "streamed {} of {planned}",
+        run_samples(&angles, run).len()
+    );
     assert_eq!(run_samples(&angles, run).len() as u64, planned);
     // the server's own record of the run: the errors scored
     let (header, rows) = recording(&s, &run_id);
@@ -217,7 +221,8 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
         wait_for(Duration::from_secs(5), || pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64().unwrap() >= trip_seq).count() >= 3),
         "no samples after the trip"
     );
-    let after: Vec<f64> = pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64().unwrap() >= trip_seq).map(|p| p["command_kpa"].as_f64().unwrap()).collect();
+    let after: Vec<f64> =
+        pressure.lock().unwrap().iter().filter(|p| p["seq"].as_u64().unwrap() >= trip_seq).map(|p| p["command_kpa"].as_f64().unwrap()).collect();
     assert!(after.iter().all(|u| *u == 0.0), "the command after the trip: {after:?}");
     let before_trip = pressure.lock().unwrap().iter().find(|p| p["seq"].as_u64() == Some(trip_seq - 1)).map(|p| p["command_kpa"].as_f64().unwrap());
     assert!(before_trip.is_some_and(|u| u > 0.0), "the step before the trip commanded {before_trip:?} kPa");
@@ -263,4 +268,3 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
     assert!(st["camera"]["camera_restarts"].as_u64().unwrap() >= 2, "{}", st["camera"]);
     Ok(())
 }
-

@@ -36,9 +36,8 @@ fn remote_commands_over_http() {
     let op = String::from_utf8(out.stdout).unwrap().trim().to_string();
     let out = Command::new(binary("fingerlab-server")).args(["hash-token", "view-token"]).output().unwrap();
     let view = String::from_utf8(out.stdout).unwrap().trim().to_string();
-    let tokens = format!(
-        "[[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{op}\"\n[[tokens]]\nname = \"vic\"\nrole = \"viewer\"\nsha256 = \"{view}\"\n"
-    );
+    let tokens =
+        format!("[[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{op}\"\n[[tokens]]\nname = \"vic\"\nrole = \"viewer\"\nsha256 = \"{view}\"\n");
     let server = ServerProc::start(50.0, &tokens);
     let h = Http::new(&server.http_url());
     let t = Some("op-token");

@@ -111,7 +111,12 @@ fn error_paths_return_their_exit_codes() {
     // (the fault comes from the name and host the CLI gives below, which then holds the lease)
     let host = std::fs::read_to_string("/etc/hostname").unwrap().trim().to_string();
     let me = serde_json::json!({"client": "ci", "host": host}).to_string();
-    let r = fingerlab_tests::query(&fingerlab_tests::session(&server.endpoint()), "fingerlab/twin/cmd/fault", Some(br#"{"schema":1,"fault":"stall_backend"}"#), Some(&me));
+    let r = fingerlab_tests::query(
+        &fingerlab_tests::session(&server.endpoint()),
+        "fingerlab/twin/cmd/fault",
+        Some(br#"{"schema":1,"fault":"stall_backend"}"#),
+        Some(&me),
+    );
     assert_eq!(r["ok"], true);
     fails(&server, &["run", "twin", "start", "--duration", "5", "--wait", "--client", "ci"], 7, "safety.backend_silent");
 }

@@ -122,7 +122,8 @@ fn the_python_example_signs_its_commands_and_takes_only_proven_replies() {
     let tokens = format!("[[tokens]]\nname = \"py\"\nrole = \"operator\"\nsha256 = \"{}\"\n", hash("py-s3cret"));
     let server = ServerProc::start(50.0, &tokens);
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/python/upload_and_run.py");
-    let run = |token: &str| Command::new("python3").args([script, "--endpoint", server.endpoint().as_str(), "--rig", "twin", "--token", token]).output().unwrap();
+    let run =
+        |token: &str| Command::new("python3").args([script, "--endpoint", server.endpoint().as_str(), "--rig", "twin", "--token", token]).output().unwrap();
     let out = run("py-s3cret");
     let said = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{said}");

@@ -216,7 +216,12 @@ fn a_web_dir_override_serves_that_folder_and_a_wrong_one_is_refused_at_start() {
     let empty = tempfile::tempdir().unwrap();
     std::fs::write(
         cfg.path().join("server.toml"),
-        format!("rig = \"twin\"\nmeasurement = \"twin\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n[http]\nlisten = \"127.0.0.1:{}\"\nweb_dir = {:?}\n", free_port(), free_port(), empty.path().display().to_string()),
+        format!(
+            "rig = \"twin\"\nmeasurement = \"twin\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n[http]\nlisten = \"127.0.0.1:{}\"\nweb_dir = {:?}\n",
+            free_port(),
+            free_port(),
+            empty.path().display().to_string()
+        ),
     )
     .unwrap();
     let out = Command::new(binary("fingerlab-server")).arg("--config").arg(cfg.path().join("server.toml")).current_dir(cwd.path()).output().unwrap();

@@ -33,11 +33,7 @@ fn repo() -> PathBuf {
 
 /// Builds the Uno image into `dir`; returns the ELF and the (flash, RAM) use.
 fn build_firmware(dir: &Path) -> (PathBuf, (u64, u64), (u64, u64)) {
-    let out = Command::new("bash")
-        .arg(repo().join("firmware/build.sh"))
-        .arg(dir)
-        .output()
-        .unwrap_or_else(|e| panic!("bash firmware/build.sh: {e}"));
+    let out = Command::new("bash").arg(repo().join("firmware/build.sh")).arg(dir).output().unwrap_or_else(|e| panic!("bash firmware/build.sh: {e}"));
     assert!(
         out.status.success(),
         "firmware/build.sh failed (scripts/test.sh installs gcc-avr, avr-libc, arduino-core-avr):\n{}{}",
@@ -156,7 +152,11 @@ fn the_firmware_image_runs_a_loop_with_the_server_and_vents_on_its_own() {
     assert!(srv.banner.iter().any(|l| l.contains("serial link on") && l.contains("board answering")), "{:?}", srv.banner);
     let s = session(&srv.endpoint());
     // the camera's first frames calibrate the vision; then a run may start
-    assert!(wait_for(Duration::from_secs(20), || status(&s)["camera"]["calibrated"] == true && status(&s)["camera"]["frames_arriving"] == true), "camera: {}", status(&s)["camera"]);
+    assert!(
+        wait_for(Duration::from_secs(20), || status(&s)["camera"]["calibrated"] == true && status(&s)["camera"]["frames_arriving"] == true),
+        "camera: {}",
+        status(&s)["camera"]
+    );
 
     // a host stall can leave the emulated board behind the clock for three
     // periods, which the server rightly trips as a silent board: that is said

@@ -174,7 +174,10 @@ fn every_route_answers() {
     assert!(wait_for(Duration::from_secs(5), || h.status()["run"]["active"] == false));
     let runs = h.get("/api/v1/runs", None).json();
     assert!(runs.as_array().unwrap().iter().any(|m| m["run_id"] == run_id.as_str() && m["label"] == "http-1"));
-    let m = h.get(&format!("/api/v1/runs/{run_id}"), None).json();
+    // the recorder closes the run's manifest after the loop has stopped it: wait for that, not a guess
+    let manifest = || h.get(&format!("/api/v1/runs/{run_id}"), None).json();
+    assert!(wait_for(Duration::from_secs(5), || manifest()["status"] == "completed"), "{}", manifest());
+    let m = manifest();
     assert_eq!((m["status"].as_str(), m["samples"].as_u64()), (Some("completed"), Some(100)));
     let csv = h.get(&format!("/api/v1/runs/{run_id}/samples.csv"), None);
     assert_eq!((csv.status, csv.content_type.as_str()), (200, "text/csv"));
@@ -445,7 +448,11 @@ fn a_stream_client_that_stops_reading_loses_its_own_samples_and_holds_up_nobody(
     assert!(wait_for(Duration::from_secs(5), || dropped() > 0), "the drop is not in /metrics");
     assert!(dropped() >= told);
     // meanwhile the reading client went on, and goes on past the drop
-    assert!(wait_for(Duration::from_secs(60), || newest.load(Ordering::Relaxed) > steps + 2000), "the reading client stopped at step {}", newest.load(Ordering::Relaxed));
+    assert!(
+        wait_for(Duration::from_secs(60), || newest.load(Ordering::Relaxed) > steps + 2000),
+        "the reading client stopped at step {}",
+        newest.load(Ordering::Relaxed)
+    );
     let metrics = h.get("/metrics", None).text();
     assert!(metrics.contains("fingerlab_http_stream_clients 2"), "both clients are still connected: {metrics}");
     stop.store(true, Ordering::Relaxed);

@@ -22,21 +22,14 @@ fn two_local_callers_without_tokens_are_distinct_and_the_refusal_says_how_to_tak
     let server = ServerProc::start(20.0, "[lease]\ntimeout_s = 30.0\n");
     let h = Http::new(&server.http_url());
     // the dashboard (HTTP, its own name) takes control
-    let r = h.post_with(
-        "/api/v1/method",
-        br#"{"schema":1,"method":"rcf"}"#,
-        &[("content-type", "application/json"), ("x-fingerlab-client", "dashboard")],
-    );
+    let r = h.post_with("/api/v1/method", br#"{"schema":1,"method":"rcf"}"#, &[("content-type", "application/json"), ("x-fingerlab-client", "dashboard")]);
     assert_eq!(r.status, 200, "{}", r.text());
     let lease = &h.status()["lease"];
     assert_eq!(lease["holder"], "dashboard");
     assert_eq!((lease["via"].as_str(), lease["host"].as_str(), lease["authenticated"].as_bool()), (Some("http"), Some("127.0.0.1"), Some(false)));
 
     // the CLI (zenoh, also local, no token) is refused with who, through what, from where, how long, and what to do
-    let out = Command::new(binary("fingerlab"))
-        .args(["method", "twin", "proposed", "--client", "ada", "--connect", &server.endpoint()])
-        .output()
-        .unwrap();
+    let out = Command::new(binary("fingerlab")).args(["method", "twin", "proposed", "--client", "ada", "--connect", &server.endpoint()]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert_eq!(out.status.code(), Some(5), "{err}");
     assert!(err.contains("error[lease.held]"), "{err}");
@@ -54,11 +47,7 @@ fn two_local_callers_without_tokens_are_distinct_and_the_refusal_says_how_to_tak
     assert_eq!(h.status()["lease"]["via"], "zenoh");
 
     // and the dashboard is now the one refused, told the same way
-    let r = h.post_with(
-        "/api/v1/method",
-        br#"{"schema":1,"method":"rcf"}"#,
-        &[("content-type", "application/json"), ("x-fingerlab-client", "dashboard")],
-    );
+    let r = h.post_with("/api/v1/method", br#"{"schema":1,"method":"rcf"}"#, &[("content-type", "application/json"), ("x-fingerlab-client", "dashboard")]);
     assert_eq!((r.status, r.json()["code"].as_str()), (409, Some("lease.held")));
     assert!(r.json()["message"].as_str().unwrap().contains(&format!("held by ada via zenoh from {host} (no token)")), "{}", r.text());
 }
@@ -123,10 +112,7 @@ fn names_that_are_not_names_are_refused_over_both_interfaces_and_change_nothing(
     assert_eq!(cmd(&s, "gains", br#"{"schema":1,"kp":-0.5}"#, Some(r#"{"client":"#))["code"], "auth.bad_attachment");
     assert_eq!(settable(&status(&s)), before);
     // the CLI checks --client before it sends anything
-    let out = Command::new(binary("fingerlab"))
-        .args(["method", "twin", "rcf", "--client", "<b>x</b>", "--connect", &server.endpoint()])
-        .output()
-        .unwrap();
+    let out = Command::new(binary("fingerlab")).args(["method", "twin", "rcf", "--client", "<b>x</b>", "--connect", &server.endpoint()]).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("error[client.bad_name]"), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(settable(&status(&s)), before);
 }

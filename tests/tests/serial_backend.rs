@@ -243,7 +243,8 @@ fn each_link_fault_trips() -> Result<(), Stalled> {
         assert_eq!(st["run"]["active"], false);
         assert_eq!(st["safety"]["code"], code);
         assert!(st["link"][counter].as_u64().unwrap() > before, "{fault}: {counter} not counted: {}", st["link"]);
-        let after = |w: &Watch| w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip).map(|m| m["command_kpa"].clone()).collect::<Vec<_>>();
+        let after =
+            |w: &Watch| w.pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip).map(|m| m["command_kpa"].clone()).collect::<Vec<_>>();
         assert!(wait_for(Duration::from_secs(5), || after(&w).len() >= 3), "{fault}: no samples after the trip");
         assert!(after(&w).iter().all(|u| *u == 0.0), "{fault}: a command above 0 kPa after the trip: {:?}", after(&w));
         println!("{fault}: last answered step {last}, {code} at step {trip}");

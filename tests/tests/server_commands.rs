@@ -51,7 +51,10 @@ fn writes_need_an_operator_token_and_the_lease() {
     let tokens = format!(
         "[[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"bob\"\nrole = \"operator\"\nsha256 = \"{}\"\n\
          [[tokens]]\nname = \"vic\"\nrole = \"viewer\"\nsha256 = \"{}\"\n[[tokens]]\nname = \"root\"\nrole = \"admin\"\nsha256 = \"{}\"\n",
-        hash("ada-token"), hash("bob-token"), hash("vic-token"), hash("root-token")
+        hash("ada-token"),
+        hash("bob-token"),
+        hash("vic-token"),
+        hash("root-token")
     );
     let server = ServerProc::start(20.0, &tokens);
     assert!(server.banner.iter().any(|l| l.contains("4 access token(s)")), "{:?}", server.banner);

@@ -45,8 +45,7 @@ fn a_missing_or_occluded_marker_is_refused_with_a_reason() {
     let e = detect(&r.frame(0.0), w, h, &VisionConfig::default()).unwrap_err();
     assert_eq!(e.code(), "vision.marker_missing", "{e}");
     // partly hidden: too small
-    let mut cfg = RenderConfig::default();
-    cfg.occlusion = Some((0, 0, 175, 480));
+    let cfg = RenderConfig { occlusion: Some((0, 0, 175, 480)), ..RenderConfig::default() };
     let mut r = Renderer::new(cfg, 1);
     let vision = VisionConfig { min_pixels: 1500, ..VisionConfig::default() };
     let e = detect(&r.frame(0.0), w, h, &vision).unwrap_err();

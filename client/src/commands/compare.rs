@@ -119,17 +119,10 @@ impl Plan {
 
     /// Runs every method on every seed.
     pub fn simulate(&self, base: &ControllerConfig, progress: impl FnMut()) -> Result<Vec<Entry>, Failure> {
-        let runs = compare(base, &self.twin, &self.reference.0, self.duration_s, &self.methods, &self.seeds, progress)
-            .map_err(super::refused)?;
+        let runs = compare(base, &self.twin, &self.reference.0, self.duration_s, &self.methods, &self.seeds, progress).map_err(super::refused)?;
         Ok(runs
             .into_iter()
-            .map(|r| Entry {
-                name: r.method.id().into(),
-                description: r.method.paper_name().into(),
-                method: Some(r.method),
-                seed: r.seed,
-                samples: r.samples,
-            })
+            .map(|r| Entry { name: r.method.id().into(), description: r.method.paper_name().into(), method: Some(r.method), seed: r.seed, samples: r.samples })
             .collect())
     }
 
@@ -220,10 +213,8 @@ pub fn summaries(entries: &[Entry]) -> Vec<MethodSummary> {
         .iter()
         .map(|&name| {
             let group: Vec<&Entry> = entries.iter().filter(|e| e.name == name).collect();
-            let per_seed = group
-                .iter()
-                .map(|e| SeedScores { seed: e.seed, scores: score_measured(&e.samples), truth_scores: score_truth(&e.samples) })
-                .collect();
+            let per_seed =
+                group.iter().map(|e| SeedScores { seed: e.seed, scores: score_measured(&e.samples), truth_scores: score_truth(&e.samples) }).collect();
             MethodSummary::named(name.to_string(), group[0].description.clone(), per_seed)
         })
         .collect()

@@ -41,11 +41,7 @@ pub(crate) fn gains_of(status: &Value) -> Result<Gains, Failure> {
 }
 
 fn one_line_status(rig: &str, s: &Value) -> String {
-    let run = if s["run"]["active"] == true {
-        format!("running {}", s["run"]["run_id"].as_str().unwrap_or("?"))
-    } else {
-        "idle".to_string()
-    };
+    let run = if s["run"]["active"] == true { format!("running {}", s["run"]["run_id"].as_str().unwrap_or("?")) } else { "idle".to_string() };
     let lease = s["lease"]["description"].as_str().map(|h| format!(", control: {h}")).unwrap_or_default();
     let safety = match s["safety"]["state"].as_str() {
         Some("ok") => "safe: ok".to_string(),
@@ -104,9 +100,10 @@ pub fn watch(args: &WatchArgs) -> Result<(), Failure> {
     let keys = rig(&args.rig)?;
     let (tx, rx) = mpsc::channel::<(bool, Value)>();
     let angle_key = keys.angle();
-    let session = remote.session.as_ref().ok_or_else(|| {
-        Failure::refused("watch.needs_zenoh", "watch streams over zenoh (--connect); over HTTP open ws://HOST/api/v1/stream (docs/HTTP.md)")
-    })?;
+    let session = remote
+        .session
+        .as_ref()
+        .ok_or_else(|| Failure::refused("watch.needs_zenoh", "watch streams over zenoh (--connect); over HTTP open ws://HOST/api/v1/stream (docs/HTTP.md)"))?;
     let sub = session
         .declare_subscriber(format!("{}/*", keys.angle().trim_end_matches("/angle")))
         .callback(move |sample| {

@@ -24,6 +24,11 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     let commands = sweep_commands(&amplitudes, args.ramp_s, args.dt);
     let samples = open_loop(&twin, &commands, args.dt, args.seed).map_err(super::refused)?;
     write_file(&args.out, run_csv::to_csv(&samples))?;
-    println!("{} samples of sweeps ({} kPa) written to {}", samples.len(), args.amplitudes_kpa.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(", "), args.out.display());
+    println!(
+        "{} samples of sweeps ({} kPa) written to {}",
+        samples.len(),
+        args.amplitudes_kpa.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(", "),
+        args.out.display()
+    );
     Ok(())
 }

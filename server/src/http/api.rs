@@ -5,8 +5,8 @@
 //! OpenAPI annotation and is registered once, in [`routes`], which yields the
 //! router and the document together.
 
-use fingerlab_proto::ErrorCode;
 use axum::body::Body;
+use fingerlab_proto::ErrorCode;
 use std::net::SocketAddr;
 
 use axum::extract::{ConnectInfo, Path, Query, State, WebSocketUpgrade};
@@ -22,8 +22,8 @@ use utoipa_axum::routes;
 
 use super::reply::{self, check_origin, credentials, error, ok_json, read_body};
 use super::{AppState, metrics, stream};
-use fingerlab_proto::{Command, Interface, Role};
 use fingerlab_proto::RunManifest;
+use fingerlab_proto::{Command, Interface, Role};
 
 /// The API's OpenAPI description (paths are added by [`routes`]).
 #[derive(utoipa::OpenApi)]
@@ -235,10 +235,7 @@ struct Bound {
 
 /// The bounds of control.md section 4 as control writes them, for the dashboard's in-page check.
 fn gain_bounds() -> Vec<Bound> {
-    fingerlab_control::gains::BOUNDS
-        .iter()
-        .map(|b| Bound { field: b.field, min: b.min, min_inclusive: b.min_inclusive, max: b.max, rule: b.rule })
-        .collect()
+    fingerlab_control::gains::BOUNDS.iter().map(|b| Bound { field: b.field, min: b.min, min_inclusive: b.min_inclusive, max: b.max, rule: b.rule }).collect()
 }
 
 /// What the dashboard checks before it sends anything.
@@ -290,9 +287,9 @@ async fn get_presets() -> Response {
 async fn get_preset(Path(name): Path<String>) -> Response {
     match Trajectory::preset(&name) {
         Some(t) => reply::json(StatusCode::OK, fingerlab_proto::trajectory::to_json(&t)),
-        None => error(
-            &ProtoError::new(ErrorCode::PresetUnknown, format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"),
-        ),
+        None => {
+            error(&ProtoError::new(ErrorCode::PresetUnknown, format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"))
+        }
     }
 }
 
@@ -439,4 +436,3 @@ async fn get_openapi(State(app): State<AppState>) -> Response {
 pub async fn not_found(uri: axum::http::Uri) -> Response {
     error(&ProtoError::new(ErrorCode::HttpNotFound, format!("no route {}; see /api/v1/openapi.json", uri.path())))
 }
-

@@ -99,11 +99,7 @@ fn file_response(path: &str, file: rust_embed::EmbeddedFile, headers: &HeaderMap
 
 /// Text types say their charset (the build writes UTF-8).
 fn content_type(mime: &str) -> String {
-    if mime.starts_with("text/") || mime == "application/javascript" || mime == "image/svg+xml" {
-        format!("{mime}; charset=utf-8")
-    } else {
-        mime.to_string()
-    }
+    if mime.starts_with("text/") || mime == "application/javascript" || mime == "image/svg+xml" { format!("{mime}; charset=utf-8") } else { mime.to_string() }
 }
 
 fn hex(bytes: &[u8]) -> String {

@@ -36,7 +36,13 @@ pub fn render(app: &App) -> String {
     metric(&mut out, "fingerlab_loop_deadline_misses_total", "counter", "Deadlines missed by more than one period.", s.deadline_misses.load(Ordering::Relaxed));
     metric(&mut out, "fingerlab_loop_lateness_max_seconds", "gauge", "Largest wake-up lateness since start.", h.max() as f64 * 1e-6);
     metric(&mut out, "fingerlab_loop_rate_hz", "gauge", "Loop rate.", app.config.rate_hz);
-    metric(&mut out, "fingerlab_telemetry_dropped_total", "counter", "Samples the telemetry publisher could not take.", s.telemetry_dropped.load(Ordering::Relaxed));
+    metric(
+        &mut out,
+        "fingerlab_telemetry_dropped_total",
+        "counter",
+        "Samples the telemetry publisher could not take.",
+        s.telemetry_dropped.load(Ordering::Relaxed),
+    );
     metric(&mut out, "fingerlab_recorder_dropped_total", "counter", "Samples the recorder could not take.", s.recorder_dropped.load(Ordering::Relaxed));
     metric(&mut out, "fingerlab_events_dropped_total", "counter", "Loop events that could not be queued.", s.events_dropped.load(Ordering::Relaxed));
     metric(&mut out, "fingerlab_safety_trips_total", "counter", "Safety trips (estop, watchdogs) since start.", status.state.safety.trips);
@@ -62,7 +68,13 @@ pub fn render(app: &App) -> String {
     }
     let hub = &app.hub;
     metric(&mut out, "fingerlab_http_stream_clients", "gauge", "WebSocket stream clients connected now.", hub.clients.load(Ordering::Relaxed));
-    metric(&mut out, "fingerlab_http_stream_connections_total", "counter", "WebSocket stream connections since start.", hub.connections.load(Ordering::Relaxed));
+    metric(
+        &mut out,
+        "fingerlab_http_stream_connections_total",
+        "counter",
+        "WebSocket stream connections since start.",
+        hub.connections.load(Ordering::Relaxed),
+    );
     metric(
         &mut out,
         "fingerlab_http_stream_dropped_samples_total",

@@ -39,8 +39,8 @@ use tower_http::timeout::TimeoutLayer;
 use crate::config::{HttpConfig, ServerConfig};
 use crate::handler::Handler;
 use crate::rt_loop::LoopShared;
-use crate::telemetry::Telemetry;
 use crate::runs::Runs;
+use crate::telemetry::Telemetry;
 use dashboard::Source;
 use stream::StreamHub;
 
@@ -114,10 +114,8 @@ pub fn router(app: AppState) -> (axum::Router, utoipa::openapi::OpenApi) {
         Source::Embedded => router.fallback(dashboard::embedded),
         Source::Dir(dir) => router.fallback_service(ServeDir::new(dir).not_found_service(api::not_found.into_service())),
     };
-    let router = router.with_state(app.clone()).layer(TimeoutLayer::with_status_code(
-        StatusCode::REQUEST_TIMEOUT,
-        Duration::from_secs_f64(cfg.request_timeout_s),
-    ));
+    let router =
+        router.with_state(app.clone()).layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, Duration::from_secs_f64(cfg.request_timeout_s)));
     (with_security_headers(with_cors(router, cfg)), openapi)
 }
 
@@ -142,12 +140,11 @@ fn with_cors(router: axum::Router, cfg: &HttpConfig) -> axum::Router {
         return router;
     }
     let origins: Vec<HeaderValue> = cfg.cors_origins.iter().filter_map(|o| HeaderValue::from_str(o).ok()).collect();
-    router.layer(
-        CorsLayer::new()
-            .allow_origin(AllowOrigin::list(origins))
-            .allow_methods([Method::GET, Method::POST])
-            .allow_headers([axum::http::header::AUTHORIZATION, axum::http::header::CONTENT_TYPE, HeaderName::from_static(reply::CLIENT_HEADER)]),
-    )
+    router.layer(CorsLayer::new().allow_origin(AllowOrigin::list(origins)).allow_methods([Method::GET, Method::POST]).allow_headers([
+        axum::http::header::AUTHORIZATION,
+        axum::http::header::CONTENT_TYPE,
+        HeaderName::from_static(reply::CLIENT_HEADER),
+    ]))
 }
 
 impl HttpAdapter {

@@ -4,10 +4,10 @@
 //! statuses. Bodies are the zenoh [`Reply`] itself, so an error is
 //! `{schema, ok: false, code, message, field}` over both interfaces.
 
-use fingerlab_proto::ErrorCode;
 use axum::body::Body;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use fingerlab_proto::ErrorCode;
 use fingerlab_proto::{ProtoError, Reply};
 
 use crate::auth::Credentials;
@@ -73,10 +73,7 @@ pub fn check_origin(headers: &HeaderMap, cfg: &HttpConfig) -> Result<(), ProtoEr
     if same || cfg.cors_origins.iter().any(|o| o == origin) {
         return Ok(());
     }
-    Err(ProtoError::new(
-        ErrorCode::HttpCrossOrigin,
-        format!("requests from a page at {origin} are refused; add the origin to http.cors_origins to allow it"),
-    ))
+    Err(ProtoError::new(ErrorCode::HttpCrossOrigin, format!("requests from a page at {origin} are refused; add the origin to http.cors_origins to allow it")))
 }
 
 /// Reads a body of at most `max` bytes. A longer one is read to its end (up

@@ -114,7 +114,7 @@ fn positive(name: &str, v: Option<&str>, default: f64, max: f64) -> Result<f64, 
             if name == "frame_hz" { ErrorCode::StreamBadFrame } else { ErrorCode::StreamBadRate },
             format!("{name} = '{text}' must be a number in (0, {max}]"),
         )
-            .field(name)),
+        .field(name)),
     }
 }
 

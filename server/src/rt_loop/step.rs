@@ -35,6 +35,9 @@ pub struct StepOutput {
     pub overrun: u32,
 }
 
+/// What [`LoopState::into_parts`] hands back for teardown.
+pub type LoopParts = (Box<dyn Backend>, Box<dyn MeasurementSource>, Controller, Box<Trajectory>, Supervisor);
+
 /// Everything the loop decides with, between steps.
 pub struct LoopState {
     backend: Box<dyn Backend>,
@@ -62,20 +65,14 @@ impl LoopState {
     }
 
     /// The parts back, for teardown outside the loop.
-    pub fn into_parts(self) -> (Box<dyn Backend>, Box<dyn MeasurementSource>, Controller, Box<Trajectory>, Supervisor) {
+    pub fn into_parts(self) -> LoopParts {
         (self.backend, self.source, self.controller, self.trajectory, self.supervisor)
     }
 
     /// Loop step `seq`: `missed` says the thread woke a period or more late;
     /// `commands` are those that arrived since the last step (applied in
     /// order, between samples); events go to `events` as they happen.
-    pub fn step(
-        &mut self,
-        seq: u64,
-        missed: bool,
-        commands: impl IntoIterator<Item = LoopCmd>,
-        events: &mut impl FnMut(LoopEvent),
-    ) -> StepOutput {
+    pub fn step(&mut self, seq: u64, missed: bool, commands: impl IntoIterator<Item = LoopCmd>, events: &mut impl FnMut(LoopEvent)) -> StepOutput {
         // 1. commands, between samples
         let mut trip: Option<Trip> = self.supervisor.deadline(missed);
         let mut stop: Option<StopReason> = None;
@@ -171,14 +168,8 @@ impl LoopState {
         // 4. act
         let _ = self.backend.apply(u);
         self.u_prev = u;
-        let telemetry = Telemetry {
-            seq,
-            t_s: seq as f64 * self.dt,
-            run: run_tag,
-            sample,
-            has_pressure: reading.pressure_pa.is_some(),
-            has_truth: reading.truth.is_some(),
-        };
+        let telemetry =
+            Telemetry { seq, t_s: seq as f64 * self.dt, run: run_tag, sample, has_pressure: reading.pressure_pa.is_some(), has_truth: reading.truth.is_some() };
         if let (Some(_), Some(a)) = (run_tag, self.active.as_mut()) {
             a.samples += 1;
             if a.samples >= a.planned {
@@ -258,7 +249,10 @@ mod tests {
         ev.clear();
         let o = s.step(6, false, [LoopCmd::Estop], &mut |e| ev.push(e));
         assert_eq!((o.telemetry.sample.command_pa, o.telemetry.run), (0.0, None));
-        assert!(matches!(ev[..], [LoopEvent::Tripped { trip: Trip::Estop, seq: 6 }, LoopEvent::RunStopped { reason: StopReason::Tripped(Trip::Estop), .. }]), "{ev:?}");
+        assert!(
+            matches!(ev[..], [LoopEvent::Tripped { trip: Trip::Estop, seq: 6 }, LoopEvent::RunStopped { reason: StopReason::Tripped(Trip::Estop), .. }]),
+            "{ev:?}"
+        );
     }
 
     #[test]
@@ -271,9 +265,14 @@ mod tests {
         assert!(ev.iter().any(|e| matches!(e, LoopEvent::Tripped { trip: Trip::DeadlineMissed, .. })), "{ev:?}");
         assert_eq!(outs.last().unwrap().telemetry.sample.command_pa, 0.0);
         ev.clear();
-        let o = s.step(4, false, [LoopCmd::Start { run: 2, seed: 1, samples: 10 }, LoopCmd::Stop, LoopCmd::Start { run: 3, seed: 1, samples: 10 }], &mut |e| ev.push(e));
+        let o = s.step(4, false, [LoopCmd::Start { run: 2, seed: 1, samples: 10 }, LoopCmd::Stop, LoopCmd::Start { run: 3, seed: 1, samples: 10 }], &mut |e| {
+            ev.push(e)
+        });
         assert_eq!(o.telemetry.run, Some(3));
-        assert!(matches!(ev[..], [LoopEvent::RunStarted { run: 2, .. }, LoopEvent::RunStopped { run: 2, samples: 0, .. }, LoopEvent::RunStarted { run: 3, .. }]), "{ev:?}");
+        assert!(
+            matches!(ev[..], [LoopEvent::RunStarted { run: 2, .. }, LoopEvent::RunStopped { run: 2, samples: 0, .. }, LoopEvent::RunStarted { run: 3, .. }]),
+            "{ev:?}"
+        );
     }
 
     #[test]

@@ -68,7 +68,13 @@ fn settings(s: &Studies) -> String {
 /// `compare`'s table for a plan, with its command and intro.
 pub fn scenario_table(run: &PlanRun, with_figure: bool) -> String {
     let Some(sc) = run.plan.scenario.as_ref() else { return String::new() };
-    let mut out = format!("`{}`\n\n{}\n{}\n\n{}", compare_command(sc.id), run.plan.intro(&fingerlab_control::ControllerConfig::paper(Method::Proposed)), table_legend(), markdown_table(&run.summaries));
+    let mut out = format!(
+        "`{}`\n\n{}\n{}\n\n{}",
+        compare_command(sc.id),
+        run.plan.intro(&fingerlab_control::ControllerConfig::paper(Method::Proposed)),
+        table_legend(),
+        markdown_table(&run.summaries)
+    );
     if with_figure {
         if let Some(stem) = paper_figure_stem(sc) {
             out.push_str(&format!("\n![Fig. {} analogue](figures/{stem}.png)\n", sc.figure.unwrap_or(0)));

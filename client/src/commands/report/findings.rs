@@ -55,9 +55,7 @@ pub fn improved_pd_wins(s: &Studies) -> Vec<&fingerlab_control::robustness::Grid
     s.grid
         .iter()
         .filter(|c| c.method == Proposed)
-        .filter(|c| {
-            s.cell(HsCPdRcf, c.delay, c.tau_p_s, c.ratio).is_some_and(|h| vibrates_less(c.vibration_rad, h.vibration_rad))
-        })
+        .filter(|c| s.cell(HsCPdRcf, c.delay, c.tau_p_s, c.ratio).is_some_and(|h| vibrates_less(c.vibration_rad, h.vibration_rad)))
         .collect()
 }
 
@@ -120,7 +118,13 @@ pub fn findings(s: &Studies) -> Vec<Finding> {
     let (sc, sh) = (clean.mean(CPdRcf, "mean_settling_time_s"), clean.mean(HsCPdRcf, "mean_settling_time_s"));
     out.push(Finding {
         claim: "Considering the hysteresis (K_s in D~ and A) tracks better: Hs-C-PD-RCF against C-PD-RCF (Figs. 16-17)",
-        verdict: if h < c && sh < sc { Verdict::Reproduced } else if h > c && sh > sc { Verdict::Reversed } else { Verdict::NotReproduced },
+        verdict: if h < c && sh < sc {
+            Verdict::Reproduced
+        } else if h > c && sh > sc {
+            Verdict::Reversed
+        } else {
+            Verdict::NotReproduced
+        },
         numbers: format!(
             "RMSE against the truth {} (`hs-c-pd-rcf`) against {} (`c-pd-rcf`) rad (`fig18`); mean 5 % settling {} against {} s (`clean`)",
             short(h),
@@ -177,12 +181,7 @@ pub fn findings(s: &Studies) -> Vec<Finding> {
 
     // 6. the proposed method is best
     let best = PAPER_METHODS.iter().copied().min_by(|&a, &b| rmse(fig18, a).total_cmp(&rmse(fig18, b))).unwrap_or(Proposed);
-    let second = PAPER_METHODS
-        .iter()
-        .copied()
-        .filter(|&m| m != Proposed)
-        .min_by(|&a, &b| rmse(fig18, a).total_cmp(&rmse(fig18, b)))
-        .unwrap_or(HsCPdRcf);
+    let second = PAPER_METHODS.iter().copied().filter(|&m| m != Proposed).min_by(|&a, &b| rmse(fig18, a).total_cmp(&rmse(fig18, b))).unwrap_or(HsCPdRcf);
     let paired: Vec<bool> = fig18
         .runs(Proposed)
         .zip(fig18.runs(second))

@@ -132,15 +132,7 @@ impl Studies {
                 let twin = TwinParams { delay_samples: delay, tau_p_s, k_s: k_s_plant, ..TwinParams::deterministic() };
                 let gain_only = TwinParams { hysteresis: Some(hysteresis_free(k_s_plant)), ..twin.clone() };
                 let fit = |t: &TwinParams| simulated_decay_rate(&config, t, OperatingPoint::default(), 0.01, l.dynamic_order());
-                DecayCheck {
-                    method,
-                    delay,
-                    tau_p_s,
-                    k_s_plant,
-                    linear: l.spectral_radius(),
-                    gain_only: fit(&gain_only),
-                    with_hysteresis: fit(&twin),
-                }
+                DecayCheck { method, delay, tau_p_s, k_s_plant, linear: l.spectral_radius(), gain_only: fit(&gain_only), with_hysteresis: fit(&twin) }
             })
             .collect();
         let staircase = Trajectory::staircase();
