@@ -105,11 +105,6 @@ pub struct Simulation {
     seq: u64,
 }
 
-/// The old name of [`Simulation`], kept only so that code not yet moved to
-/// the new name still builds; "rig" means a machine on the network.
-#[doc(hidden)]
-pub type Rig = Simulation;
-
 impl Simulation {
     /// A simulation at the start of a run.
     pub fn new(controller: &ControllerConfig, twin: &TwinParams, trajectory: Trajectory, seed: u64) -> Result<Self, SimError> {

@@ -1,11 +1,11 @@
 //! Behaviour of the loop on the twin (issue: control core, "Behaviour on the twin").
 
 use fingerlab_control::identify::{IdentifyOptions, identify, sweep_commands};
-use fingerlab_control::sim::{Rig, open_loop, simulate};
+use fingerlab_control::sim::{Simulation, open_loop, simulate};
 use fingerlab_control::{ControllerConfig, Interpolation, Method, PiModel, Trajectory, TwinParams, U_MAX_PA};
 
-fn deterministic_rig(method: Method, trajectory: Trajectory) -> Rig {
-    Rig::new(&ControllerConfig::paper(method), &TwinParams::deterministic(), trajectory, 0).unwrap()
+fn deterministic_rig(method: Method, trajectory: Trajectory) -> Simulation {
+    Simulation::new(&ControllerConfig::paper(method), &TwinParams::deterministic(), trajectory, 0).unwrap()
 }
 
 #[test]

@@ -8,7 +8,10 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use super::compare::{recorded, write_comparison};
-use super::remote::{fetch_run, gains_of, reference_payload, run_outcome, start_run, wait_for_run};
+use super::gains::gains_of;
+use super::run::{run_outcome, start_run, wait_for_run};
+use super::runs::fetch_run;
+use super::upload::reference_payload;
 use crate::cli::ExperimentArgs;
 use crate::failure::{Failure, read_text};
 use crate::remote::{Remote, rig};
