@@ -1,5 +1,5 @@
 //! The frame transport between the camera process and the server
-//! (system.md, Processes): two iceoryx2 publish-subscribe services under one
+//! (docs/ARCHITECTURE.md, Processes): two iceoryx2 publish-subscribe services under one
 //! prefix (`fingerlab/<rig>` by default). ("Link" is the serial protocol of
 //! the `fingerlab-link` crate; this is "frames".)
 //!

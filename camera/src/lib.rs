@@ -1,4 +1,4 @@
-//! `fingerlab-camera`: the camera side of the rig (system.md, Processes).
+//! `fingerlab-camera`: the camera side of the rig (docs/ARCHITECTURE.md, Processes).
 //! Frame sources behind one trait ([`source`]): the synthetic renderer of the
 //! twin ([`render`]), image replay, and a V4L2 device behind the `v4l2`
 //! feature; the iceoryx2 frame transport to the server ([`frames`]); and the camera

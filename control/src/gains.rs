@@ -71,7 +71,7 @@ impl GainError {
     }
 }
 
-/// One gain's admissible range (control.md section 4) as data: the one place
+/// One gain's admissible range (docs/MODEL.md §4) as data: the one place
 /// the bounds are written, read by [`Gains::new`] and shown to users (the
 /// dashboard checks a field against it before it sends anything).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -84,7 +84,7 @@ pub struct GainBound {
     pub min_inclusive: bool,
     /// Upper bound (never admissible itself).
     pub max: Option<f64>,
-    /// The rule as written in control.md section 4.
+    /// The rule as written in docs/MODEL.md §4.
     pub rule: &'static str,
 }
 
@@ -100,7 +100,7 @@ impl GainBound {
     }
 }
 
-/// The bounds of control.md section 4, in the order of [`Gains::new`]'s arguments.
+/// The bounds of docs/MODEL.md §4, in the order of [`Gains::new`]'s arguments.
 pub const BOUNDS: [GainBound; 5] = [
     GainBound { field: "k", min: Some(0.0), min_inclusive: false, max: None, rule: "K > 0" },
     GainBound { field: "lambda", min: Some(0.0), min_inclusive: false, max: None, rule: "lambda > 0" },

@@ -3,7 +3,7 @@
 //!
 //! A [`Trajectory`] cannot hold a NaN, a negative or non-increasing time, a
 //! time beyond [`MAX_T_S`], or an angle outside `[0, limit]`, where the limit
-//! is `min(pi, convergence bound)` (control.md sections 2 and 4, eq. 16).
+//! is `min(pi, convergence bound)` (docs/MODEL.md §2 and §4, eq. 16).
 //! Points are checked one at a time by a [`TrajectoryBuilder`], so that a
 //! parser can say on which line a point was refused.
 

@@ -1,6 +1,6 @@
 //! `fingerlab-link`: the serial link between the server and the rig's
 //! microcontroller, protocol version 1 (firmware/PROTOCOL.md;
-//! system.md, Backends). Issue 7.
+//! docs/ARCHITECTURE.md, Backends). Issue 7.
 //!
 //! - [`frame`]: packets, CRC-16/CCITT-FALSE, COBS framing and the streaming
 //!   decoder that resynchronises after garbage;
@@ -10,7 +10,7 @@
 //!   firmware/fingerlab_mcu/;
 //! - [`pty`]: the pseudo-terminal the simulator speaks on.
 //!
-//! The decoder's fuzz target (quality.md R2) runs on stable as property
+//! The decoder's fuzz target (docs/QUALITY.md R2) runs on stable as property
 //! tests in `tests/codec.rs` (`fuzz_one`, the target's body: the decoder and
 //! both message parsers): arbitrary byte streams and streams of arbitrary
 //! well-framed packets, in arbitrary splits, never panic it, what a parser

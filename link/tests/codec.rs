@@ -1,6 +1,6 @@
 //! The codec against the test vectors of firmware/PROTOCOL.md (the
 //! sketch's self-test uses the same bytes), and the decoder's fuzz target
-//! on stable (quality.md R2): [`fuzz_one`] does what `link/fuzz`'s target
+//! on stable (docs/QUALITY.md R2): [`fuzz_one`] does what `link/fuzz`'s target
 //! does (the decoder, then both message parsers on every checked packet)
 //! and checks more: arbitrary byte streams, and streams of arbitrary
 //! well-framed packets (any type, version and length, which random bytes

@@ -1,4 +1,4 @@
-//! The write commands of a rig, defined once (system.md, zenoh and HTTP
+//! The write commands of a rig, defined once (docs/ARCHITECTURE.md, zenoh and HTTP
 //! interfaces): each command's name, zenoh key, HTTP route, the prefix of its
 //! payload's error codes and the role it needs. The server's handler and both
 //! adapters, and the client, take their list from here, so a command cannot be
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::keys::Keys;
 
-/// What a caller may do (system.md, Security).
+/// What a caller may do (docs/ARCHITECTURE.md, Security).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]

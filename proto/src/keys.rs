@@ -1,4 +1,4 @@
-//! Key expressions of one rig (system.md, zenoh interface).
+//! Key expressions of one rig (docs/ARCHITECTURE.md, zenoh interface).
 //!
 //! Everything lives under `fingerlab/<rig>/`. A rig id is 1-64 characters of
 //! `a-z`, `0-9`, `-` and `_`, so it can never carry a zenoh wildcard.

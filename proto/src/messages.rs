@@ -1,4 +1,4 @@
-//! Every message of the zenoh table (system.md), JSON with `"schema": 1` and
+//! Every message of the zenoh table (docs/ARCHITECTURE.md), JSON with `"schema": 1` and
 //! units in the field names.
 
 use fingerlab_control::{Gains, Method};
@@ -109,7 +109,7 @@ pub struct PressureMsg {
     pub pressure_kpa: Option<f64>,
 }
 
-/// Gains as they travel (the five of control.md section 4).
+/// Gains as they travel (the five of docs/MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct GainsMsg {

@@ -1,4 +1,4 @@
-//! The command proof (system.md, Across hosts; docs/DEPLOY.md, threat model):
+//! The command proof (docs/ARCHITECTURE.md, Across hosts; docs/DEPLOY.md, threat model):
 //! over zenoh a token never leaves its client. A write carries, in its query
 //! attachment, who sends it, when, a fresh nonce and an HMAC-SHA256 of all of
 //! that and of the payload, keyed by the token's key; the rig verifies it,

@@ -1,4 +1,4 @@
-//! The two file forms of a reference trajectory (system.md: proto parses
+//! The two file forms of a reference trajectory (docs/ARCHITECTURE.md: proto parses
 //! trajectory files), read from text with the line and column of what is
 //! wrong; reading files is the caller's job. The points themselves are
 //! checked by [`fingerlab_control::TrajectoryBuilder`], so a parsed

@@ -1,4 +1,4 @@
-//! Access: who a caller is (system.md, Security).
+//! Access: who a caller is (docs/ARCHITECTURE.md, Security).
 //!
 //! Adapters turn what arrives into [`Credentials`] — over zenoh the query
 //! attachment (a command proof, `fingerlab_proto::sign`: the token never

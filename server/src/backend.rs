@@ -78,7 +78,7 @@ impl MeasurementSource for BackendAngle {
     }
 }
 
-/// The digital twin as a backend: one sample of control.md section 7 per loop step.
+/// The digital twin as a backend: one sample of docs/MODEL.md §7 per loop step.
 #[derive(Debug)]
 pub struct TwinBackend {
     twin: Twin,

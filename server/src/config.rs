@@ -15,14 +15,14 @@ pub struct ServerConfig {
     pub rig: String,
     /// Loop rate (Hz); also the controller's and the twin's `1/dt`.
     pub rate_hz: f64,
-    /// Backend: `twin` (the digital twin of control.md section 7) or `serial`
+    /// Backend: `twin` (the digital twin of docs/MODEL.md §7) or `serial`
     /// (the rig's microcontroller, `[serial]`).
     pub backend: BackendKind,
     /// Where the loop's angle comes from: `camera` (frames from the camera
     /// process through iceoryx2 and the vision, `[camera]`) or `twin` (the
     /// twin's measurement model, no images; also runs at up to 1 kHz).
     pub measurement: MeasurementKind,
-    /// The method at start (control.md section 6).
+    /// The method at start (docs/MODEL.md §6).
     pub method: Method,
     /// The reference installed at start: a preset name or a trajectory file.
     pub reference: String,
@@ -32,7 +32,7 @@ pub struct ServerConfig {
     pub data_dir: PathBuf,
     /// zenoh session settings.
     pub zenoh: ZenohConfig,
-    /// HTTP interface and dashboard (system.md, HTTP interface).
+    /// HTTP interface and dashboard (docs/ARCHITECTURE.md, HTTP interface).
     pub http: HttpConfig,
     /// The twin backend.
     pub twin: TwinConfig,
@@ -58,7 +58,7 @@ pub struct ServerConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
-    /// The digital twin (control.md section 7).
+    /// The digital twin (docs/MODEL.md §7).
     Twin,
     /// The rig's microcontroller over a serial device (`[serial]`).
     Serial,
@@ -143,7 +143,7 @@ impl Default for ServerConfig {
     }
 }
 
-/// The camera process and the vision (system.md, Processes).
+/// The camera process and the vision (docs/ARCHITECTURE.md, Processes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
@@ -258,7 +258,7 @@ impl Default for ZenohConfig {
     }
 }
 
-/// HTTP interface and dashboard (system.md, HTTP interface and Security).
+/// HTTP interface and dashboard (docs/ARCHITECTURE.md, HTTP interface and Security).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HttpConfig {
@@ -297,7 +297,7 @@ impl Default for HttpConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TwinConfig {
-    /// The twin's parameters (control.md section 7), `[twin.plant]`.
+    /// The twin's parameters (docs/MODEL.md §7), `[twin.plant]`.
     pub plant: TwinParams,
     /// Seed of a run that names none.
     pub seed: u64,
@@ -409,7 +409,7 @@ impl SerialConfig {
     }
 }
 
-/// The safety supervisor (system.md, Safety).
+/// The safety supervisor (docs/ARCHITECTURE.md, Safety).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {

@@ -1,4 +1,4 @@
-//! The recorder (system.md, Recording): every run becomes a folder
+//! The recorder (docs/ARCHITECTURE.md, Recording): every run becomes a folder
 //! `<data_dir>/runs/<run_id>/` with
 //!
 //! - `samples.csv`: every sample in the run CSV format of `fingerlab_proto::run_csv`

@@ -1,4 +1,4 @@
-//! The safety supervisor (system.md, Safety): command clamp and slew limit,
+//! The safety supervisor (docs/ARCHITECTURE.md, Safety): command clamp and slew limit,
 //! and the watchdogs that trip the safe state. Pure logic, called by the loop.
 
 use crate::backend::BackendError;

@@ -1,4 +1,4 @@
-//! The telemetry hub (system.md, Processes): every loop step leaves the loop
+//! The telemetry hub (docs/ARCHITECTURE.md, Processes): every loop step leaves the loop
 //! once, as a [`Telemetry`], and the hub hands it to every subscriber — the
 //! zenoh publisher, the HTTP stream, the recorder — each through a bounded
 //! queue of its own. The loop thread owns the hub: publishing is a

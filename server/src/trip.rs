@@ -1,4 +1,4 @@
-//! Why the safe state was entered (system.md, Safety): one code per cause.
+//! Why the safe state was entered (docs/ARCHITECTURE.md, Safety): one code per cause.
 //! A leaf: the loop, the supervisor, the backends and the measurement
 //! sources all name trips, and none of them needs the others for it.
 

@@ -1,4 +1,4 @@
-//! Vision (system.md, Processes): the paper's pipeline on one RGB frame —
+//! Vision (docs/ARCHITECTURE.md, Processes): the paper's pipeline on one RGB frame —
 //! select the red and blue pixels, take each marker's centroid, and measure
 //! the bending angle from the two centroids and a calibrated base direction.
 //!

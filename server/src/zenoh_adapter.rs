@@ -1,4 +1,4 @@
-//! The zenoh adapter (system.md, zenoh interface): publishers for `angle`,
+//! The zenoh adapter (docs/ARCHITECTURE.md, zenoh interface): publishers for `angle`,
 //! `pressure`, `state`, `events`; queryables for the commands, `status` and
 //! `runs/**`; the liveliness token. A thin shell around [`Handler`].
 //!

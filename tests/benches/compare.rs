@@ -1,4 +1,4 @@
-//! P2's second half (spec/quality.md): the whole `fingerlab compare` command,
+//! P2's second half (docs/QUALITY.md): the whole `fingerlab compare` command,
 //! 6 methods x 5 seeds of the 60 s staircase on the twin — 30 runs, 30 CSV
 //! files, the summary and every figure as PNG and SVG — timed end to end as a
 //! user runs it, from process start to exit. Median, min and max of several.

@@ -1,4 +1,4 @@
-//! P3 and P4 of spec/quality.md: the camera frame link.
+//! P3 and P4 of docs/QUALITY.md: the camera frame link.
 //!
 //! P3: publish-to-read latency of one frame, from the moment its pixels are
 //!     complete (the header's capture time, taken just before `send`) to the

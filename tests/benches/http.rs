@@ -1,4 +1,4 @@
-//! P6 (with WebSocket clients), P8 and P9 over HTTP (spec/quality.md), on the
+//! P6 (with WebSocket clients), P8 and P9 over HTTP (docs/QUALITY.md), on the
 //! real server binary.
 //!
 //! - loop timing at 1 kHz on the twin, recording on, 2 zenoh subscribers, in

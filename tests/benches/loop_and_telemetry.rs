@@ -1,4 +1,4 @@
-//! P6 and P7 of spec/quality.md, on the real server binary.
+//! P6 and P7 of docs/QUALITY.md, on the real server binary.
 //!
 //! P6: loop timing at 1 kHz on the twin for 60 s with recording on, without
 //!     clients and with 2 zenoh subscribers: deadline misses, wake-up lateness

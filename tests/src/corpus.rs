@@ -1,4 +1,4 @@
-//! The hostile-input corpus (quality.md R1), sent over zenoh by
+//! The hostile-input corpus (docs/QUALITY.md R1), sent over zenoh by
 //! `server_commands.rs` and over HTTP by `http_api.rs`.
 
 /// (command, payload, expected code): each must be refused and change nothing.

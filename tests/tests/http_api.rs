@@ -1,6 +1,6 @@
-//! The HTTP interface of the real server (system.md, HTTP interface and
+//! The HTTP interface of the real server (docs/ARCHITECTURE.md, HTTP interface and
 //! Security): every route, the hostile corpus over HTTP with the same codes
-//! and sentences as over zenoh, tokens and roles (quality.md R5), the stream,
+//! and sentences as over zenoh, tokens and roles (docs/QUALITY.md R5), the stream,
 //! /metrics, and the OpenAPI document against the routes.
 
 use std::collections::BTreeSet;

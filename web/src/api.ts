@@ -1,4 +1,4 @@
-// The server's HTTP interface (system.md, HTTP interface): bearer token from
+// The server's HTTP interface (docs/ARCHITECTURE.md, HTTP interface): bearer token from
 // the tab's session storage only, JSON replies `{ok, code, message, field, data}`.
 
 import type { Bound, Reply } from "./types";
@@ -45,7 +45,7 @@ export async function command(name: string, body: string, contentType = "applica
   }
 }
 
-/** The in-page check of a gain against the server's bounds (control.md section 4). */
+/** The in-page check of a gain against the server's bounds (docs/MODEL.md §4). */
 export function checkGain(b: Bound, text: string): string | null {
   if (text.trim() === "") return null;
   const v = Number(text);

@@ -1,7 +1,7 @@
 // The one way the dashboard makes markup: DOM nodes whose text is set as
 // text. Nothing here parses HTML, so a run label such as
 // `<img src=x onerror=...>` is shown as those characters, never run
-// (system.md, Security; quality.md R8). `tests/no-html-sinks.mjs` fails the
+// (docs/ARCHITECTURE.md, Security; docs/QUALITY.md R8). `tests/no-html-sinks.mjs` fails the
 // build if any module uses an HTML-parsing sink, and the server's
 // Content-Security-Policy (Trusted Types) makes such a sink throw.
 

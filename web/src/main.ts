@@ -1,4 +1,4 @@
-// The fingerlab dashboard (system.md, Dashboard): live plots at the loop
+// The fingerlab dashboard (docs/ARCHITECTURE.md, Dashboard): live plots at the loop
 // rate, camera view, controls checked in the page against the server's
 // bounds (the server's own refusal shown beside the field), trajectory
 // upload by file or drag-and-drop and presets, start/stop, an always

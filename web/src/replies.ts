@@ -1,4 +1,4 @@
-// The server's refusals shown beside the field they name (system.md,
+// The server's refusals shown beside the field they name (docs/ARCHITECTURE.md,
 // Dashboard: "server errors shown next to the field"), as text.
 
 import type { Reply } from "./types";

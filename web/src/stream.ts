@@ -1,4 +1,4 @@
-// The live stream `/api/v1/stream` (system.md, HTTP interface): every
+// The live stream `/api/v1/stream` (docs/ARCHITECTURE.md, HTTP interface): every
 // message checked (types.ts) and handed to the views; reconnects after a
 // second when the socket closes.
 

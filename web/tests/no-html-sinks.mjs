@@ -1,4 +1,4 @@
-// The dashboard never parses data as HTML (issue 11; quality.md R8): this
+// The dashboard never parses data as HTML (issue 11; docs/QUALITY.md R8): this
 // lint reads every module of web/src with the TypeScript parser and fails
 // on any HTML-parsing sink — `innerHTML`, `outerHTML`, `insertAdjacentHTML`,
 // `document.write(ln)`, `createContextualFragment`, `DOMParser`,

@@ -1,4 +1,4 @@
-// Browser tests of the dashboard's security (issue 11, item 1; quality.md
+// Browser tests of the dashboard's security (issue 11, item 1; docs/QUALITY.md
 // R8): the server's headers on every kind of response, and hostile data —
 // run labels in recordings the server did not write, event messages that
 // quote hostile input — listed, compared and shown without any script

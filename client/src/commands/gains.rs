@@ -20,7 +20,7 @@ pub fn gains(args: &GainsArgs) -> Result<(), Failure> {
     if update == GainUpdate::default() {
         return Err(Failure::refused("gains.empty", "give at least one of --k, --lambda, --kp, --kd, --ks"));
     }
-    // the bounds of control.md section 4, checked before anything is sent
+    // the bounds of docs/MODEL.md §4, checked before anything is sent
     update.apply(&Gains::default()).map_err(|e| Failure::refused(e.code(), format!("--{}: {e}", if e.field() == "k_s" { "ks" } else { e.field() })))?;
     let remote = Remote::connect(&args.remote)?;
     let mut payload = serde_json::to_value(update).unwrap_or_default();

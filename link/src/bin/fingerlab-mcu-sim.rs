@@ -1,6 +1,6 @@
 //! `fingerlab-mcu-sim`: a simulated rig board on a pseudo-terminal. It speaks
 //! link protocol v1 (firmware/PROTOCOL.md) with the board rules of
-//! `fingerlab_link::board`, and drives the digital twin (control.md section 7)
+//! `fingerlab_link::board`, and drives the digital twin (docs/MODEL.md §7)
 //! in lock-step: every set-point holds for one sample `1/rate_hz`, so a run
 //! over the link reproduces the twin run with the same seed.
 //!

@@ -1,4 +1,4 @@
-//! The routes (system.md, HTTP interface). Every write goes through
+//! The routes (docs/ARCHITECTURE.md, HTTP interface). Every write goes through
 //! [`Handler::command`](crate::handler::Handler::command) exactly as a zenoh
 //! query does (rights, lease, validation, change), so codes and sentences are
 //! the same; reads call the same handler queries. Each route carries its
@@ -28,7 +28,7 @@ use fingerlab_proto::{Command, Interface, Role};
 /// The API's OpenAPI description (paths are added by [`routes`]).
 #[derive(utoipa::OpenApi)]
 #[openapi(
-    info(title = "fingerlab rig server", description = "REST mirror of the zenoh interface of one rig (system.md, HTTP interface). \
+    info(title = "fingerlab rig server", description = "REST mirror of the zenoh interface of one rig (docs/ARCHITECTURE.md, HTTP interface). \
         Writes need `Authorization: Bearer <operator token>` when the server has tokens; errors are `{schema, ok: false, code, message, field}`."),
     modifiers(&BearerAuth),
     // the WebSocket stream's payloads (no route returns them, so they are named here for the dashboard's types)
@@ -229,11 +229,11 @@ struct Bound {
     min_inclusive: bool,
     /// Upper bound.
     max: Option<f64>,
-    /// The rule as written in control.md section 4.
+    /// The rule as written in docs/MODEL.md §4.
     rule: &'static str,
 }
 
-/// The bounds of control.md section 4 as control writes them, for the dashboard's in-page check.
+/// The bounds of docs/MODEL.md §4 as control writes them, for the dashboard's in-page check.
 fn gain_bounds() -> Vec<Bound> {
     fingerlab_control::gains::BOUNDS.iter().map(|b| Bound { field: b.field, min: b.min, min_inclusive: b.min_inclusive, max: b.max, rule: b.rule }).collect()
 }
@@ -244,7 +244,7 @@ struct Limits {
     gains: Vec<Bound>,
     /// The convergence bound of eq. 16 for the current gains (rad): a reference must stay below it.
     reference_limit_rad: f64,
-    /// Method ids (control.md section 6).
+    /// Method ids (docs/MODEL.md §6).
     methods: Vec<&'static str>,
     /// Reference presets.
     presets: Vec<&'static str>,
@@ -327,7 +327,7 @@ async fn get_run_samples(State(app): State<AppState>, Path(id): Path<String>) ->
     }
 }
 
-/// The scores of control.md section 8 of a recorded run, against the measured angle and (twin) the true angle.
+/// The scores of docs/MODEL.md §8 of a recorded run, against the measured angle and (twin) the true angle.
 #[derive(Serialize, utoipa::ToSchema)]
 struct RunScores {
     run_id: String,

@@ -1,4 +1,4 @@
-//! The dashboard at `/` (system.md, Dashboard): the built `web/dist`,
+//! The dashboard at `/` (docs/ARCHITECTURE.md, Dashboard): the built `web/dist`,
 //! carried inside the binary so that an installed `fingerlab-server` serves
 //! it from any folder, or (`http.web_dir`, for dashboard development) a
 //! folder read at each request.

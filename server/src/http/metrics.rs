@@ -1,4 +1,4 @@
-//! `GET /metrics` in the Prometheus text format (system.md, HTTP interface):
+//! `GET /metrics` in the Prometheus text format (docs/ARCHITECTURE.md, HTTP interface):
 //! the loop's wake-up lateness histogram, deadline misses, dropped samples,
 //! safety trips, clients, and the serial link's counters.
 

@@ -1,4 +1,4 @@
-//! The HTTP adapter (system.md, HTTP interface and Security): REST under
+//! The HTTP adapter (docs/ARCHITECTURE.md, HTTP interface and Security): REST under
 //! `/api/v1` mirroring the zenoh commands and queries through the same
 //! [`Handler`], the WebSocket stream, camera snapshots, runs and downloads,
 //! `/metrics`, the OpenAPI document generated from the routes, and the
@@ -6,7 +6,7 @@
 //!
 //! Every response, whatever produced it (a route, a refusal, a 404, a
 //! timeout, the dashboard's files, a refused WebSocket upgrade), carries the
-//! security headers of [`SECURITY_HEADERS`] (system.md, Security; quality.md
+//! security headers of [`SECURITY_HEADERS`] (docs/ARCHITECTURE.md, Security; docs/QUALITY.md
 //! R8): a strict Content-Security-Policy, `nosniff` and no referrer.
 //!
 //! It runs on its own small tokio runtime beside the zenoh adapter; the loop

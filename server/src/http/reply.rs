@@ -1,4 +1,4 @@
-//! What HTTP adds around the handler's replies (system.md, Security): the
+//! What HTTP adds around the handler's replies (docs/ARCHITECTURE.md, Security): the
 //! bearer token, client name and peer address as the caller's credentials, the body read
 //! under its limit, the page origin check, and error codes mapped to HTTP
 //! statuses. Bodies are the zenoh [`Reply`] itself, so an error is

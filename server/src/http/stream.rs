@@ -1,4 +1,4 @@
-//! The WebSocket stream `/api/v1/stream` (system.md, HTTP interface): the
+//! The WebSocket stream `/api/v1/stream` (docs/ARCHITECTURE.md, HTTP interface): the
 //! angle/pressure streams decimated to what each client asks for, plus state
 //! and events.
 //!

@@ -1,4 +1,4 @@
-//! The control loop on its own OS thread (system.md, Processes).
+//! The control loop on its own OS thread (docs/ARCHITECTURE.md, Processes).
 //!
 //! The thread only keeps time and moves data: absolute deadlines
 //! `start + k period` (sleep until shortly before, spin the rest), the
@@ -178,7 +178,7 @@ pub struct LoopParts {
     pub backend: Box<dyn Backend>,
     /// Where y comes from.
     pub source: Box<dyn MeasurementSource>,
-    /// The controller of control.md section 5.
+    /// The controller of docs/MODEL.md §5.
     pub controller: Controller,
     /// The installed reference.
     pub trajectory: Box<Trajectory>,

@@ -1,4 +1,4 @@
-//! One loop step as a plain function of the loop's state (system.md: data
+//! One loop step as a plain function of the loop's state (docs/ARCHITECTURE.md: data
 //! flows one way — measure, decide, act, hand on): the commands that arrived
 //! are applied between samples, then the backend is read, the angle taken
 //! from the measurement source, the controller (or 0 kPa when no run is

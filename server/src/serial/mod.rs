@@ -1,4 +1,4 @@
-//! The serial backend (system.md, Backends; issue 7): the loop's set-points go
+//! The serial backend (docs/ARCHITECTURE.md, Backends; issue 7): the loop's set-points go
 //! to the rig's microcontroller over link protocol v1
 //! (firmware/PROTOCOL.md), its STATUS replies come back as readings.
 //!

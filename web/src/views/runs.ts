@@ -1,6 +1,6 @@
 // The recorded runs, newest first, with their downloads, and the comparison
 // of the selected runs: their errors on one plot and the scores of
-// control.md section 8 in a table (the paper's Fig. 18). Labels, statuses
+// docs/MODEL.md §8 in a table (the paper's Fig. 18). Labels, statuses
 // and ids come from manifests on disk, which this server may not have
 // written: all of it is shown as text.
 
