@@ -9,7 +9,8 @@
 //! - [`backend`]: the plant behind a trait (the digital twin, or the rig's
 //!   board over [`serial`]);
 //! - [`camera`] and [`vision`]: frames from the camera process over iceoryx2,
-//!   the markers found and the angle measured;
+//!   the markers found and the angle measured; [`child`]: a helper process
+//!   started, watched and restarted;
 //! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop; [`trip`]: why the safe state was entered;
 //! - [`recorder`] and [`runs`]: every run to disk and back;
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
@@ -23,6 +24,7 @@
 pub mod auth;
 pub mod backend;
 pub mod camera;
+pub mod child;
 pub mod config;
 pub mod handler;
 pub mod histogram;

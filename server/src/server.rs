@@ -12,7 +12,7 @@ use fingerlab_proto::{Keys, RigId};
 
 use crate::backend::BackendAngle;
 use crate::backend::{Backend, TwinBackend};
-use crate::camera::{CameraAngle, CameraLink, CameraProcess, CameraShared, Notify};
+use crate::camera::{CameraAngle, CameraProcess, CameraShared, FrameReader, LastCommand, Notify};
 use crate::config::{BackendKind, MeasurementKind, ServerConfig};
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
@@ -27,7 +27,7 @@ use crate::zenoh_adapter::ZenohAdapter;
 /// The camera side of a server.
 struct Camera {
     shared: Arc<CameraShared>,
-    link: CameraLink,
+    reader: FrameReader,
     process: Option<CameraProcess>,
     banner: String,
 }
@@ -42,7 +42,7 @@ impl Camera {
         if let Some(p) = self.process {
             p.stop();
         }
-        self.link.stop();
+        self.reader.stop();
     }
 }
 
@@ -52,11 +52,11 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
     let h = handler.clone();
     let notify: Notify = Arc::new(move |code, message| h.notice("camera", code, message));
     let l = loop_shared.clone();
-    let last_command = Arc::new(move || f64::from_bits(l.last_command_bits.load(std::sync::atomic::Ordering::Relaxed)));
+    let last_command: LastCommand = Arc::new(move || f64::from_bits(l.last_command_bits.load(std::sync::atomic::Ordering::Relaxed)));
     let stale = Duration::from_secs_f64(cfg.safety.backend_silent_periods as f64 / cfg.rate_hz);
     let link_cfg = c.link(&cfg.rig);
     let prefix = link_cfg.prefix.clone();
-    let link = CameraLink::start(link_cfg, c, stale, shared.clone(), last_command, notify.clone())?;
+    let reader = FrameReader::start(link_cfg, c, stale, shared.clone(), last_command, notify.clone())?;
     let process = if c.spawn { Some(CameraProcess::spawn(c.command_line(&cfg.rig, cfg.twin.seed), shared.clone(), notify)?) } else { None };
     handler.set_camera(shared.clone());
     let banner = format!(
@@ -72,7 +72,7 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
             None => "not calibrated: send cmd/calibrate at 0 kPa".into(),
         }
     );
-    Ok(Camera { shared, link, process, banner })
+    Ok(Camera { shared, reader, process, banner })
 }
 
 /// A backend, and the serial link's counters when it is `serial`.
