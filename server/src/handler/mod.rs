@@ -5,6 +5,10 @@
 //! The handler's state lives behind a mutex that only I/O threads take; the
 //! loop is reached through its bounded command channel and reports back
 //! through [`Handler::on_loop_event`].
+//!
+//! The decisions are plain code beside it: who holds the control lease
+//! (`lease.rs`) and the book of runs, current and ending (`run_book.rs`);
+//! this file sends, records and tells the adapters.
 
 use fingerlab_proto::ErrorCode;
 use std::sync::atomic::Ordering;
@@ -15,15 +19,19 @@ use crossbeam_channel::Sender;
 use fingerlab_control::{Gains, Method, Trajectory};
 pub use fingerlab_proto::Command;
 use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
-use fingerlab_proto::{
-    EventMsg, GainsMsg, Interface, LeaseState, LoopStats, ProtoError, ReferenceInfo, Reply, Role, RunState, SCHEMA, SafetyState, StateMsg, StatusMsg,
-};
+use fingerlab_proto::{EventMsg, GainsMsg, Interface, LoopStats, ProtoError, ReferenceInfo, Reply, Role, SCHEMA, SafetyState, StateMsg, StatusMsg};
 
 use crate::auth::{Auth, Caller, Credentials};
 use crate::config::ServerConfig;
 use crate::recorder::{RecorderMsg, RunManifest};
-use crate::rt_loop::{LoopCmd, LoopEvent, LoopShared, StopReason};
+use crate::rt_loop::{LoopCmd, LoopEvent, LoopShared};
 use crate::runs::Runs;
+
+mod lease;
+mod run_book;
+
+use lease::{Lease, LeaseAction, LeasePolicy};
+use run_book::RunBook;
 
 /// Where the handler's events and state go (each adapter registers one).
 pub trait Outlet: Send + Sync {
@@ -33,32 +41,13 @@ pub trait Outlet: Send + Sync {
     fn state(&self, state: &StateMsg);
 }
 
-struct Lease {
-    holder: Caller,
-    role: Role,
-    last_seen: Instant,
-}
-
-struct CurrentRun {
-    number: u64,
-    id: String,
-    dropped_at_start: u64,
-}
-
 struct State {
     gains: Gains,
     method: Method,
     reference: ReferenceInfo,
     reference_max: f64,
-    run: RunState,
-    /// A stop (or emergency stop) was sent for the current run; the loop has
-    /// not confirmed yet. A new start may follow at once: the loop takes
-    /// commands in order.
-    stopping: bool,
-    current: Option<CurrentRun>,
-    /// A run asked to stop and already replaced by a new one, until the loop confirms.
-    ending: Option<CurrentRun>,
-    next_run: u64,
+    /// The current run, the one ending, the next number.
+    book: RunBook,
     safety: SafetyState,
     lease: Option<Lease>,
     scheduling: Option<String>,
@@ -110,11 +99,7 @@ impl Handler {
             method: config.method,
             reference: info(reference),
             reference_max: reference.max_angle(),
-            run: RunState { active: false, run_id: None, label: None, duration_s: None },
-            stopping: false,
-            current: None,
-            ending: None,
-            next_run: 1,
+            book: RunBook::default(),
             safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
             lease: None,
             scheduling: None,
@@ -161,8 +146,8 @@ impl Handler {
 
     fn emit(&self, kind: &str, code: Option<&str>, message: String, seq: Option<u64>, state: &State) {
         let event = EventMsg { schema: SCHEMA, t_s: self.t_s(), time: now_rfc3339(), kind: kind.into(), code: code.map(str::to_string), message, seq };
-        if let Some(c) = &state.current {
-            let _ = self.recorder.send(RecorderMsg::Event { run: c.number, event: event.clone() });
+        if let Some(run) = state.book.current_number() {
+            let _ = self.recorder.send(RecorderMsg::Event { run, event: event.clone() });
         }
         for o in self.outlets.lock().unwrap_or_else(|p| p.into_inner()).iter() {
             o.event(&event);
@@ -182,27 +167,22 @@ impl Handler {
         self.publish_state(&state);
     }
 
+    fn lease_policy(&self) -> LeasePolicy {
+        LeasePolicy { timeout_s: self.config.lease.timeout_s, tokens_required: self.auth.enabled() }
+    }
+
     fn state_msg(&self, s: &State) -> StateMsg {
         let h = &self.shared.lateness;
-        let timeout = self.config.lease.timeout_s;
         StateMsg {
             schema: SCHEMA,
             rig: self.config.rig.clone(),
             backend: self.backend.into(),
-            run: s.run.clone(),
+            run: s.book.state().clone(),
             method: s.method,
             gains: GainsMsg::from(s.gains),
             reference: s.reference.clone(),
             safety: s.safety.clone(),
-            lease: s.lease.as_ref().filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout).map(|l| LeaseState {
-                holder: l.holder.name.clone(),
-                authenticated: l.holder.token,
-                via: l.holder.interface,
-                host: l.holder.host.clone(),
-                description: l.holder.describe(),
-                role: l.role.as_str().into(),
-                expires_in_s: (timeout - l.last_seen.elapsed().as_secs_f64()).max(0.0),
-            }),
+            lease: self.lease_policy().state(s.lease.as_ref(), Instant::now()),
             timing: LoopStats {
                 rate_hz: self.config.rate_hz,
                 steps: self.shared.steps.load(Ordering::Relaxed),
@@ -318,33 +298,9 @@ impl Handler {
             return Err(reject(ErrorCode::FaultDisabled, "fault injection is off on this server (fault_injection = false)"));
         }
         // 2. the lease (checked now, taken only once the command is valid)
-        let timeout = self.config.lease.timeout_s;
-        let held_by_other = state
-            .lease
-            .as_ref()
-            .filter(|l| l.last_seen.elapsed().as_secs_f64() < timeout && !l.holder.same_holder(caller))
-            .map(|l| (l.holder.describe(), timeout - l.last_seen.elapsed().as_secs_f64()));
+        let policy = self.lease_policy();
         let lease_cmd = if cmd == Command::Lease { Some(validate::lease(payload)?) } else { None };
-        // without tokens every caller is a local operator of equal standing: any may take over
-        let may_take = role == Role::Admin || !self.auth.enabled();
-        let take = lease_cmd == Some(LeaseCmd::Take) && may_take;
-        if let Some((holder, left)) = &held_by_other {
-            // an emergency stop is always honoured; an admin may take over
-            if cmd != Command::Estop && !take {
-                if lease_cmd == Some(LeaseCmd::Take) {
-                    return Err(reject(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
-                }
-                let how = if self.auth.enabled() {
-                    "or ask an admin to take it over (cmd/lease with action \"take\")"
-                } else {
-                    "or take it over yourself: cmd/lease with action \"take\" (`fingerlab lease <rig> take`)"
-                };
-                return Err(reject(
-                    ErrorCode::LeaseHeld,
-                    format!("the control lease is held by {holder}; it expires in {left:.0} s without news from them: wait, {how}"),
-                ));
-            }
-        }
+        let admission = policy.admit(state.lease.as_ref(), caller, role, cmd, lease_cmd, Instant::now())?;
         // 3. validate and apply
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
         let data = match cmd {
@@ -383,11 +339,9 @@ impl Handler {
             Command::Run => match validate::run(payload)? {
                 RunCmd::Start { label, seed, duration_s } => Some(self.start_run(state, caller, label, seed, duration_s)?),
                 RunCmd::Stop => {
-                    if !state.run.active {
-                        return Err(reject(ErrorCode::RunNotActive, "no run is active"));
-                    }
+                    state.book.check_stop()?;
                     self.send(LoopCmd::Stop)?;
-                    state.stopping = true;
+                    state.book.stop_sent();
                     None
                 }
             },
@@ -395,29 +349,18 @@ impl Handler {
                 validate::estop(payload)?;
                 // blocking send: an emergency stop must never be dropped
                 self.loop_tx.send(LoopCmd::Estop).map_err(|_| reject(ErrorCode::ServerStopped, "the control loop has ended"))?;
-                state.stopping = state.run.active;
+                state.book.estop_sent();
                 self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.describe()), seq, state);
                 None
             }
             Command::Lease => {
-                match lease_cmd.unwrap_or(LeaseCmd::Acquire) {
-                    LeaseCmd::Release => {
-                        if state.lease.as_ref().is_some_and(|l| l.holder.same_holder(caller)) {
-                            state.lease = None;
-                        }
+                match policy.act(&mut state.lease, caller, lease_cmd.unwrap_or(LeaseCmd::Acquire), &admission)? {
+                    LeaseAction::Released => {
                         self.emit("lease", None, format!("{} released the lease", caller.describe()), seq, state);
                         return Ok(None);
                     }
-                    LeaseCmd::Take if !may_take => {
-                        return Err(reject(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
-                    }
-                    LeaseCmd::Renew if state.lease.as_ref().is_none_or(|l| !l.holder.same_holder(caller)) => {
-                        return Err(reject(ErrorCode::LeaseNotHeld, "you do not hold the lease; acquire it first"));
-                    }
-                    _ => {}
-                }
-                if held_by_other.is_some() {
-                    self.emit("lease", None, format!("{} took the lease over", caller.describe()), seq, state);
+                    LeaseAction::TookOver => self.emit("lease", None, format!("{} took the lease over", caller.describe()), seq, state),
+                    LeaseAction::Held => {}
                 }
                 None
             }
@@ -426,7 +369,7 @@ impl Handler {
                 let Some(camera) = self.camera.get() else {
                     return Err(reject(ErrorCode::CalibrateNoCamera, "this rig measures without a camera (measurement = \"twin\"): nothing to calibrate"));
                 };
-                if state.run.active {
+                if state.book.active() {
                     return Err(reject(ErrorCode::CalibrateBusy, "a run is active: calibrate between runs, with the finger at rest at 0 kPa"));
                 }
                 let u = f64::from_bits(self.shared.last_command_bits.load(Ordering::Relaxed));
@@ -445,9 +388,7 @@ impl Handler {
             }
         };
         // 4. the caller now holds (or renews) the lease
-        if cmd != Command::Estop {
-            state.lease = Some(Lease { holder: caller.clone(), role, last_seen: Instant::now() });
-        }
+        policy.grant(&mut state.lease, cmd, caller, role, Instant::now());
         Ok(data)
     }
 
@@ -459,9 +400,7 @@ impl Handler {
         seed: Option<u64>,
         duration_s: Option<f64>,
     ) -> Result<serde_json::Value, ProtoError> {
-        if state.run.active && !state.stopping {
-            return Err(reject(ErrorCode::RunAlreadyActive, format!("run {} is active; stop it first", state.run.run_id.clone().unwrap_or_default())));
-        }
+        state.book.check_start()?;
         if let Some(camera) = self.camera.get() {
             let st = camera.status(self.stale_after());
             if !st.frames_arriving {
@@ -475,19 +414,9 @@ impl Handler {
             }
         }
         let dt = 1.0 / self.config.rate_hz;
-        let duration = duration_s.unwrap_or(state.reference.duration_s);
-        // a reference is at most a day long, and so is duration_s; checked
-        // again here so that no planned length can ever overflow
-        if !(duration.is_finite() && duration <= validate::MAX_RUN_S) {
-            return Err(reject(ErrorCode::RunDurationOutOfRange, format!("a run lasts at most {} s; give a shorter duration_s", validate::MAX_RUN_S)));
-        }
-        let samples = fingerlab_control::sim::sample_count(duration, dt);
-        if samples == 0 {
-            return Err(reject(ErrorCode::RunDurationOutOfRange, "the run would have no samples; give duration_s or a longer reference"));
-        }
-        let number = state.next_run;
-        let stamp: String = humantime::format_rfc3339_seconds(SystemTime::now()).to_string().chars().filter(|c| c.is_ascii_alphanumeric()).collect();
-        let id = format!("{stamp}-{number}");
+        let plan = run_book::plan(duration_s, state.reference.duration_s, dt)?;
+        let number = state.book.next_number();
+        let id = run_book::run_id(SystemTime::now(), number);
         let seed = seed.unwrap_or(self.config.twin.seed);
         let manifest = RunManifest {
             schema: SCHEMA,
@@ -509,22 +438,18 @@ impl Handler {
             status: "running".into(),
             stop_code: None,
             samples: 0,
-            planned_samples: samples as u64,
+            planned_samples: plan.samples,
             dropped_samples: 0,
             columns: fingerlab_proto::run_csv::COLUMNS.iter().map(|c| c.to_string()).collect(),
         };
         // the recorder hears of the run before the loop produces its first sample
         self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject(ErrorCode::ServerStopped, "the recorder has ended"))?;
-        self.send(LoopCmd::Start { run: number, seed, samples: samples as u64 })?;
-        state.next_run += 1;
-        state.stopping = false;
-        state.ending = state.current.take();
-        state.run = RunState { active: true, run_id: Some(id.clone()), label, duration_s: Some(duration) };
-        state.current = Some(CurrentRun { number, id: id.clone(), dropped_at_start: self.shared.recorder_dropped.load(Ordering::Relaxed) });
+        self.send(LoopCmd::Start { run: number, seed, samples: plan.samples })?;
+        state.book.started(id.clone(), label, plan.duration_s, self.shared.recorder_dropped.load(Ordering::Relaxed));
         state.safety.state = "ok".into();
         state.safety.reason = None;
         state.safety.code = None;
-        Ok(serde_json::json!({"run_id": id, "run": number, "planned_samples": samples, "seed": seed}))
+        Ok(serde_json::json!({"run_id": id, "run": number, "planned_samples": plan.samples, "seed": seed}))
     }
 
     /// What the loop reported.
@@ -532,30 +457,16 @@ impl Handler {
         let mut state = self.lock();
         match ev {
             LoopEvent::RunStarted { run, seq } => {
-                let id = state.current.as_ref().filter(|c| c.number == run).map(|c| c.id.clone()).unwrap_or_default();
+                let id = state.book.current_id(run);
                 self.emit("run_start", None, format!("run {id} started"), Some(seq), &state);
             }
             LoopEvent::RunStopped { run, seq, samples, reason } => {
-                let status = match reason {
-                    StopReason::Completed => "completed",
-                    StopReason::Stopped => "stopped",
-                    StopReason::Tripped(_) => "tripped",
-                    StopReason::Shutdown => "shutdown",
-                };
-                let this = state.current.as_ref().filter(|c| c.number == run).or(state.ending.as_ref().filter(|c| c.number == run));
-                let id = this.map(|c| c.id.clone()).unwrap_or_default();
-                let dropped_at_start = this.map(|c| c.dropped_at_start).unwrap_or(0);
-                self.emit("run_stop", Some(reason.code()), format!("run {id} {status} after {samples} samples"), Some(seq), &state);
-                let dropped = self.shared.recorder_dropped.load(Ordering::Relaxed).saturating_sub(dropped_at_start);
-                if state.ending.as_ref().is_some_and(|c| c.number == run) {
-                    state.ending = None;
-                }
+                let status = run_book::stop_status(reason);
+                let this = state.book.lookup(run);
+                self.emit("run_stop", Some(reason.code()), format!("run {} {status} after {samples} samples", this.id), Some(seq), &state);
+                let dropped = self.shared.recorder_dropped.load(Ordering::Relaxed).saturating_sub(this.dropped_at_start);
                 let _ = self.recorder.send(RecorderMsg::Stop { run, status, code: reason.code(), dropped });
-                if state.current.as_ref().is_some_and(|c| c.number == run) {
-                    state.current = None;
-                    state.run.active = false;
-                    state.stopping = false;
-                }
+                state.book.stopped(run);
             }
             LoopEvent::Tripped { trip, seq } => {
                 state.safety =
