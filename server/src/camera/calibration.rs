@@ -1,4 +1,4 @@
-//! The calibration file (system.md: "a calibrated base direction"): the
+//! The calibration file (docs/ARCHITECTURE.md: "a calibrated base direction"): the
 //! chord between the marker centroids on a frame of the straight finger at
 //! 0 kPa, kept in `<data_dir>/camera-calibration.json` across restarts.
 

@@ -1,4 +1,4 @@
-//! The camera in the server (system.md, Processes: camera process, vision).
+//! The camera in the server (docs/ARCHITECTURE.md, Processes: camera process, vision).
 //!
 //! Three pieces, one per thread that touches them:
 //! - the **frame reader** ([`FrameReader`], `reader.rs`) owns the iceoryx2
@@ -15,7 +15,7 @@
 //!   ...`), watched, and started again if it dies ([`crate::child`]); or it is
 //!   started by someone else (`spawn = false`) and merely expected.
 //!
-//! Calibration (system.md: "a calibrated base direction") is the chord
+//! Calibration (docs/ARCHITECTURE.md: "a calibrated base direction") is the chord
 //! between the marker centroids on a frame of the straight finger at 0 kPa;
 //! it is stored in `<data_dir>/camera-calibration.json` (`calibration.rs`).
 

@@ -181,7 +181,7 @@ impl CameraShared {
         (at > 0).then(|| self.started.elapsed().saturating_sub(Duration::from_nanos(at)))
     }
 
-    /// Calibrates from the newest frame (system.md: the base direction from a
+    /// Calibrates from the newest frame (docs/ARCHITECTURE.md: the base direction from a
     /// frame at 0 kPa; the caller checks the pressure). A frame older than
     /// `max_age`, or one the vision refused, is refused.
     pub fn calibrate_from_latest(&self, max_age: Duration) -> Result<f64, ProtoError> {

@@ -1,4 +1,4 @@
-//! The control lease as plain decisions (system.md, Control lease): who may
+//! The control lease as plain decisions (docs/ARCHITECTURE.md, Control lease): who may
 //! write now, given the caller, the lease as it stands and the time. No
 //! locks, threads or clocks here: the handler passes `now` in.
 //!
