@@ -170,8 +170,15 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
 
     let mut camera = CameraProc::start(&p, &[]);
     assert!(wait_for(Duration::from_secs(15), || status(&s)["camera"]["calibrated"] == true), "{}", status(&s));
-    // calibration on demand, at 0 kPa
-    let r = query(&s, "fingerlab/twin/cmd/calibrate", Some(b"{}"), None);
+    // calibration on demand, at 0 kPa; it takes only a fresh frame (3 periods),
+    // which a camera process descheduled on a loaded machine may not have sent
+    // yet: that refusal, and only that one, is asked again until a deadline
+    let mut r = Value::Null;
+    let answered = wait_for(Duration::from_secs(10), || {
+        r = query(&s, "fingerlab/twin/cmd/calibrate", Some(b"{}"), None);
+        r["code"] != "camera.no_frame"
+    });
+    assert!(answered, "no fresh frame to calibrate from in 10 s: {r}");
     assert_eq!(r["ok"], true, "{r}");
     assert!(r["data"]["base_dir_rad"].as_f64().unwrap().abs() < 0.01, "{r}");
     assert!(server.data_dir.join("camera-calibration.json").exists());
