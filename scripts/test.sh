@@ -66,6 +66,8 @@ bash scripts/web.sh
 # Building the tests also builds every binary the end-to-end tests start
 # (each binary's package has integration tests of its own). The dashboard
 # test fails if the server was built without the dashboard.
+# The lab tests (tests/tests/lab_netns.rs) start the official zenoh router, the library's version (about 5 min to build on 2 cores; kept between runs).
+command -v zenohd >/dev/null || cargo install zenohd --version 1.10.2 --locked
 FINGERLAB_REQUIRE_DASHBOARD=1 cargo test --workspace --all-targets --locked
 
 # The dashboard in a browser: Debian's Chromium (never a downloaded browser),
