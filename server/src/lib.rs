@@ -16,7 +16,8 @@
 //!   validation, change);
 //! - [`zenoh_adapter`]: streams, queryables and liveliness over zenoh;
 //! - [`http`]: REST, WebSocket stream, metrics, OpenAPI and the dashboard over HTTP;
-//! - [`config`]: the typed configuration and its defaults; [`auth`]: tokens.
+//! - [`config`]: the typed configuration and its defaults; [`auth`]: tokens;
+//!   [`lab_certs`]: a test lab's CA, certificates and router configuration.
 
 #![warn(missing_docs)]
 
@@ -27,6 +28,7 @@ pub mod config;
 pub mod handler;
 pub mod histogram;
 pub mod http;
+pub mod lab_certs;
 pub mod recorder;
 pub mod rt;
 pub mod rt_loop;

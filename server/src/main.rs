@@ -17,7 +17,8 @@ use fingerlab_server::server::Server;
     after_help = "Defaults are those of deploy/twin.toml; flags override the config file.\n\nExamples:\n  \
         fingerlab-server\n  fingerlab-server --config deploy/twin.toml --rate-hz 100\n  \
         fingerlab-server --rig bench-2 --listen tcp/127.0.0.1:7450 --data-dir /var/lib/fingerlab\n  \
-        fingerlab-server hash-token 'my secret token'"
+        fingerlab-server hash-token 'my secret token'\n  \
+        fingerlab-server lab-certs --out certs --rig finger1 --rig finger2 --client ada --san 10.0.0.1"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -55,6 +56,9 @@ enum Sub {
         /// The token.
         token: String,
     },
+    /// Make a test lab's CA, a certificate and key per router, rig, client and
+    /// viewer, and the router's zenoh config naming them (docs/DEPLOY.md).
+    LabCerts(fingerlab_server::lab_certs::LabCertsArgs),
 }
 
 fn main() {
@@ -68,6 +72,18 @@ fn main() {
             println!("{}", fingerlab_server::auth::hash_token(token));
             return;
         }
+        Some(Sub::LabCerts(args)) => match fingerlab_server::lab_certs::run(args) {
+            Ok(files) => {
+                for f in files {
+                    println!("{}", f.display());
+                }
+                return;
+            }
+            Err(e) => {
+                eprintln!("fingerlab-server: error: {e:#}");
+                std::process::exit(1);
+            }
+        },
         Some(Sub::Camera(args)) => {
             if let Err(e) = fingerlab_camera::process::run_until_signalled(args) {
                 eprintln!("fingerlab-camera: error: {e:#}");
