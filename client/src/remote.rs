@@ -39,6 +39,50 @@ pub struct RemoteArgs {
     /// Seconds to wait for a reply.
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     pub timeout: f64,
+    /// A zenoh configuration file (JSON5) to open the session with, e.g. one
+    /// with TLS; its `connect` endpoints, when it has any, replace --connect.
+    #[arg(long, env = "FINGERLAB_ZENOH_CONFIG", value_name = "FILE.json5", conflicts_with = "tls_ca")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// The lab CA for a tls/ endpoint (mutual TLS; with --tls-cert and --tls-key).
+    #[arg(long, env = "FINGERLAB_TLS_CA", value_name = "CA.pem", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<std::path::PathBuf>,
+    /// This client's certificate (its common name is who the router lets in).
+    #[arg(long, env = "FINGERLAB_TLS_CERT", value_name = "CERT.pem", requires = "tls_ca")]
+    pub tls_cert: Option<std::path::PathBuf>,
+    /// This client's private key.
+    #[arg(long, env = "FINGERLAB_TLS_KEY", value_name = "KEY.pem", requires = "tls_ca")]
+    pub tls_key: Option<std::path::PathBuf>,
+}
+
+impl RemoteArgs {
+    /// The zenoh configuration of the session: a client of `--connect` (or
+    /// of the file's endpoints), multicast scouting off, TLS files if given.
+    fn zenoh_config(&self) -> Result<zenoh::Config, String> {
+        let mut c = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
+            None => zenoh::Config::default(),
+        };
+        c.insert_json5("mode", "\"client\"").map_err(|e| e.to_string())?;
+        let file_endpoints = c.get_json("connect/endpoints").ok().and_then(|j| serde_json::from_str::<Value>(&j).ok()).is_some_and(|v| {
+            // a list, or a per-mode map of lists
+            v.as_array().is_some_and(|a| !a.is_empty()) || v.as_object().is_some_and(|m| m.values().any(|l| l.as_array().is_some_and(|a| !a.is_empty())))
+        });
+        if !file_endpoints {
+            c.insert_json5("connect/endpoints", &serde_json::to_string(&[&self.connect]).unwrap_or_default()).map_err(|e| format!("bad endpoint: {e}"))?;
+        }
+        c.insert_json5("scouting/multicast/enabled", "false").map_err(|e| e.to_string())?;
+        if let (Some(ca), Some(cert), Some(key)) = (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            for (k, p) in [("root_ca_certificate", ca), ("connect_certificate", cert), ("connect_private_key", key)] {
+                if !p.is_file() {
+                    return Err(format!("{}: not a readable file", p.display()));
+                }
+                c.insert_json5(&format!("transport/link/tls/{k}"), &serde_json::to_string(&p.display().to_string()).unwrap_or_default())
+                    .map_err(|e| e.to_string())?;
+            }
+            c.insert_json5("transport/link/tls/enable_mtls", "true").map_err(|e| e.to_string())?;
+        }
+        Ok(c)
+    }
 }
 
 /// A connected client.
@@ -116,11 +160,7 @@ impl Remote {
             return Self::connect_http(args, url);
         }
         let unreachable = |e: String| Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {}: {e}", args.connect));
-        let mut c = zenoh::Config::default();
-        c.insert_json5("mode", "\"client\"").map_err(|e| unreachable(e.to_string()))?;
-        c.insert_json5("connect/endpoints", &serde_json::to_string(&[&args.connect]).unwrap_or_default())
-            .map_err(|e| unreachable(format!("bad endpoint: {e}")))?;
-        c.insert_json5("scouting/multicast/enabled", "false").map_err(|e| unreachable(e.to_string()))?;
+        let c = args.zenoh_config().map_err(unreachable)?;
         let client = client_of(args)?;
         if !(args.timeout.is_finite() && args.timeout > 0.0) {
             return Err(Failure::refused("config.timeout_out_of_range", "--timeout must be > 0 s"));

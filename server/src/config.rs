@@ -250,11 +250,64 @@ pub struct ZenohConfig {
     pub connect: Vec<String>,
     /// Multicast scouting (off: peers are found through explicit endpoints).
     pub multicast_scouting: bool,
+    /// Mutual TLS with the lab CA (`[zenoh.tls]`; `fingerlab-server
+    /// lab-certs` makes the files): needed for any endpoint beyond loopback.
+    pub tls: Option<ZenohTls>,
+    /// Allow endpoints beyond loopback without TLS: anyone who reaches them
+    /// reads the streams and can publish on them. Warned at every start.
+    pub insecure: bool,
 }
 
 impl Default for ZenohConfig {
     fn default() -> Self {
-        Self { mode: ZenohMode::Peer, listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false }
+        Self { mode: ZenohMode::Peer, listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], multicast_scouting: false, tls: None, insecure: false }
+    }
+}
+
+/// The certificate files of mutual TLS (PEM): this server's identity is its
+/// certificate's common name, which the router's access control reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZenohTls {
+    /// The lab CA that the other side's certificate must chain to.
+    pub ca: PathBuf,
+    /// This server's certificate (common name = the rig id).
+    pub cert: PathBuf,
+    /// Its private key.
+    pub key: PathBuf,
+}
+
+impl ZenohConfig {
+    /// Every endpoint beyond loopback is `tls/` with `[zenoh.tls]` set,
+    /// unless `insecure`; the TLS files exist.
+    fn check(&self) -> Result<(), ConfigError> {
+        if let Some(t) = &self.tls {
+            for (what, p) in [("ca", &t.ca), ("cert", &t.cert), ("key", &t.key)] {
+                if !p.is_file() {
+                    return Err(ConfigError::Invalid(format!("zenoh.tls.{what}: '{}' is not a readable file", p.display())));
+                }
+            }
+        }
+        if self.insecure {
+            return Ok(());
+        }
+        for ep in self.listen.iter().chain(&self.connect) {
+            if is_loopback_endpoint(ep) {
+                continue;
+            }
+            if !ep.starts_with("tls/") || self.tls.is_none() {
+                return Err(ConfigError::Invalid(format!(
+                    "zenoh endpoint '{ep}' is beyond loopback: it must be tls/ with [zenoh.tls] set (ca, cert, key; \
+                     `fingerlab-server lab-certs` makes them), or set zenoh.insecure = true to send the streams in clear"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether some endpoint is beyond loopback without TLS (what `insecure` allowed).
+    pub fn is_insecure_beyond_loopback(&self) -> bool {
+        self.listen.iter().chain(&self.connect).any(|ep| !is_loopback_endpoint(ep) && !(ep.starts_with("tls/") && self.tls.is_some()))
     }
 }
 
@@ -573,8 +626,10 @@ impl ServerConfig {
             }
         }
         self.http.check(self.tokens.is_empty())?;
+        self.zenoh.check()?;
         if self.tokens.is_empty() {
-            for ep in &self.zenoh.listen {
+            // connecting to a router beyond this machine opens the rig to the lab as much as listening does
+            for ep in self.zenoh.listen.iter().chain(&self.zenoh.connect) {
                 if !is_loopback_endpoint(ep) {
                     return Err(ConfigError::Invalid(format!(
                         "no tokens are configured, so the server binds loopback only; '{ep}' is not a loopback endpoint \
@@ -693,6 +748,40 @@ mod tests {
             let e = toml::from_str::<ServerConfig>(text).unwrap_err().to_string();
             assert!(e.contains("unknown variant") && e.contains(choices), "{text}: {e}");
         }
+    }
+
+    #[test]
+    #[expect(clippy::field_reassign_with_default, reason = "each case is the default with one field changed")]
+    fn zenoh_beyond_loopback_needs_tls_or_insecure() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = |n: &str| {
+            let p = dir.path().join(n);
+            std::fs::write(&p, "x").unwrap();
+            p
+        };
+        let tls = ZenohTls { ca: file("ca.pem"), cert: file("finger1.pem"), key: file("finger1.key") };
+        let mut c = ServerConfig::default();
+        c.tokens = vec![TokenConfig { name: "ada".into(), role: fingerlab_proto::Role::Operator, sha256: "0".repeat(64) }];
+        c.check().unwrap();
+        c.zenoh.mode = ZenohMode::Client;
+        c.zenoh.listen = vec![];
+        c.zenoh.connect = vec!["tcp/10.0.0.1:7447".into()];
+        assert!(c.check().unwrap_err().to_string().contains("tls/"));
+        c.zenoh.connect = vec!["tls/10.0.0.1:7447".into()];
+        assert!(c.check().unwrap_err().to_string().contains("[zenoh.tls]"), "tls/ without the files");
+        c.zenoh.tls = Some(tls.clone());
+        c.check().unwrap();
+        assert!(!c.zenoh.is_insecure_beyond_loopback());
+        c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
+        assert!(c.check().is_err(), "a plain listener beside a TLS connection");
+        c.zenoh.insecure = true;
+        c.check().unwrap();
+        assert!(c.zenoh.is_insecure_beyond_loopback());
+        c.zenoh.tls = Some(ZenohTls { key: dir.path().join("missing.key"), ..tls });
+        assert!(c.check().unwrap_err().to_string().contains("zenoh.tls.key"));
+        let parsed: ServerConfig =
+            toml::from_str("[zenoh]\nmode = \"client\"\nconnect = [\"tls/10.0.0.1:7447\"]\n[zenoh.tls]\nca = \"a\"\ncert = \"b\"\nkey = \"c\"\n").unwrap();
+        assert_eq!(parsed.zenoh.tls.unwrap().cert, PathBuf::from("b"));
     }
 
     #[test]

@@ -221,6 +221,9 @@ impl Server {
             if cfg.zenoh.listen.is_empty() { "(nothing)".to_string() } else { cfg.zenoh.listen.join(", ") },
             if cfg.zenoh.connect.is_empty() { String::new() } else { format!(", connecting to {}", cfg.zenoh.connect.join(", ")) }
         ));
+        if cfg.zenoh.insecure {
+            banner.push("WARNING: zenoh.insecure = true: zenoh endpoints beyond loopback may be plain TCP; anyone who reaches them reads the streams and can publish on them".into());
+        }
         if let Some(h) = &http {
             banner.push(format!("http on http://{}/ : dashboard at /, API under /api/v1 (described at /api/v1/openapi.json)", h.local_addr));
         }

@@ -32,6 +32,21 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> anyhow::Result<zenoh::Config> {
     c.insert_json5("listen/endpoints", &json(&cfg.listen)).map_err(|e| anyhow::anyhow!("zenoh listen: {e}"))?;
     c.insert_json5("connect/endpoints", &json(&cfg.connect)).map_err(|e| anyhow::anyhow!("zenoh connect: {e}"))?;
     c.insert_json5("scouting/multicast/enabled", &json(&cfg.multicast_scouting)).map_err(|e| anyhow::anyhow!("zenoh scouting: {e}"))?;
+    if let Some(t) = &cfg.tls {
+        // the same identity whether this server listens (peer) or connects (client)
+        let path = |p: &std::path::Path| json(&p.display().to_string());
+        for (key, value) in [
+            ("root_ca_certificate", path(&t.ca)),
+            ("listen_certificate", path(&t.cert)),
+            ("listen_private_key", path(&t.key)),
+            ("connect_certificate", path(&t.cert)),
+            ("connect_private_key", path(&t.key)),
+            ("enable_mtls", "true".into()),
+            ("verify_name_on_connect", "true".into()),
+        ] {
+            c.insert_json5(&format!("transport/link/tls/{key}"), &value).map_err(|e| anyhow::anyhow!("zenoh tls {key}: {e}"))?;
+        }
+    }
     Ok(c)
 }
 
