@@ -304,11 +304,6 @@ impl ZenohConfig {
         }
         Ok(())
     }
-
-    /// Whether some endpoint is beyond loopback without TLS (what `insecure` allowed).
-    pub fn is_insecure_beyond_loopback(&self) -> bool {
-        self.listen.iter().chain(&self.connect).any(|ep| !is_loopback_endpoint(ep) && !(ep.starts_with("tls/") && self.tls.is_some()))
-    }
 }
 
 /// HTTP interface and dashboard (docs/ARCHITECTURE.md, HTTP interface and Security).
@@ -771,12 +766,10 @@ mod tests {
         assert!(c.check().unwrap_err().to_string().contains("[zenoh.tls]"), "tls/ without the files");
         c.zenoh.tls = Some(tls.clone());
         c.check().unwrap();
-        assert!(!c.zenoh.is_insecure_beyond_loopback());
         c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
         assert!(c.check().is_err(), "a plain listener beside a TLS connection");
         c.zenoh.insecure = true;
         c.check().unwrap();
-        assert!(c.zenoh.is_insecure_beyond_loopback());
         c.zenoh.tls = Some(ZenohTls { key: dir.path().join("missing.key"), ..tls });
         assert!(c.check().unwrap_err().to_string().contains("zenoh.tls.key"));
         let parsed: ServerConfig =
