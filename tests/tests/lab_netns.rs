@@ -180,7 +180,7 @@ fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
     // a plain-TCP connection to the router, or to a rig, is refused
     for ep in ["tcp/10.77.0.1:7447", "tcp/10.77.0.2:7447"] {
         let o = fl(&lab, &["rigs"], &["--connect".into(), ep.into(), "--timeout".into(), "3".into()]);
-        assert!(!o.status.success() || text(&o).contains("no rigs alive"), "{ep}: {}", text(&o));
+        assert!(o.status.code() == Some(6) && text(&o).contains("rig.unreachable"), "{ep}: {}", text(&o));
     }
     // a participant without lab credentials cannot join: no certificate, or one of another CA
     let mut no_cert = vec![router_ep.to_string(), "--ca".into(), certs.join("ca.pem").display().to_string()];
@@ -233,7 +233,8 @@ fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
     let asked: Vec<String> = rogue_q.drain().into_iter().filter(|l| l.starts_with("query")).collect();
     assert!(asked.is_empty(), "the rogue queryable was given queries: {asked:?}");
 
-    // a viewer reads, but its commands never reach the rig
+    // a viewer reads, but its commands never reach the rig (even with an
+    // operator's token: the router drops the query before any rig sees it)
     let guest = tls.cli("guest", router_ep);
     let o = fl(&lab, &["status", "rig1", "--json"], &guest);
     assert!(o.status.success(), "a viewer's status: {}", text(&o));
