@@ -16,6 +16,12 @@ done
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
+# iproute2's `ip`: tests/tests/lab_netns.rs builds its hosts from network namespaces.
+if ! command -v ip >/dev/null; then
+  as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
+  $as_root apt-get update -qq && $as_root apt-get install -y -qq iproute2
+fi
+
 # A C++ compiler: link/tests/sketch.rs compiles the board's firmware sketch for the host.
 if ! command -v c++ >/dev/null; then
   as_root=""; [ "$(id -u)" -ne 0 ] && as_root="sudo"
