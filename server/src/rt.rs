@@ -42,3 +42,16 @@ pub fn apply(priority: i32, cpu: Option<usize>) -> String {
     }
     notes.join("; ")
 }
+
+/// Waits until `deadline` as the loop thread does: sleeps until `spin`
+/// before it, then spins the rest (a sleep alone wakes up to a scheduler
+/// tick late). Allocates nothing and takes no lock.
+pub fn sleep_then_spin(deadline: std::time::Instant, spin: std::time::Duration) {
+    let now = std::time::Instant::now();
+    if deadline > now + spin {
+        std::thread::sleep(deadline - now - spin);
+    }
+    while std::time::Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}

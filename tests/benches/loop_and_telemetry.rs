@@ -70,7 +70,7 @@ fn quantile(v: &mut [u64], q: f64) -> u64 {
 }
 
 /// The loop's timing with no work: the same sleep-then-spin to absolute 1 ms
-/// deadlines as `fingerlab-server`'s loop thread (`rt_loop::run`, spin 200 us),
+/// deadlines as `fingerlab-server`'s loop thread (`rt::sleep_then_spin`, spin 200 us),
 /// the same skip-and-count on a miss and the same histogram, for `seconds`,
 /// on a thread scheduled as `rt::apply(priority, cpu)` grants.
 fn bare_timer(seconds: f64, priority: i32, cpu: Option<usize>) -> Value {
@@ -85,13 +85,7 @@ fn bare_timer(seconds: f64, priority: i32, cpu: Option<usize>) -> Value {
         if deadline >= end {
             break;
         }
-        let now = Instant::now();
-        if deadline > now + spin {
-            std::thread::sleep(deadline - now - spin);
-        }
-        while Instant::now() < deadline {
-            std::hint::spin_loop();
-        }
+        fingerlab_server::rt::sleep_then_spin(deadline, spin);
         let late = Instant::now().saturating_duration_since(deadline);
         lateness.record(late.as_micros() as u64);
         if late >= period {

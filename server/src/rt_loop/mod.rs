@@ -225,13 +225,7 @@ pub fn run(parts: LoopParts) -> LoopParts {
     loop {
         // wait for the deadline: sleep, then spin the last stretch
         let deadline = start + Duration::from_nanos(period_ns.saturating_mul(k));
-        let now = Instant::now();
-        if deadline > now + spin {
-            std::thread::sleep(deadline - now - spin);
-        }
-        while Instant::now() < deadline {
-            std::hint::spin_loop();
-        }
+        crate::rt::sleep_then_spin(deadline, spin);
         let late = Instant::now().saturating_duration_since(deadline);
         shared.lateness.record(late.as_micros() as u64);
         let missed = late >= period;
