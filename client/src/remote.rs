@@ -13,7 +13,7 @@
 use std::time::Duration;
 
 use clap::Args;
-use fingerlab_proto::sign::{CommandProof, Key, ReplyProof, now_ms};
+use fingerlab_proto::sign::{CommandProof, Key, NoProvenReply, ReplyPick, now_ms};
 use fingerlab_proto::{Command, Keys, RigId};
 use serde_json::Value;
 use zenoh::Wait;
@@ -144,10 +144,6 @@ fn client_of(args: &RemoteArgs) -> Result<String, Failure> {
 }
 
 /// Whether `body` is a refusal of the caller's credentials (`auth.*`).
-fn is_auth_refusal(body: &[u8]) -> bool {
-    serde_json::from_slice::<Value>(body).is_ok_and(|v| v["ok"] == false && v["code"].as_str().is_some_and(|c| c.starts_with("auth.")))
-}
-
 /// Checks a rig id.
 pub fn rig(id: &str) -> Result<Keys, Failure> {
     RigId::new(id).map(|r| Keys::new(&r)).map_err(|e| Failure::refused(&e.code.to_string(), e.message))
@@ -206,50 +202,40 @@ impl Remote {
         }
         let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
         let replies = get.wait().map_err(|_| no_reply())?;
-        let mut unproven = 0;
-        // A refusal for the credentials themselves (an unknown token, a bad
-        // proof) cannot be proven: the rig has no key to prove it with. It is
-        // kept to report if nothing proven comes — a forged one can only
-        // deny, never make a command appear to succeed.
-        let mut auth_refusal = None;
-        while let Ok(reply) = replies.recv() {
-            let sample = match reply.into_result() {
-                Ok(sample) => sample,
-                Err(e) if expect.is_none() => {
-                    return Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes()))));
-                }
-                Err(_) => {
-                    unproven += 1;
-                    continue;
-                }
+        let Some((nonce, k)) = expect else {
+            return match replies.recv() {
+                Ok(reply) => match reply.into_result() {
+                    Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                    Err(e) => Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
+                },
+                Err(_) => Err(no_reply()),
             };
-            let body = sample.payload().to_bytes().into_owned();
-            let Some((nonce, k)) = &expect else { return Ok(body) };
-            let proven =
-                sample.attachment().and_then(|a| serde_json::from_slice::<ReplyProof>(&a.to_bytes()).ok()).is_some_and(|p| p.verify(k, key, nonce, &body));
-            if proven {
-                return Ok(body);
+        };
+        let mut pick = ReplyPick::new(k, key, &nonce);
+        while let Ok(reply) = replies.recv() {
+            match reply.into_result() {
+                Ok(sample) => {
+                    let attachment = sample.attachment().map(|a| a.to_bytes().into_owned());
+                    if let Some(body) = pick.offer(sample.payload().to_bytes().into_owned(), attachment.as_deref()) {
+                        return Ok(body);
+                    }
+                }
+                Err(_) => pick.offer_error(),
             }
-            if auth_refusal.is_none() && is_auth_refusal(&body) {
-                auth_refusal = Some(body);
-            }
-            unproven += 1;
         }
-        if let Some(body) = auth_refusal {
-            return Ok(body);
-        }
-        if unproven > 0 {
-            return Err(Failure::new(
+        match pick.finish() {
+            NoProvenReply::AuthRefusal(body) => Ok(body),
+            NoProvenReply::Unproven(n) => Err(Failure::new(
                 Exit::Auth,
                 "rig.unproven_reply",
                 format!(
-                    "{key}: {unproven} repl{} came, none proven by the rig with this token's key: a peer that is not the rig answered, \
+                    "{key}: {n} repl{} came, none proven by the rig with this token's key: a peer that is not the rig answered, \
                      or the token is not this rig's",
-                    if unproven == 1 { "y" } else { "ies" }
+                    if n == 1 { "y" } else { "ies" }
                 ),
-            ));
+            )),
+            NoProvenReply::NoReply => Err(no_reply()),
         }
-        Err(no_reply())
     }
 
     /// Sends a query and returns the reply's `data`, or the rig's refusal as a [`Failure`].

@@ -162,6 +162,16 @@ codes! {
     PresetUnknown = "preset.unknown" => 404,
     /// A rig id outside the id rule.
     RigInvalidId = "rig.invalid_id" => 400,
+    /// A rig this server (or gateway) does not reach.
+    RigUnknown = "rig.unknown" => 404,
+    /// The rig did not answer in time (a gateway's query).
+    RigUnreachable = "rig.unreachable" => 504,
+    /// Replies came, none proven by the rig with the caller's key (a gateway's command).
+    RigUnprovenReply = "rig.unproven_reply" => 502,
+    /// A reply from the rig that is not what the zenoh interface sends.
+    RigBadReply = "rig.bad_reply" => 502,
+    /// A run file the gateway cannot fetch over zenoh (only the rig's own HTTP serves it).
+    RunsFileNotServed = "runs.file_not_served" => 404,
     /// A run id outside the id rule.
     RunsBadId = "runs.bad_id" => 400,
     /// A runs query of an unknown shape.
@@ -191,6 +201,16 @@ codes! {
 }
 
 impl ErrorCode {
+    /// The HTTP status of a refusal whose code arrived as text (a gateway
+    /// passing on a rig's reply): the code's own status, 413 for any
+    /// `*.too_large`, else 400 (a code this build does not know is an input the rig refused).
+    pub fn http_status_of(code: &str) -> u16 {
+        if let Some(c) = Self::FIXED.iter().find(|c| c.fixed_str() == Some(code)) {
+            return c.http_status();
+        }
+        if code.ends_with(".too_large") { 413 } else { 400 }
+    }
+
     /// The wire string.
     pub fn as_str(self) -> std::borrow::Cow<'static, str> {
         match self {
@@ -260,6 +280,11 @@ mod tests {
         assert_eq!(ErrorCode::Payload(Command::Reference, PayloadFault::TooLarge).as_str(), "trajectory.too_large");
         assert_eq!(ErrorCode::Payload(Command::Reference, PayloadFault::TooLarge).http_status(), 413);
         assert_eq!(ErrorCode::Invalid("gain.kp_out_of_range").http_status(), 400);
+        // a code passed on as text keeps its status
+        assert_eq!(ErrorCode::http_status_of("lease.held"), 409);
+        assert_eq!(ErrorCode::http_status_of("auth.replayed"), 401);
+        assert_eq!(ErrorCode::http_status_of("trajectory.too_large"), 413);
+        assert_eq!(ErrorCode::http_status_of("gain.kp_out_of_range"), 400);
         assert_eq!(serde_json::to_string(&ProtoError::new(ErrorCode::RunNotActive, "x")).unwrap(), r#"{"code":"run.not_active","message":"x"}"#);
         // every fixed code is a dotted lower-case string, and no two are the same
         let mut seen = std::collections::HashSet::new();

@@ -80,6 +80,14 @@ impl Keys {
     pub fn status(&self) -> String {
         self.key("status")
     }
+    /// Query: the gain bounds, methods, presets and limits the dashboard checks against.
+    pub fn limits(&self) -> String {
+        self.key("limits")
+    }
+    /// Query (proven like a command): who the caller is for this rig (role, name, whether it may write).
+    pub fn session(&self) -> String {
+        self.key("session")
+    }
     /// Query: `runs` lists runs; `runs/<id>` is a manifest; `runs/<id>/samples` the samples.
     pub fn runs(&self) -> String {
         self.key("runs")

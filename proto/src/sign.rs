@@ -224,6 +224,72 @@ impl ReplayGuard {
     }
 }
 
+/// Choosing the rig's reply among every reply a proven command got (it is
+/// sent to every queryable on its key): only a reply proven with the
+/// command's key and nonce is taken. A refusal of the credentials themselves
+/// (`auth.*`: an unknown token, a bad proof) cannot be proven — the rig has
+/// no key to prove it with — so it is kept to report if nothing proven comes:
+/// a forged one can only deny, never make a command appear to succeed.
+/// The CLI and the gateway both choose with it.
+#[derive(Debug)]
+pub struct ReplyPick {
+    key: Key,
+    key_expr: String,
+    nonce: String,
+    unproven: usize,
+    auth_refusal: Option<Vec<u8>>,
+}
+
+/// What a [`ReplyPick`] ends with when no reply was proven.
+#[derive(Debug, PartialEq, Eq)]
+pub enum NoProvenReply {
+    /// An unproven `auth.*` refusal: the body to report.
+    AuthRefusal(Vec<u8>),
+    /// This many replies came, none proven: a peer that is not the rig answered, or the token is not this rig's.
+    Unproven(usize),
+    /// No reply at all.
+    NoReply,
+}
+
+impl ReplyPick {
+    /// For the command sent to `key_expr` with `nonce`, signed with `key`.
+    pub fn new(key: Key, key_expr: &str, nonce: &str) -> Self {
+        Self { key, key_expr: key_expr.into(), nonce: nonce.into(), unproven: 0, auth_refusal: None }
+    }
+
+    /// One reply (its payload and attachment): `Some(body)` when the rig proved it.
+    pub fn offer(&mut self, body: Vec<u8>, attachment: Option<&[u8]>) -> Option<Vec<u8>> {
+        let proven =
+            attachment.and_then(|a| serde_json::from_slice::<ReplyProof>(a).ok()).is_some_and(|p| p.verify(&self.key, &self.key_expr, &self.nonce, &body));
+        if proven {
+            return Some(body);
+        }
+        if self.auth_refusal.is_none() && is_auth_refusal(&body) {
+            self.auth_refusal = Some(body);
+        }
+        self.unproven += 1;
+        None
+    }
+
+    /// An error reply (never proven).
+    pub fn offer_error(&mut self) {
+        self.unproven += 1;
+    }
+
+    /// Why nothing was taken.
+    pub fn finish(self) -> NoProvenReply {
+        match (self.auth_refusal, self.unproven) {
+            (Some(body), _) => NoProvenReply::AuthRefusal(body),
+            (None, 0) => NoProvenReply::NoReply,
+            (None, n) => NoProvenReply::Unproven(n),
+        }
+    }
+}
+
+fn is_auth_refusal(body: &[u8]) -> bool {
+    serde_json::from_slice::<serde_json::Value>(body).is_ok_and(|v| v["ok"] == false && v["code"].as_str().is_some_and(|c| c.starts_with("auth.")))
+}
+
 /// Milliseconds since the Unix epoch, now.
 pub fn now_ms() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as u64).unwrap_or(0)
@@ -234,6 +300,26 @@ mod tests {
     use super::*;
 
     const KEY_EXPR: &str = "fingerlab/finger1/cmd/gains";
+
+    #[test]
+    fn only_the_rig_s_proven_reply_is_picked() {
+        let key = Key::of_token("op-secret");
+        let reply = br#"{"schema":1,"ok":true}"#.to_vec();
+        let proof = ReplyProof::sign(&key, KEY_EXPR, "n1", &reply).to_json();
+        let forged = ReplyProof::sign(&Key::of_token("guess"), KEY_EXPR, "n1", &reply).to_json();
+        let other_nonce = ReplyProof::sign(&key, KEY_EXPR, "n2", &reply).to_json();
+        let mut pick = ReplyPick::new(key.clone(), KEY_EXPR, "n1");
+        assert_eq!(pick.offer(reply.clone(), None), None);
+        assert_eq!(pick.offer(reply.clone(), Some(forged.as_bytes())), None);
+        assert_eq!(pick.offer(reply.clone(), Some(other_nonce.as_bytes())), None);
+        assert_eq!(pick.offer(reply.clone(), Some(proof.as_bytes())), Some(reply.clone()));
+        assert_eq!(pick.finish(), NoProvenReply::Unproven(3));
+        let mut pick = ReplyPick::new(key.clone(), KEY_EXPR, "n1");
+        let refusal = br#"{"schema":1,"ok":false,"code":"auth.bad_token","message":"x"}"#.to_vec();
+        assert_eq!(pick.offer(refusal.clone(), None), None);
+        assert_eq!(pick.finish(), NoProvenReply::AuthRefusal(refusal));
+        assert_eq!(ReplyPick::new(key, KEY_EXPR, "n1").finish(), NoProvenReply::NoReply);
+    }
 
     #[test]
     fn a_proof_verifies_for_its_key_key_expression_and_payload_only() {
