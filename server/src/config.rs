@@ -280,7 +280,7 @@ pub struct ZenohTls {
 impl ZenohConfig {
     /// Every endpoint beyond loopback is `tls/` with `[zenoh.tls]` set,
     /// unless `insecure`; the TLS files exist.
-    fn check(&self) -> Result<(), ConfigError> {
+    pub(crate) fn check(&self) -> Result<(), ConfigError> {
         if let Some(t) = &self.tls {
             for (what, p) in [("ca", &t.ca), ("cert", &t.cert), ("key", &t.key)] {
                 if !p.is_file() {
@@ -640,7 +640,7 @@ impl ServerConfig {
 }
 
 impl HttpConfig {
-    fn check(&self, no_tokens: bool) -> Result<(), ConfigError> {
+    pub(crate) fn check(&self, no_tokens: bool) -> Result<(), ConfigError> {
         if !self.enabled {
             return Ok(());
         }

@@ -82,10 +82,30 @@ pub struct ZenohAdapter {
     worker: Option<JoinHandle<()>>,
 }
 
+/// A query waiting for the worker.
 enum Job {
+    /// A write (`cmd/*`), proven by the caller, answered with a proof.
     Command(Command, Query),
-    Status(Query),
-    Runs(Query),
+    /// A read.
+    Read(Read, Query),
+}
+
+impl Job {
+    fn into_query(self) -> Query {
+        match self {
+            Job::Command(_, q) | Job::Read(_, q) => q,
+        }
+    }
+}
+
+/// The reads of docs/ZENOH.md.
+#[derive(Debug, Clone, Copy)]
+enum Read {
+    Status,
+    Limits,
+    /// Who the caller is: proven like a command when it carries a proof.
+    Session,
+    Runs,
 }
 
 fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<'static>> {
@@ -113,23 +133,20 @@ impl ZenohAdapter {
                 .declare_queryable(key)
                 .callback(move |query| {
                     if let Err(e) = tx.try_send(Job::Command(cmd, query)) {
-                        let (Job::Command(_, query) | Job::Status(query) | Job::Runs(query)) = e.into_inner();
-                        reply_busy(&query);
+                        reply_busy(&e.into_inner().into_query());
                     }
                 })
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh queryable: {e}"))?;
             queryables.push(q);
         }
-        for (key, status) in [(keys.status(), true), (keys.runs_all(), false)] {
+        for (key, read) in [(keys.status(), Read::Status), (keys.limits(), Read::Limits), (keys.session(), Read::Session), (keys.runs_all(), Read::Runs)] {
             let tx = job_tx.clone();
             let q = session
                 .declare_queryable(key)
                 .callback(move |query| {
-                    let job = if status { Job::Status(query) } else { Job::Runs(query) };
-                    if let Err(e) = tx.try_send(job) {
-                        let (Job::Command(_, query) | Job::Status(query) | Job::Runs(query)) = e.into_inner();
-                        reply_busy(&query);
+                    if let Err(e) = tx.try_send(Job::Read(read, query)) {
+                        reply_busy(&e.into_inner().into_query());
                     }
                 })
                 .wait()
@@ -152,19 +169,23 @@ impl ZenohAdapter {
                         let key = cmd.key(&rig_keys);
                         let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh, Some((&key, &payload)));
                         let reply = h.command(cmd, &payload, &caller).to_json();
-                        // the reply is proven with the key the command was: a client takes no other
-                        let proof = caller.proven.as_ref().map(|(k, nonce)| ReplyProof::sign(k, &key, nonce, reply.as_bytes()).to_json());
-                        let mut r = query.reply(query.key_expr().clone(), reply).encoding(Encoding::APPLICATION_JSON);
-                        if let Some(p) = proof {
-                            r = r.attachment(p);
-                        }
-                        let _ = r.wait();
+                        reply_proven(&query, &key, reply, caller.proven.as_ref());
                     }
-                    Job::Status(query) => {
+                    Job::Read(Read::Status, query) => {
                         let reply = Reply::accepted(serde_json::to_value(h.status()).ok());
                         send_reply(&query, &reply);
                     }
-                    Job::Runs(query) => {
+                    Job::Read(Read::Limits, query) => send_reply(&query, &Reply::accepted(serde_json::to_value(h.limits()).ok())),
+                    Job::Read(Read::Session, query) => {
+                        let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                        let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
+                        let key = rig_keys.session();
+                        let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh, Some((&key, &payload)));
+                        let proven = caller.proven.clone();
+                        let reply = Reply::accepted(serde_json::to_value(h.session_info(caller)).ok()).to_json();
+                        reply_proven(&query, &key, reply, proven.as_ref());
+                    }
+                    Job::Read(Read::Runs, query) => {
                         let key = query.key_expr().as_str().to_string();
                         let rest = key.strip_prefix(&runs_prefix).unwrap_or("").trim_start_matches('/').to_string();
                         match h.runs_query(&rest) {
@@ -206,6 +227,16 @@ impl ZenohAdapter {
         }
         let _ = self.session.close().wait();
     }
+}
+
+/// A reply proven with the key the query was (a client takes no other), when it was proven.
+fn reply_proven(query: &Query, key: &str, reply: String, proven: Option<&(fingerlab_proto::sign::Key, String)>) {
+    let proof = proven.map(|(k, nonce)| ReplyProof::sign(k, key, nonce, reply.as_bytes()).to_json());
+    let mut r = query.reply(query.key_expr().clone(), reply).encoding(Encoding::APPLICATION_JSON);
+    if let Some(p) = proof {
+        r = r.attachment(p);
+    }
+    let _ = r.wait();
 }
 
 fn send_reply(query: &Query, reply: &Reply) {

@@ -29,6 +29,7 @@ use crate::runs::Runs;
 
 mod lease;
 mod run_book;
+pub mod views;
 
 use lease::{Lease, LeaseAction, LeasePolicy};
 use run_book::RunBook;

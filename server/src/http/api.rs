@@ -12,18 +12,18 @@ use std::net::SocketAddr;
 use axum::extract::{ConnectInfo, Path, Query, State, WebSocketUpgrade};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use fingerlab_control::{Gains, Method, Trajectory};
-use fingerlab_proto::validate::{MAX_COMMAND_BYTES, MAX_LABEL_CHARS};
+use fingerlab_control::Trajectory;
+use fingerlab_proto::validate::MAX_COMMAND_BYTES;
 use fingerlab_proto::{ProtoError, Reply, StatusMsg};
-use serde::Serialize;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::reply::{self, check_origin, credentials, error, ok_json, read_body};
-use super::{AppState, metrics, stream};
+use super::{AppState, RigEntry, metrics, stream};
+use crate::handler::views::{Limits, RunScores, SessionInfo};
 use fingerlab_proto::RunManifest;
-use fingerlab_proto::{Command, Interface, Role};
+use fingerlab_proto::{Command, Interface};
 
 /// The API's OpenAPI description (paths are added by [`routes`]).
 #[derive(utoipa::OpenApi)]
@@ -58,6 +58,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(post_lease))
         .routes(routes!(post_fault))
         .routes(routes!(post_calibrate))
+        .routes(routes!(get_rigs))
         .routes(routes!(get_status))
         .routes(routes!(get_session))
         .routes(routes!(get_limits))
@@ -74,23 +75,28 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_openapi))
 }
 
-/// A write: origin, body under its limit, then the handler.
-async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body, cmd: Command) -> Response {
-    if let Err(e) = check_origin(&headers, &app.config.http) {
-        return error(&e);
-    }
+/// What every write over HTTP is checked for before it reaches a rig — here
+/// or through a gateway: the page's origin, a reference's content type, the
+/// body under its limit. The payload, or the refusal.
+pub(crate) async fn command_payload(headers: &HeaderMap, body: Body, cmd: Command, cfg: &crate::config::HttpConfig) -> Result<Vec<u8>, ProtoError> {
+    check_origin(headers, cfg)?;
     if cmd == Command::Reference {
         let ct = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
         let mime = ct.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
         if !matches!(mime.as_str(), "application/json" | "text/csv") {
-            return error(&ProtoError::new(
+            return Err(ProtoError::new(
                 ErrorCode::HttpUnsupportedMediaType,
                 format!("Content-Type '{ct}' is not accepted for a reference; send application/json or text/csv"),
             ));
         }
     }
-    let max = if cmd == Command::Reference { app.config.http.body_limit_bytes } else { MAX_COMMAND_BYTES };
-    let payload = match read_body(body, cmd, max).await {
+    let max = if cmd == Command::Reference { cfg.body_limit_bytes } else { MAX_COMMAND_BYTES };
+    read_body(body, cmd, max).await
+}
+
+/// A write: [`command_payload`], then the handler.
+async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body, cmd: Command) -> Response {
+    let payload = match command_payload(&headers, body, cmd, &app.config.http).await {
         Ok(p) => p,
         Err(e) => return error(&e),
     };
@@ -180,99 +186,31 @@ async fn post_calibrate(State(app): State<AppState>, ConnectInfo(peer): ConnectI
     command(app, peer, headers, body, Command::Calibrate).await
 }
 
+/// The rigs this interface reaches, each with its status: here this server's one rig (a lab gateway lists every
+/// rig alive on the lab network). Each rig's routes are also under `/api/v1/rigs/{rig}/`, e.g.
+/// `/api/v1/rigs/twin/status` (docs/HTTP.md, Many rigs).
+#[utoipa::path(get, path = "/api/v1/rigs", tag = "queries", responses((status = 200, body = Vec<RigEntry>)))]
+async fn get_rigs(State(app): State<AppState>) -> Response {
+    ok_json(&[RigEntry { rig: app.config.rig.clone(), status: Some(app.handler.status()) }])
+}
+
 /// Everything `state` holds, plus version and uptime (zenoh `status`).
 #[utoipa::path(get, path = "/api/v1/status", tag = "queries", responses((status = 200, body = StatusMsg)))]
 async fn get_status(State(app): State<AppState>) -> Response {
     ok_json(&app.handler.status())
 }
 
-/// Who the caller is for this server.
-#[derive(Serialize, utoipa::ToSchema)]
-struct SessionInfo {
-    /// The caller's name (the lease holder's name when it writes): the token's
-    /// configured name, or the `X-Fingerlab-Client` header, or `http-client`.
-    client: String,
-    /// The caller as the lease holder is shown: `ada via http from 10.0.0.7`.
-    description: String,
-    /// `viewer`, `operator`, `admin`, or null for a missing or wrong token.
-    role: Option<&'static str>,
-    /// Whether writes may be sent (operator or admin).
-    can_write: bool,
-    /// Whether the server has tokens at all (without, it binds loopback only and local writes are accepted).
-    tokens_required: bool,
-    /// Why there is no role: `auth.missing_token`, `auth.bad_token`, `client.bad_name`.
-    refusal: Option<String>,
-}
-
 /// The caller's role from its bearer token (never echoes the token).
 #[utoipa::path(get, path = "/api/v1/session", tag = "queries", security((), ("bearer" = [])), responses((status = 200, body = SessionInfo)))]
 async fn get_session(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap) -> Response {
     let c = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
-    ok_json(&SessionInfo {
-        description: c.describe(),
-        client: c.name,
-        role: c.role.map(Role::as_str),
-        can_write: c.role >= Some(Role::Operator),
-        tokens_required: app.handler.tokens_required(),
-        refusal: c.refusal.map(|r| r.code().to_string()),
-    })
-}
-
-/// A bound of one gain: `min < value < max` (exclusive) or `min <= value` (inclusive).
-#[derive(Serialize, utoipa::ToSchema)]
-struct Bound {
-    /// The gain's field name.
-    field: &'static str,
-    /// Lower bound.
-    min: Option<f64>,
-    /// Whether `min` itself is allowed.
-    min_inclusive: bool,
-    /// Upper bound.
-    max: Option<f64>,
-    /// The rule as written in docs/MODEL.md §4.
-    rule: &'static str,
-}
-
-/// The bounds of docs/MODEL.md §4 as control writes them, for the dashboard's in-page check.
-fn gain_bounds() -> Vec<Bound> {
-    fingerlab_control::gains::BOUNDS.iter().map(|b| Bound { field: b.field, min: b.min, min_inclusive: b.min_inclusive, max: b.max, rule: b.rule }).collect()
-}
-
-/// What the dashboard checks before it sends anything.
-#[derive(Serialize, utoipa::ToSchema)]
-struct Limits {
-    gains: Vec<Bound>,
-    /// The convergence bound of eq. 16 for the current gains (rad): a reference must stay below it.
-    reference_limit_rad: f64,
-    /// Method ids (docs/MODEL.md §6).
-    methods: Vec<&'static str>,
-    /// Reference presets.
-    presets: Vec<&'static str>,
-    /// Command limit (kPa).
-    u_max_kpa: f64,
-    /// Loop rate (Hz).
-    rate_hz: f64,
-    /// Longest run label.
-    max_label_chars: usize,
-    /// Largest reference upload (bytes).
-    max_reference_bytes: usize,
+    ok_json(&app.handler.session_info(c))
 }
 
 /// Gain bounds, methods, presets and limits (for checks in the page).
 #[utoipa::path(get, path = "/api/v1/limits", tag = "queries", responses((status = 200, body = Limits)))]
 async fn get_limits(State(app): State<AppState>) -> Response {
-    let g = &app.handler.status().state.gains;
-    let limit = Gains::new(g.k, g.lambda, g.kp, g.kd, g.k_s).map(|g| g.reference_limit()).unwrap_or(0.0);
-    ok_json(&Limits {
-        gains: gain_bounds(),
-        reference_limit_rad: limit,
-        methods: Method::ALL.iter().map(|m| m.id()).collect(),
-        presets: Trajectory::PRESETS.to_vec(),
-        u_max_kpa: app.config.safety.u_max_kpa,
-        rate_hz: app.config.rate_hz,
-        max_label_chars: MAX_LABEL_CHARS,
-        max_reference_bytes: app.config.http.body_limit_bytes,
-    })
+    ok_json(&app.handler.limits())
 }
 
 /// The reference presets' names.
@@ -285,7 +223,12 @@ async fn get_presets() -> Response {
 #[utoipa::path(get, path = "/api/v1/presets/{name}", tag = "queries", params(("name" = String, Path, description = "staircase, sine or ramp")),
     responses((status = 200, body = Object, content_type = "application/json"), (status = 404, body = Reply)))]
 async fn get_preset(Path(name): Path<String>) -> Response {
-    match Trajectory::preset(&name) {
+    preset(&name)
+}
+
+/// One preset as a JSON trajectory, or `preset.unknown`.
+pub(crate) fn preset(name: &str) -> Response {
+    match Trajectory::preset(name) {
         Some(t) => reply::json(StatusCode::OK, fingerlab_proto::trajectory::to_json(&t)),
         None => {
             error(&ProtoError::new(ErrorCode::PresetUnknown, format!("no preset '{name}'; the presets are {}", Trajectory::PRESETS.join(", "))).field("name"))
@@ -309,7 +252,7 @@ async fn get_run(State(app): State<AppState>, Path(id): Path<String>) -> Respons
     }
 }
 
-fn download(content_type: &'static str, filename: String, body: Vec<u8>) -> Response {
+pub(crate) fn download(content_type: &'static str, filename: String, body: Vec<u8>) -> Response {
     let mut r = (StatusCode::OK, [(header::CONTENT_TYPE, HeaderValue::from_static(content_type))], body).into_response();
     if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{filename}\"")) {
         r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
@@ -327,47 +270,14 @@ async fn get_run_samples(State(app): State<AppState>, Path(id): Path<String>) ->
     }
 }
 
-/// The scores of docs/MODEL.md §8 of a recorded run, against the measured angle and (twin) the true angle.
-#[derive(Serialize, utoipa::ToSchema)]
-struct RunScores {
-    run_id: String,
-    /// Method of the run.
-    method: String,
-    /// Label of the run.
-    label: Option<String>,
-    /// Against the measured angle.
-    #[schema(value_type = Object)]
-    measured: fingerlab_control::score::Scores,
-    /// Against the twin's true angle, where the run has it.
-    #[schema(value_type = Option<Object>)]
-    truth: Option<fingerlab_control::score::Scores>,
-}
-
 /// Scores of one run (the comparison table of the paper's Fig. 18).
 #[utoipa::path(get, path = "/api/v1/runs/{id}/scores", tag = "runs", params(("id" = String, Path)),
     responses((status = 200, body = RunScores), (status = 404, body = Reply)))]
 async fn get_run_scores(State(app): State<AppState>, Path(id): Path<String>) -> Response {
-    let run = app.runs.manifest(&id).and_then(|m| Ok((m, app.runs.samples(&id)?)));
-    let (m, csv) = match run {
-        Ok(x) => x,
-        Err(e) => return error(&e),
-    };
-    let table = match fingerlab_proto::run_csv::Table::parse(&csv) {
-        Ok(t) => Some(t),
-        // a run that tripped before its first sample has a header only
-        Err(e) if e.code == "run.empty" => None,
-        Err(e) => return error(&ProtoError::new(ErrorCode::RunsCorrupt, format!("run '{id}': samples.csv: {}", e.message))),
-    };
-    let col = |name: &str| table.as_ref().and_then(|t| t.column(name).ok()).unwrap_or_default();
-    let (t, r, y, truth) = (col("t_s"), col("reference_rad"), col("angle_rad"), col("true_angle_rad"));
-    let has_truth = truth.iter().any(|v| *v != 0.0);
-    ok_json(&RunScores {
-        run_id: m.run_id,
-        method: m.method.id().into(),
-        label: m.label,
-        measured: fingerlab_control::score::score(&t, &r, &y),
-        truth: has_truth.then(|| fingerlab_control::score::score(&t, &r, &truth)),
-    })
+    match app.runs.manifest(&id).and_then(|m| RunScores::of(m, &app.runs.samples(&id)?)) {
+        Ok(s) => ok_json(&s),
+        Err(e) => error(&e),
+    }
 }
 
 /// One of the recording's own files: `manifest.json`, `samples.csv` or `events.jsonl`.

@@ -52,17 +52,62 @@ pub fn is_built() -> bool {
     Built::get("index.html").is_some()
 }
 
-/// Serves one embedded file, `/` being `index.html`.
-pub async fn embedded(method: Method, uri: Uri, headers: HeaderMap) -> Response {
+/// What `/` shows: a rig's dashboard (a rig server) or the lab page (a gateway).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Home {
+    /// `index.html`: the dashboard of this server's rig.
+    Rig,
+    /// `lab.html`: every rig the gateway sees.
+    Lab,
+}
+
+/// The file a page path is served from: `/` is the home page, `/lab` the lab
+/// page, `/rigs/<rig>/` a rig's dashboard (the page reads its rig from the
+/// path); any other path is itself.
+pub fn page_file(path: &str, home: Home) -> Cow<'_, str> {
+    let p = path.trim_start_matches('/');
+    let rig_page = p.strip_prefix("rigs/").is_some_and(|r| {
+        let id = r.strip_suffix('/').unwrap_or(r);
+        fingerlab_proto::RigId::new(id).is_ok()
+    });
+    match p {
+        "" => Cow::Borrowed(if home == Home::Lab { "lab.html" } else { "index.html" }),
+        "lab" | "lab/" => Cow::Borrowed("lab.html"),
+        _ if rig_page => Cow::Borrowed("index.html"),
+        _ => Cow::Borrowed(p),
+    }
+}
+
+/// The dashboard's files as a service (the router's fallback): built in, or
+/// from a folder, with [`page_file`]'s page paths.
+pub fn service(source: &Source, home: Home) -> axum::routing::MethodRouter {
+    match source {
+        Source::Embedded => axum::routing::any(move |method: Method, uri: Uri, headers: HeaderMap| embedded(method, uri, headers, home)),
+        Source::Dir(dir) => {
+            use axum::handler::HandlerWithoutStateExt;
+            use tower::ServiceExt;
+            let files = tower_http::services::ServeDir::new(dir).not_found_service(super::api::not_found.into_service());
+            let files = files.map_request(move |mut req: axum::extract::Request| {
+                let file = page_file(req.uri().path(), home).into_owned();
+                if let Ok(uri) = format!("/{file}").parse() {
+                    *req.uri_mut() = uri;
+                }
+                req
+            });
+            axum::routing::any_service(files)
+        }
+    }
+}
+
+/// Serves one embedded file ([`page_file`]).
+async fn embedded(method: Method, uri: Uri, headers: HeaderMap, home: Home) -> Response {
     if method != Method::GET && method != Method::HEAD {
         let mut r = StatusCode::METHOD_NOT_ALLOWED.into_response();
         r.headers_mut().insert(header::ALLOW, HeaderValue::from_static("GET, HEAD"));
         return r;
     }
-    let path = match uri.path().trim_start_matches('/') {
-        "" => "index.html",
-        p => p,
-    };
+    let path = page_file(uri.path(), home);
+    let path = path.as_ref();
     match Built::get(path) {
         Some(file) => file_response(path, file, &headers),
         None if !is_built() => not_built(),

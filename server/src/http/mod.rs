@@ -29,10 +29,9 @@ use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use anyhow::Context;
-use axum::handler::HandlerWithoutStateExt;
 use axum::http::{HeaderName, HeaderValue, Method, StatusCode};
+use fingerlab_proto::{ErrorCode, ProtoError};
 use tower_http::cors::{AllowOrigin, CorsLayer};
-use tower_http::services::ServeDir;
 use tower_http::set_header::SetResponseHeaderLayer;
 use tower_http::timeout::TimeoutLayer;
 
@@ -110,13 +109,50 @@ pub fn router(app: AppState) -> (axum::Router, utoipa::openapi::OpenApi) {
     let cfg = &app.config.http;
     // an unknown path under /api/ is a JSON 404, never the dashboard's page
     let router = api.route("/api/{*rest}", axum::routing::any(api::not_found));
-    let router = match &app.dashboard {
-        Source::Embedded => router.fallback(dashboard::embedded),
-        Source::Dir(dir) => router.fallback_service(ServeDir::new(dir).not_found_service(api::not_found.into_service())),
-    };
+    let router = router.fallback_service(dashboard::service(&app.dashboard, dashboard::Home::Rig));
     let router =
         router.with_state(app.clone()).layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, Duration::from_secs_f64(cfg.request_timeout_s)));
+    let router = with_rig_routes(router, app.clone());
     (with_security_headers(with_cors(router, cfg)), openapi)
+}
+
+/// The lab's routes on a single-rig server (docs/HTTP.md, Many rigs):
+/// `/api/v1/rigs/<this rig>/...` is
+/// `/api/v1/...`, so that the dashboard and scripts address a rig the same
+/// way here and through a gateway. Another rig's id is `rig.unknown`.
+fn with_rig_routes(inner: axum::Router, app: AppState) -> axum::Router {
+    use axum::extract::{Path, Request};
+    use tower::ServiceExt;
+    let forward = inner.clone();
+    inner.route(
+        "/api/v1/rigs/{rig}/{*rest}",
+        axum::routing::any(move |Path((rig, rest)): Path<(String, String)>, mut req: Request| {
+            let (own, inner) = (app.config.rig.clone(), forward.clone());
+            async move {
+                if rig != own {
+                    return reply::error(&ProtoError::new(ErrorCode::RigUnknown, format!("this server is rig '{own}'; there is no rig '{rig}' here")));
+                }
+                let query = req.uri().query().map(|q| format!("?{q}")).unwrap_or_default();
+                match format!("/api/v1/{rest}{query}").parse() {
+                    Ok(uri) => *req.uri_mut() = uri,
+                    Err(_) => return reply::error(&ProtoError::new(ErrorCode::HttpNotFound, format!("no route /api/v1/rigs/{rig}/{rest}"))),
+                }
+                match inner.oneshot(req).await {
+                    Ok(r) => r,
+                    Err(never) => match never {},
+                }
+            }
+        }),
+    )
+}
+
+/// One rig of `/api/v1/rigs`: its id and its status (null when it did not answer).
+#[derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct RigEntry {
+    /// The rig id.
+    pub rig: String,
+    /// Its `status`, or null when it did not answer in time.
+    pub status: Option<fingerlab_proto::StatusMsg>,
 }
 
 /// The OpenAPI document as `/api/v1/openapi.json` serves it (and as
@@ -127,7 +163,7 @@ pub fn openapi_json(openapi: &utoipa::openapi::OpenApi) -> String {
 
 /// [`SECURITY_HEADERS`] on every response, set last so that nothing inside
 /// (a route, a fallback, CORS, the timeout) can leave them out.
-fn with_security_headers(mut router: axum::Router) -> axum::Router {
+pub(crate) fn with_security_headers(mut router: axum::Router) -> axum::Router {
     for (name, value) in SECURITY_HEADERS {
         router = router.layer(SetResponseHeaderLayer::overriding(HeaderName::from_static(name), HeaderValue::from_static(value)));
     }
@@ -135,7 +171,7 @@ fn with_security_headers(mut router: axum::Router) -> axum::Router {
 }
 
 /// CORS: closed (no headers, browsers refuse other sites) unless origins are configured.
-fn with_cors(router: axum::Router, cfg: &HttpConfig) -> axum::Router {
+pub(crate) fn with_cors(router: axum::Router, cfg: &HttpConfig) -> axum::Router {
     if cfg.cors_origins.is_empty() {
         return router;
     }

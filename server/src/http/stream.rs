@@ -21,7 +21,7 @@ use std::time::Duration;
 
 use axum::extract::ws::{Message, WebSocket};
 use fingerlab_proto::ErrorCode;
-use fingerlab_proto::{EventMsg, ProtoError, StateMsg};
+use fingerlab_proto::{AngleMsg, EventMsg, PressureMsg, ProtoError, StateMsg};
 use serde::{Deserialize, Serialize};
 use tokio::sync::broadcast::{self, error::RecvError};
 
@@ -128,11 +128,12 @@ impl StreamParams {
     }
 }
 
-/// One frame of telemetry, in columns.
+/// One frame of telemetry, in columns (the gateway's stream sends the same).
 #[derive(Debug, Default, Serialize)]
-struct Frame {
+pub(crate) struct Frame {
     r#type: &'static str,
-    dropped: u64,
+    /// Samples lost since the last frame.
+    pub(crate) dropped: u64,
     seq: Vec<u64>,
     t_s: Vec<f64>,
     run: Vec<Option<u64>>,
@@ -147,6 +148,11 @@ struct Frame {
 impl Frame {
     fn push(&mut self, t: &Telemetry) {
         let (a, p) = t.messages();
+        self.push_msgs(&a, &p);
+    }
+
+    /// One loop step as its `angle` and `pressure` messages.
+    pub(crate) fn push_msgs(&mut self, a: &AngleMsg, p: &PressureMsg) {
         self.seq.push(a.seq);
         self.t_s.push(a.t_s);
         self.run.push(a.run);
@@ -158,7 +164,13 @@ impl Frame {
         self.pressure_kpa.push(p.pressure_kpa);
     }
 
-    fn take(&mut self) -> String {
+    /// Whether there is anything to send.
+    pub(crate) fn is_due(&self) -> bool {
+        !self.seq.is_empty() || self.dropped > 0
+    }
+
+    /// The frame's text; the frame is empty again.
+    pub(crate) fn take(&mut self) -> String {
         let f = std::mem::take(self);
         serde_json::to_string(&Frame { r#type: "telemetry", ..f }).unwrap_or_default()
     }
@@ -172,7 +184,8 @@ impl Drop for Connected<'_> {
     }
 }
 
-async fn send(socket: &mut WebSocket, text: String) -> bool {
+/// Sends one message; false when the client is gone or too slow ([`SEND_TIMEOUT`]).
+pub(crate) async fn send(socket: &mut WebSocket, text: String) -> bool {
     matches!(tokio::time::timeout(SEND_TIMEOUT, socket.send(Message::Text(text.into()))).await, Ok(Ok(())))
 }
 
@@ -210,7 +223,7 @@ pub async fn client(mut socket: WebSocket, app: AppState, p: Stream) {
                 Err(RecvError::Closed) => break,
             },
             _ = tick.tick() => {
-                if !frame.seq.is_empty() || frame.dropped > 0 {
+                if frame.is_due() {
                     let text = frame.take();
                     if !send(&mut socket, text).await { break }
                 }
