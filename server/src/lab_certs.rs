@@ -35,7 +35,8 @@ pub struct LabCertsArgs {
     #[arg(long = "router", value_name = "NAME", default_value = "router")]
     pub routers: Vec<String>,
     /// An address or host name others reach a listener at: `ADDR` for every
-    /// router and rig certificate, `NAME=ADDR` for one identity (repeat).
+    /// router and rig certificate, `NAME=ADDR` for one identity of any role,
+    /// e.g. `gateway=10.0.0.5` for a gateway client serving HTTPS (repeat).
     #[arg(long = "san", value_name = "[NAME=]ADDR")]
     pub sans: Vec<String>,
     /// The endpoint the router's configuration listens on.
@@ -132,13 +133,14 @@ pub fn run(args: &LabCertsArgs) -> anyhow::Result<Vec<PathBuf>> {
     for (role, name) in lab.identities() {
         let mut p = params(name, args.days)?;
         let mut sans = vec![name.clone()];
-        if matches!(role, Role::Router | Role::Rig) {
-            for s in &args.sans {
-                match s.split_once('=') {
-                    Some((who, addr)) if who == name => sans.push(addr.into()),
-                    Some(_) => {}
-                    None => sans.push(s.clone()),
-                }
+        // `ADDR` goes to the listeners (routers, rigs); `NAME=ADDR` to any
+        // identity, e.g. a gateway client that serves HTTPS at ADDR
+        for s in &args.sans {
+            match s.split_once('=') {
+                Some((who, addr)) if who == name => sans.push(addr.into()),
+                Some(_) => {}
+                None if matches!(role, Role::Router | Role::Rig) => sans.push(s.clone()),
+                None => {}
             }
         }
         p.subject_alt_names = CertificateParams::new(sans)?.subject_alt_names;

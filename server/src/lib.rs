@@ -27,6 +27,7 @@ pub mod backend;
 pub mod camera;
 pub mod child;
 pub mod config;
+pub mod gateway;
 pub mod handler;
 pub mod histogram;
 pub mod http;

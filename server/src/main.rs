@@ -59,6 +59,20 @@ enum Sub {
     /// Make a test lab's CA, a certificate and key per router, rig, client and
     /// viewer, and the router's zenoh config naming them (docs/DEPLOY.md).
     LabCerts(fingerlab_server::lab_certs::LabCertsArgs),
+    /// Run the lab gateway: one HTTP(S) entry point (API, stream, dashboard
+    /// with the lab page) for every rig the zenoh network reaches; no backend
+    /// (docs/DEPLOY.md).
+    Gateway {
+        /// TOML configuration: [zenoh], [http], [gateway] (see deploy/gateway.toml).
+        #[arg(long, env = "FINGERLAB_GATEWAY_CONFIG", value_name = "FILE.toml")]
+        config: Option<PathBuf>,
+        /// zenoh endpoint of the lab router (repeat for more); replaces the config's.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
+        /// HTTP address to listen on (host:port); replaces the config's.
+        #[arg(long, value_name = "ADDR")]
+        listen: Option<String>,
+    },
 }
 
 fn main() {
@@ -84,6 +98,13 @@ fn main() {
                 std::process::exit(1);
             }
         },
+        Some(Sub::Gateway { config, connect, listen }) => {
+            if let Err(e) = gateway(config.as_deref(), connect, listen.as_deref()) {
+                eprintln!("fingerlab-server gateway: error: {e:#}");
+                std::process::exit(1);
+            }
+            return;
+        }
         Some(Sub::Camera(args)) => {
             if let Err(e) = fingerlab_camera::process::run_until_signalled(args) {
                 eprintln!("fingerlab-camera: error: {e:#}");
@@ -97,6 +118,35 @@ fn main() {
         eprintln!("fingerlab-server: error: {e:#}");
         std::process::exit(1);
     }
+}
+
+fn gateway(config: Option<&std::path::Path>, connect: &[String], listen: Option<&str>) -> anyhow::Result<()> {
+    use fingerlab_server::gateway::{Gateway, GatewayConfig};
+    let mut cfg = match config {
+        Some(path) => GatewayConfig::load(path)?,
+        None => GatewayConfig::default(),
+    };
+    if !connect.is_empty() {
+        cfg.zenoh.connect = connect.to_vec();
+    }
+    if let Some(l) = listen {
+        cfg.http.listen = l.to_string();
+    }
+    let signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])?;
+    let gw = Gateway::start(cfg)?;
+    for line in &gw.banner {
+        println!("{line}");
+    }
+    println!("ready");
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let mut signals = signals;
+    if let Some(sig) = signals.forever().next() {
+        println!("signal {sig}: closing");
+    }
+    gw.shutdown();
+    println!("stopped");
+    Ok(())
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {

@@ -1,0 +1,129 @@
+//! The gateway's zenoh side: which rigs are alive (their liveliness tokens),
+//! their reads, and their commands with a command proof, taking only the
+//! reply the rig proved ([`fingerlab_proto::sign::ReplyPick`], as the CLI does).
+
+use std::time::Duration;
+
+use fingerlab_proto::sign::{CommandProof, Key, NoProvenReply, ReplyPick, now_ms};
+use fingerlab_proto::{ErrorCode, Keys, ProtoError, RigId};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+
+/// The rigs as the gateway reaches them.
+pub struct Rigs {
+    session: zenoh::Session,
+    timeout: Duration,
+    /// The host its commands name.
+    host: String,
+}
+
+/// A rig's keys from an id that came in a URL.
+pub fn keys(rig: &str) -> Result<Keys, ProtoError> {
+    RigId::new(rig).map(|r| Keys::new(&r))
+}
+
+impl Rigs {
+    /// Over `session`, waiting `timeout` for each answer; commands carry `host`.
+    pub fn new(session: zenoh::Session, timeout: Duration, host: String) -> Self {
+        Self { session, timeout, host }
+    }
+
+    /// The zenoh session (the stream subscribes with it).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    fn unreachable(&self, key: &str) -> ProtoError {
+        ProtoError::new(
+            ErrorCode::RigUnreachable,
+            format!("no reply from {key} within {:.0} s: the rig is not running or not reachable", self.timeout.as_secs_f64()),
+        )
+    }
+
+    /// The ids of the rigs alive now, sorted.
+    pub async fn alive(&self) -> Result<Vec<String>, ProtoError> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(Keys::all_alive())
+            .timeout(self.timeout.min(Duration::from_secs(3)))
+            .await
+            .map_err(|e| ProtoError::new(ErrorCode::RigUnreachable, format!("the lab network cannot be asked for its rigs: {e}")))?;
+        let mut rigs = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.into_result() {
+                // a key that is not fingerlab/<valid rig id>/alive is not a rig
+                if let Some(rig) = sample.key_expr().as_str().split('/').nth(1).filter(|r| RigId::new(r).is_ok()) {
+                    rigs.push(rig.to_string());
+                }
+            }
+        }
+        rigs.sort();
+        rigs.dedup();
+        Ok(rigs)
+    }
+
+    /// A read (`status`, `limits`, `runs/...`): the payload of the first reply.
+    pub async fn read(&self, key: &str) -> Result<Vec<u8>, ProtoError> {
+        let replies = self.session.get(key).timeout(self.timeout).await.map_err(|_| self.unreachable(key))?;
+        match replies.recv_async().await {
+            Ok(reply) => match reply.into_result() {
+                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                Err(e) => Err(ProtoError::new(ErrorCode::RigBadReply, format!("{key}: an error reply: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
+            },
+            Err(_) => Err(self.unreachable(key)),
+        }
+    }
+
+    /// A command (or the `session` query) from `client` with `token`: sent
+    /// with a proof made from the token (which itself is not sent), to every
+    /// queryable on `key`; the reply the rig proved is returned. Without a
+    /// token, `{client, host}` is all it carries (a rig without tokens).
+    pub async fn proven(&self, key: &str, payload: Vec<u8>, token: Option<&str>, client: &str) -> Result<Vec<u8>, ProtoError> {
+        let Some(token) = token else {
+            let attachment = serde_json::json!({ "client": client, "host": self.host }).to_string();
+            let replies = self.session.get(key).payload(payload).attachment(attachment).timeout(self.timeout).await.map_err(|_| self.unreachable(key))?;
+            return match replies.recv_async().await.map(|r| r.into_result()) {
+                Ok(Ok(sample)) => Ok(sample.payload().to_bytes().into_owned()),
+                Ok(Err(_)) => Err(ProtoError::new(ErrorCode::RigBadReply, format!("{key}: an error reply"))),
+                Err(_) => Err(self.unreachable(key)),
+            };
+        };
+        let key_of = Key::of_token(token);
+        let mut nonce = [0u8; 16];
+        getrandom::fill(&mut nonce).map_err(|e| ProtoError::new(ErrorCode::ServerBusy, format!("no random bytes for the command's nonce: {e}")))?;
+        let proof = CommandProof::sign(&key_of, key, client, Some(&self.host), now_ms(), &nonce, &payload);
+        let mut pick = ReplyPick::new(key_of, key, &proof.nonce);
+        let replies = self
+            .session
+            .get(key)
+            .payload(payload)
+            .attachment(proof.to_json())
+            .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
+            .timeout(self.timeout)
+            .await
+            .map_err(|_| self.unreachable(key))?;
+        while let Ok(reply) = replies.recv_async().await {
+            match reply.into_result() {
+                Ok(sample) => {
+                    let attachment = sample.attachment().map(|a| a.to_bytes().into_owned());
+                    if let Some(body) = pick.offer(sample.payload().to_bytes().into_owned(), attachment.as_deref()) {
+                        return Ok(body);
+                    }
+                }
+                Err(_) => pick.offer_error(),
+            }
+        }
+        match pick.finish() {
+            NoProvenReply::AuthRefusal(body) => Ok(body),
+            NoProvenReply::Unproven(n) => Err(ProtoError::new(
+                ErrorCode::RigUnprovenReply,
+                format!(
+                    "{key}: {n} repl{} came, none proven by the rig with this token's key: a peer that is not the rig answered, or the token is not this rig's",
+                    if n == 1 { "y" } else { "ies" }
+                ),
+            )),
+            NoProvenReply::NoReply => Err(self.unreachable(key)),
+        }
+    }
+}
