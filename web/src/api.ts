@@ -5,6 +5,24 @@ import type { Bound, Reply } from "./types";
 
 const TOKEN_KEY = "fingerlab.token";
 
+/**
+ * The rig this page drives: `/rigs/<rig>/` (through a lab gateway, or a rig
+ * server's own rig-scoped path) names it; a rig server's `/` is its one rig.
+ */
+export function rigOfPage(): string | null {
+  const m = /^\/rigs\/([a-z0-9_-]{1,64})\/?$/.exec(location.pathname);
+  return m ? m[1] : null;
+}
+
+/** Where this page's rig's API is: `/api/v1/rigs/<rig>` or a rig server's `/api/v1`. */
+export function apiBase(): string {
+  const rig = rigOfPage();
+  return rig ? `/api/v1/rigs/${rig}` : "/api/v1";
+}
+
+/** `apiBase()` joined with `path` (`"status"`, `"runs/x"`). */
+export const api = (path: string): string => `${apiBase()}/${path}`;
+
 export function token(): string | null {
   return sessionStorage.getItem(TOKEN_KEY);
 }
@@ -35,10 +53,10 @@ export async function getJson<T>(path: string): Promise<T> {
   return body as T;
 }
 
-/** A write: `/api/v1/<name>` with a body; never throws, the reply says why not. */
+/** A write: `<api base>/<name>` with a body; never throws, the reply says why not. */
 export async function command(name: string, body: string, contentType = "application/json"): Promise<Reply> {
   try {
-    const r = await fetch(`/api/v1/${name}`, { method: "POST", headers: headers({ "Content-Type": contentType }), body });
+    const r = await fetch(api(name), { method: "POST", headers: headers({ "Content-Type": contentType }), body });
     return (await r.json()) as Reply;
   } catch (e) {
     return { schema: 1, ok: false, code: "http.unreachable", message: `the server did not answer: ${e}` };

@@ -9,7 +9,7 @@
 // and routes the stream's messages to them.
 
 import "./style.css";
-import { getJson } from "./api";
+import { api, getJson, rigOfPage } from "./api";
 import { App } from "./app";
 import { h } from "./dom";
 import { connect } from "./stream";
@@ -40,7 +40,9 @@ declare global {
 }
 
 async function main(): Promise<void> {
-  const app = new App(await getJson<Limits>("/api/v1/limits"));
+  // a rig's page at /rigs/<rig>/ (a gateway's) links back to the lab page
+  if (rigOfPage()) document.getElementById("top")?.prepend(h("a", { href: "/lab", className: "small", data: { testid: "lab-link" } }, "← all rigs"));
+  const app = new App(await getJson<Limits>(api("limits")));
   const live = new LiveView(Math.ceil(app.limits.rate_hz * WINDOW_S));
   const status = new StatusView(app);
   const session = new SessionView(app);
@@ -57,7 +59,7 @@ async function main(): Promise<void> {
   };
 
   await session.load();
-  app.setState(await getJson<StatusMsg>("/api/v1/status"));
+  app.setState(await getJson<StatusMsg>(api("status")));
   status.connection("connecting", null);
   connect(app.limits.rate_hz, {
     message(m) {

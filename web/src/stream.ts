@@ -2,6 +2,7 @@
 // message checked (types.ts) and handed to the views; reconnects after a
 // second when the socket closes.
 
+import { apiBase } from "./api";
 import type { StreamMessage } from "./types";
 import { parseStreamMessage } from "./types";
 
@@ -17,7 +18,7 @@ export interface StreamHandlers {
 /** Opens the stream at `rateHz` samples/s (in 20 frames/s) and keeps it open. */
 export function connect(rateHz: number, on: StreamHandlers): void {
   const proto = location.protocol === "https:" ? "wss" : "ws";
-  const ws = new WebSocket(`${proto}://${location.host}/api/v1/stream?rate_hz=${rateHz}&frame_hz=20`);
+  const ws = new WebSocket(`${proto}://${location.host}${apiBase()}/stream?rate_hz=${rateHz}&frame_hz=20`);
   ws.onmessage = (ev) => {
     const m = typeof ev.data === "string" ? parseStreamMessage(ev.data) : null;
     if (m) on.message(m);

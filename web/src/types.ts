@@ -25,6 +25,7 @@ export type Limits = Schemas["Limits"];
 export type Bound = Schemas["Bound"];
 export type RunManifest = Schemas["RunManifest"];
 export type RunScores = Schemas["RunScores"];
+export type RigEntry = Schemas["RigEntry"];
 export type ReferenceInfo = Schemas["ReferenceInfo"];
 export type GainsMsg = Schemas["GainsMsg"];
 

@@ -21,6 +21,7 @@ import { chromium } from "playwright-core";
 import { OPERATOR, VIEWER, api, runToCompletion, startServer, status, waitFor, web } from "./harness.mjs";
 import { securityTests, watchCsp } from "./security.mjs";
 import { layoutTests } from "./layout.mjs";
+import { labTests } from "./lab.mjs";
 
 const chromiumBin = process.env.CHROMIUM ?? "/usr/bin/chromium";
 const out = join(web, "test-output");
@@ -39,11 +40,8 @@ const samplesOf = (page, run) =>
   page.evaluate((r) => window.fingerlab.samples().run.flatMap((x, i) => (x === r ? [i] : [])), run);
 
 const server = await startServer();
-const browser = await chromium.launch({
-  executablePath: chromiumBin,
-  headless: true,
-  args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
+const launchArgs = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"];
+const browser = await chromium.launch({ executablePath: chromiumBin, headless: true, args: launchArgs });
 const context = await browser.newContext({ viewport: { width: 1400, height: 1100 } });
 const base = server.base;
 const page = await context.newPage();
@@ -291,6 +289,7 @@ test("the camera view shows the frames with the markers, and the twin's true ang
 
 securityTests(test, { browser, server, out });
 layoutTests(test, { page, out });
+labTests(test, { chromiumBin, launchArgs, out });
 
 const results = [];
 try {

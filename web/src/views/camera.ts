@@ -2,6 +2,7 @@
 // times a second as a JPEG and shown from a blob: URL (the page's CSP
 // allows images from this server and blob: only).
 
+import { api } from "../api";
 import { byId } from "../dom";
 import type { Reply } from "../types";
 
@@ -21,7 +22,7 @@ export class CameraView {
   private async poll(): Promise<void> {
     let r: Response;
     try {
-      r = await fetch("/api/v1/camera.jpg");
+      r = await fetch(api("camera.jpg"));
     } catch {
       setTimeout(() => this.poll(), OFFLINE_MS);
       return;

@@ -2,7 +2,7 @@
 // bounds, the server's own refusal shown beside the field), a trajectory by
 // file, drag-and-drop or preset, start/stop, and the emergency stop.
 
-import { checkGain, command } from "../api";
+import { api, checkGain, command } from "../api";
 import type { App } from "../app";
 import { byId, h, setText } from "../dom";
 import { showError, showReply } from "../replies";
@@ -24,7 +24,7 @@ export class ControlsView {
     );
     byId("gains-apply").addEventListener("click", () => this.applyGains());
     byId("preset-apply").addEventListener("click", async () => {
-      const r = await fetch(`/api/v1/presets/${encodeURIComponent(preset.value)}`);
+      const r = await fetch(api(`presets/${encodeURIComponent(preset.value)}`));
       await this.upload(await r.text(), preset.value);
     });
     byId<HTMLInputElement>("file").addEventListener("change", async (ev) => {

@@ -4,7 +4,7 @@
 // and ids come from manifests on disk, which this server may not have
 // written: all of it is shown as text.
 
-import { getJson } from "../api";
+import { api, getJson } from "../api";
 import { byId, fmt, h } from "../dom";
 import { ComparePlot, type RunError } from "../plots";
 import { showError } from "../replies";
@@ -19,7 +19,7 @@ const SCORE_COLUMNS: [string, string][] = [
   ["settling (s)", "mean_settling_time_s"],
 ];
 
-const runPath = (id: string) => `/api/v1/runs/${encodeURIComponent(id)}`;
+const runPath = (id: string) => api(`runs/${encodeURIComponent(id)}`);
 
 /** The `t_s` and `error_rad` columns of a run CSV (a missing or unreadable cell is NaN). */
 export function errorColumns(csv: string): { t: number[]; e: number[] } {
@@ -47,7 +47,7 @@ export class RunsView {
   }
 
   async load(): Promise<void> {
-    const runs = await getJson<RunManifest[]>("/api/v1/runs");
+    const runs = await getJson<RunManifest[]>(api("runs"));
     const rows = runs
       .slice()
       .reverse()

@@ -2,7 +2,7 @@
 // the tab only), read-only mode without an operator token, the lease
 // holder, and taking the control lease.
 
-import { command, getJson, setToken, token } from "../api";
+import { api, command, getJson, setToken, token } from "../api";
 import type { App } from "../app";
 import { byId, setText } from "../dom";
 import { showReply } from "../replies";
@@ -33,7 +33,7 @@ export class SessionView {
 
   /** Asks the server who this page is. */
   async load(): Promise<void> {
-    this.app.setSession(await getJson<SessionInfo>("/api/v1/session"));
+    this.app.setSession(await getJson<SessionInfo>(api("session")));
   }
 
   private show(s: SessionInfo): void {
