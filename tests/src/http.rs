@@ -129,6 +129,14 @@ pub fn stream_small_buffers(port: u16, query: &str) -> Ws {
     handshake(sock.into(), port, query)
 }
 
+/// Opens the WebSocket at `path` (with its query) on `127.0.0.1:port`, e.g. a gateway's `/api/v1/rigs/finger2/stream?rate_hz=100`.
+pub fn stream_at(port: u16, path: &str) -> Ws {
+    let tcp = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    tcp.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+    let (ws, _) = tungstenite::client(format!("ws://127.0.0.1:{port}{path}"), tcp).expect("websocket handshake");
+    ws
+}
+
 fn handshake(tcp: std::net::TcpStream, port: u16, query: &str) -> Ws {
     tcp.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
     let url = format!("ws://127.0.0.1:{port}/api/v1/stream?{query}");

@@ -86,7 +86,14 @@ impl ServerProc {
             data.display().to_string()
         );
         std::fs::write(&config, top).expect("write config");
-        let log = dir.join(format!("server-{port}.log"));
+        Self::start_file(&config, data, dir, port, http_port)
+    }
+
+    /// Starts a server with the config file `config` as it is; `port` and
+    /// `http_port` are what it listens on (0 for none), `data` its data folder.
+    pub fn start_file(config: &Path, data: &Path, dir: &Path, port: u16, http_port: u16) -> Self {
+        let config = config.to_path_buf();
+        let log = dir.join(format!("{}.log", config.file_stem().and_then(|s| s.to_str()).unwrap_or("server")));
         let mut child = Command::new(binary("fingerlab-server"))
             .arg("--config")
             .arg(&config)
