@@ -61,7 +61,18 @@ impl GatewayConfig {
     /// Loads a TOML file; fields it leaves out take their defaults.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
-        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })
+        Self::parse(&text).map_err(|message| ConfigError::Parse { path: path.into(), message })
+    }
+
+    /// A configuration from TOML text. A `[zenoh]` table without `listen`
+    /// listens on nothing (a rig server's default listener is not a
+    /// gateway's: it only connects).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        if let Some(toml::Value::Table(z)) = table.get_mut("zenoh") {
+            z.entry("listen").or_insert_with(|| toml::Value::Array(vec![]));
+        }
+        table.try_into().map_err(|e: toml::de::Error| e.to_string())
     }
 
     /// Checks what serde cannot, with the rules of a rig server (zenoh beyond
@@ -100,9 +111,12 @@ mod tests {
         let start = doc.find("//! ```toml\n").unwrap() + 12;
         let end = doc[start..].find("//! ```").unwrap() + start;
         let toml_text: String = doc[start..end].lines().map(|l| l.strip_prefix("//! ").unwrap_or("")).collect::<Vec<_>>().join("\n");
-        let c: GatewayConfig = toml::from_str(&toml_text).unwrap();
+        let c = GatewayConfig::parse(&toml_text).unwrap();
         assert_eq!(c.zenoh.mode, ZenohMode::Client);
         assert_eq!(c.gateway.query_timeout_s, 5.0);
+        // no `listen` in [zenoh]: a gateway listens on nothing
+        assert!(c.zenoh.listen.is_empty());
+        assert!(GatewayConfig::parse("[zenoh]\nmode = \"client\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n").unwrap().check().is_ok());
     }
 
     #[test]
@@ -118,6 +132,6 @@ mod tests {
         assert!(c.check().unwrap_err().to_string().contains("query_timeout_s"));
         c = GatewayConfig { gateway: GatewaySettings { name: "a b".into(), ..GatewaySettings::default() }, ..GatewayConfig::default() };
         assert!(c.check().unwrap_err().to_string().contains("gateway.name"));
-        assert!(toml::from_str::<GatewayConfig>("[gateway]\nnope = 1\n").is_err(), "unknown keys are refused");
+        assert!(GatewayConfig::parse("[gateway]\nnope = 1\n").is_err(), "unknown keys are refused");
     }
 }
