@@ -41,6 +41,11 @@ pub struct LabCertsArgs {
     /// The endpoint the router's configuration listens on.
     #[arg(long, value_name = "ENDPOINT", default_value = "tls/0.0.0.0:7447")]
     pub router_listen: String,
+    /// Where every further router (a second site's) connects to the first:
+    /// an address in the first router's certificate (`--san <first>=ADDR`).
+    /// Default `tls/<first router's name>:<the listen port>`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub router_connect: Option<String>,
     /// Days the certificates are valid.
     #[arg(long, value_name = "DAYS", default_value_t = 365)]
     pub days: u32,
@@ -132,13 +137,13 @@ pub fn run(args: &LabCertsArgs) -> anyhow::Result<Vec<PathBuf>> {
     for (role, name) in lab.identities() {
         let mut p = params(name, args.days)?;
         let mut sans = vec![name.clone()];
-        if matches!(role, Role::Router | Role::Rig) {
-            for s in &args.sans {
-                match s.split_once('=') {
-                    Some((who, addr)) if who == name => sans.push(addr.into()),
-                    Some(_) => {}
-                    None => sans.push(s.clone()),
-                }
+        for s in &args.sans {
+            match s.split_once('=') {
+                // one identity's own address: any role (a gateway's HTTPS name too)
+                Some((who, addr)) if who == name => sans.push(addr.into()),
+                Some(_) => {}
+                None if matches!(role, Role::Router | Role::Rig) => sans.push(s.clone()),
+                None => {}
             }
         }
         p.subject_alt_names = CertificateParams::new(sans)?.subject_alt_names;
@@ -154,9 +159,17 @@ pub fn run(args: &LabCertsArgs) -> anyhow::Result<Vec<PathBuf>> {
     }
 
     let dir = out.display().to_string();
+    let first = match &args.router_connect {
+        Some(ep) if !ep.starts_with("tls/") => anyhow::bail!("--router-connect '{ep}' must be a tls/ endpoint (routers link over mutual TLS)"),
+        Some(ep) => ep.clone(),
+        None => {
+            let port = args.router_listen.rsplit_once(':').map_or("7447", |(_, p)| p);
+            format!("tls/{}:{port}", lab.routers[0])
+        }
+    };
     for (i, router) in lab.routers.iter().enumerate() {
         // a second site's router connects to the first
-        let peers: Vec<String> = if i == 0 { vec![] } else { vec![format!("tls/{}:7447", lab.routers[0])] };
+        let peers: Vec<String> = if i == 0 { vec![] } else { vec![first.clone()] };
         let text = serde_json::to_string_pretty(&router_config(&lab, router, &dir, &args.router_listen, &peers))?;
         let file = if lab.routers.len() == 1 { "router.json5".to_string() } else { format!("{router}.json5") };
         written.push(write(&out.join(file), &format!("{text}\n"), false)?);
@@ -276,6 +289,7 @@ mod tests {
             routers: vec!["router".into()],
             sans: vec!["localhost".into(), "finger1=10.0.0.2".into()],
             router_listen: "tls/0.0.0.0:7447".into(),
+            router_connect: None,
             days: 30,
         }
     }
@@ -332,16 +346,73 @@ mod tests {
         zenoh::Config::from_json5(&text).unwrap();
     }
 
-    #[test]
-    fn the_committed_example_is_what_lab_certs_writes_for_its_lab() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh/router.json5");
+    /// The lab of the committed examples (deploy/zenoh/router.json5 and
+    /// site2.json5, deploy/compose.yaml, docs/DEPLOY.md's walk-through).
+    fn example_lab() -> Lab {
+        Lab {
+            routers: vec!["router".into(), "site2".into()],
+            rigs: vec!["finger1".into(), "finger2".into(), "finger3".into()],
+            clients: vec!["ada".into(), "gateway".into()],
+            viewers: vec!["guest".into()],
+        }
+    }
+
+    fn committed(file: &str) -> Value {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh").join(file);
         let text = std::fs::read_to_string(&path).unwrap();
         zenoh::Config::from_json5(&text).unwrap();
-        let committed: Value = json5::from_str(&text).unwrap();
-        let lab =
-            Lab { routers: vec!["router".into()], rigs: vec!["finger1".into(), "finger2".into()], clients: vec!["ada".into()], viewers: vec!["guest".into()] };
-        let made = router_config(&lab, "router", "/etc/fingerlab/certs", "tls/0.0.0.0:7447", &[]);
-        assert_eq!(committed, made, "deploy/zenoh/router.json5 drifted from lab_certs::router_config");
+        json5::from_str(&text).unwrap()
+    }
+
+    #[test]
+    fn the_committed_example_is_what_lab_certs_writes_for_its_lab() {
+        let made = router_config(&example_lab(), "router", "/etc/fingerlab/certs", "tls/0.0.0.0:7447", &[]);
+        assert_eq!(committed("router.json5"), made, "deploy/zenoh/router.json5 drifted from lab_certs::router_config");
+    }
+
+    #[test]
+    fn the_committed_second_site_is_what_lab_certs_writes_for_its_lab() {
+        let made = router_config(&example_lab(), "site2", "/etc/fingerlab/certs", "tls/0.0.0.0:7447", &["tls/10.0.0.1:7447".into()]);
+        assert_eq!(committed("site2.json5"), made, "deploy/zenoh/site2.json5 drifted from lab_certs::router_config");
+    }
+
+    #[test]
+    fn a_second_router_connects_to_the_first_and_trusts_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut a = args(dir.path());
+        a.routers = vec!["site1".into(), "site2".into()];
+        a.sans = vec!["site1=10.0.0.1".into(), "site2=10.1.0.1".into(), "ada=lab.example.org".into()];
+        run(&a).unwrap();
+        assert!(!dir.path().join("router.json5").exists(), "two routers: one file each, by name");
+        let read = |f: &str| -> Value { json5::from_str(&std::fs::read_to_string(dir.path().join(f)).unwrap()).unwrap() };
+        let (one, two) = (read("site1.json5"), read("site2.json5"));
+        assert_eq!(one["connect"]["endpoints"], json!([]));
+        assert_eq!(two["connect"]["endpoints"], json!(["tls/site1:7447"]), "by default the first router's name and the listen port");
+        for cfg in [&one, &two] {
+            let subjects = cfg["access_control"]["subjects"].as_array().unwrap();
+            let routers = subjects.iter().find(|s| s["id"] == "routers").unwrap();
+            assert_eq!(routers["cert_common_names"], json!(["site1", "site2"]));
+        }
+        assert!(two["transport"]["link"]["tls"]["connect_certificate"].as_str().unwrap().ends_with("/site2.pem"));
+        // NAME=ADDR names any identity; a bare ADDR only routers and rigs
+        let ada = der(&dir.path().join("ada.pem"));
+        let ee = webpki::EndEntityCert::try_from(&ada).unwrap();
+        ee.verify_is_valid_for_subject_name(&rustls_pki_types::ServerName::try_from("lab.example.org").unwrap()).unwrap();
+        let site1 = der(&dir.path().join("site1.pem"));
+        let ee = webpki::EndEntityCert::try_from(&site1).unwrap();
+        ee.verify_is_valid_for_subject_name(&rustls_pki_types::ServerName::try_from("10.0.0.1").unwrap()).unwrap();
+        assert!(ee.verify_is_valid_for_subject_name(&rustls_pki_types::ServerName::try_from("10.1.0.1").unwrap()).is_err());
+
+        a.router_connect = Some("tls/10.0.0.1:7447".into());
+        a.router_listen = "tls/0.0.0.0:7450".into();
+        run(&a).unwrap();
+        assert_eq!(read("site2.json5")["connect"]["endpoints"], json!(["tls/10.0.0.1:7447"]));
+        assert_eq!(read("site2.json5")["listen"]["endpoints"], json!(["tls/0.0.0.0:7450"]));
+        a.router_connect = None;
+        run(&a).unwrap();
+        assert_eq!(read("site2.json5")["connect"]["endpoints"], json!(["tls/site1:7450"]));
+        a.router_connect = Some("tcp/10.0.0.1:7447".into());
+        assert!(run(&a).unwrap_err().to_string().contains("tls/"));
     }
 
     #[test]
