@@ -16,6 +16,15 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+/// The official zenoh router the lab tests run: `zenohd` on `PATH`, else
+/// `~/.cargo/bin/zenohd` (`cargo install zenohd --version 1.10.2 --locked`;
+/// scripts/test.sh installs it).
+pub fn zenohd() -> Option<std::path::PathBuf> {
+    std::env::var_os("PATH")
+        .and_then(|p| std::env::split_paths(&p).map(|d| d.join("zenohd")).find(|f| f.is_file()))
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".cargo/bin/zenohd")).filter(|f| f.is_file()))
+}
+
 /// The name every namespace of these tests starts with, then the pid of the
 /// test process that made it.
 const PREFIX: &str = "flab";
@@ -133,6 +142,13 @@ impl Lab {
             });
         }
         HostProc { child, lines: rx }
+    }
+
+    /// Makes address `addr` unreachable from `host`: a blackhole route for
+    /// it in `host`'s namespace (so a test shows that `host`'s traffic takes
+    /// another way). Gone with the lab.
+    pub fn unroute(&self, host: &str, addr: &str) -> Result<(), String> {
+        ip(&["-n", self.ns(host), "route", "add", "blackhole", &format!("{addr}/32")])
     }
 
     /// Takes host `host`'s link down (`false`) or up again.
