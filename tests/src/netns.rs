@@ -17,8 +17,12 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// The name every namespace of these tests starts with, then the pid of the
-/// test process that made it.
+/// test process that made it and the number of the lab in that process
+/// (tests of one binary run in parallel, each with a lab of its own).
 const PREFIX: &str = "flab";
+
+/// Labs made by this process so far.
+static LABS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 /// Whether this machine can make network namespaces (root and `ip`).
 pub fn available() -> Result<(), String> {
@@ -58,12 +62,14 @@ pub struct Lab {
 
 impl Lab {
     /// Makes host `router` (10.77.0.1, the bridge) and one host per name
-    /// (10.77.0.2, .3, ...). Sweeps stale labs first.
+    /// (10.77.0.2, .3, ...), in namespaces no other lab uses (named
+    /// `flab<pid>-<n>-<host>`). Sweeps stale labs first. A lab half made is
+    /// removed again when this fails.
     pub fn new(hosts: &[&str]) -> Result<Self, String> {
         sweep_stale();
-        let pid = std::process::id();
+        let id = format!("{PREFIX}{}-{}", std::process::id(), LABS.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
         let mut lab = Lab { hosts: vec![] };
-        let router = format!("{PREFIX}{pid}-router");
+        let router = format!("{id}-router");
         ip(&["netns", "add", &router])?;
         lab.hosts.push(("router".into(), router.clone()));
         ip(&["-n", &router, "link", "set", "lo", "up"])?;
@@ -71,7 +77,7 @@ impl Lab {
         ip(&["-n", &router, "addr", "add", "10.77.0.1/24", "dev", "br0"])?;
         ip(&["-n", &router, "link", "set", "br0", "up"])?;
         for (i, h) in hosts.iter().enumerate() {
-            let ns = format!("{PREFIX}{pid}-{h}");
+            let ns = format!("{id}-{h}");
             ip(&["netns", "add", &ns])?;
             lab.hosts.push((h.to_string(), ns.clone()));
             ip(&["-n", &ns, "link", "set", "lo", "up"])?;
