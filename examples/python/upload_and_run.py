@@ -3,8 +3,18 @@
     pip install eclipse-zenoh==1.10.2
     python3 examples/python/upload_and_run.py --endpoint tcp/127.0.0.1:7447 --rig twin
 
-Uploads a staircase, starts a run, prints the angles, then fetches the
-recorded run from the server and prints its RMSE.
+Uploads a staircase, starts a run, prints the angles, checks that every
+sample of the run arrived (consecutive `seq`), then fetches the recorded run
+from the server and prints its RMSE.
+
+Through a lab's router over mutual TLS (docs/DEPLOY.md), with this client's
+certificate from `fingerlab-server lab-certs`:
+
+    python3 examples/python/upload_and_run.py --endpoint tls/10.0.0.1:7447 --rig finger1 \
+        --tls-ca ca.pem --tls-cert ada.pem --tls-key ada.key
+
+or with a zenoh configuration file (e.g. deploy/zenoh/client.json5; its
+`connect` endpoints, when it has any, replace --endpoint): --zenoh-config FILE.
 
 With a token (--token or FINGERLAB_TOKEN) every command carries a proof made
 with it and the token itself is never sent; only replies the rig proved with
@@ -83,6 +93,8 @@ def command(session, rig, name, payload, token=None, client="python-example"):
             continue
         if not answer["ok"]:
             sys.exit(f"cmd/{name} refused: {answer['message']} ({answer['code']})")
+        if token:
+            print(f"cmd/{name}: reply proven by the rig")
         return answer
     if auth_refusal:
         sys.exit(f"cmd/{name} refused: {auth_refusal['message']} ({auth_refusal['code']})")
@@ -98,18 +110,44 @@ def get(session, key):
     sys.exit(f"{key}: no reply")
 
 
+def zenoh_config(args):
+    """A client session's configuration: --zenoh-config's file or an empty
+    one, this client's endpoint, multicast scouting off, TLS files if given."""
+    conf = zenoh.Config.from_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    try:
+        listed = json.loads(conf.get_json("connect/endpoints"))
+    except (ValueError, TypeError, zenoh.ZError):
+        listed = None
+    if not listed:
+        conf.insert_json5("connect/endpoints", json.dumps([args.endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    tls = [args.tls_ca, args.tls_cert, args.tls_key]
+    if any(tls):
+        if not all(tls):
+            sys.exit("--tls-ca, --tls-cert and --tls-key go together (mutual TLS)")
+        for name, path in zip(["root_ca_certificate", "connect_certificate", "connect_private_key"], tls):
+            if not os.path.isfile(path):
+                sys.exit(f"{path}: not a readable file")
+            conf.insert_json5(f"transport/link/tls/{name}", json.dumps(path))
+        conf.insert_json5("transport/link/tls/enable_mtls", "true")
+    return conf
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--endpoint", default="tcp/127.0.0.1:7447")
     ap.add_argument("--rig", default="twin")
     ap.add_argument("--token", default=os.environ.get("FINGERLAB_TOKEN"), help="operator token (or FINGERLAB_TOKEN); never sent")
+    ap.add_argument("--zenoh-config", metavar="FILE.json5", help="a zenoh configuration file to open the session with")
+    ap.add_argument("--tls-ca", metavar="CA.pem", help="the lab CA, for a tls/ endpoint (with --tls-cert and --tls-key)")
+    ap.add_argument("--tls-cert", metavar="CERT.pem", help="this client's certificate")
+    ap.add_argument("--tls-key", metavar="KEY.pem", help="this client's private key")
     args = ap.parse_args()
+    if args.zenoh_config and any([args.tls_ca, args.tls_cert, args.tls_key]):
+        sys.exit("--zenoh-config and --tls-* do not go together: put the TLS files in the configuration")
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([args.endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    with zenoh.open(conf) as session:
+    with zenoh.open(zenoh_config(args)) as session:
         staircase = "t_s,angle_rad\n0,0.4\n0.99,0.4\n1,0.8\n1.99,0.8\n2,1.2\n3,1.2\n"
         command(session, args.rig, "reference", staircase, args.token)
 
@@ -119,13 +157,20 @@ def main():
         run, planned, run_id = started["data"]["run"], started["data"]["planned_samples"], started["data"]["run_id"]
         print(f"run {run_id} started, {planned} samples")
 
-        seen = 0
-        while seen < planned:
-            a = angles.get(timeout=10)
+        seqs = []
+        while len(seqs) < planned:
+            try:
+                a = angles.get(timeout=10)
+            except queue.Empty:
+                sys.exit(f"received {len(seqs)} of {planned} samples of run {run_id}, then nothing for 10 s")
             if a["run"] == run:
-                seen += 1
+                seqs.append(a["seq"])
                 print(f"t {a['run_t_s']:6.2f} s  reference {a['reference_rad']:.3f} rad  angle {a['angle_rad']:.3f} rad")
         sub.undeclare()
+        gaps = [(p, n) for p, n in zip(seqs, seqs[1:]) if n != p + 1]
+        if gaps:
+            sys.exit(f"samples of run {run_id} missing or out of order: seq {gaps[:5]}")
+        print(f"received {len(seqs)} of {planned} samples, seq {seqs[0]}..{seqs[-1]} gap-free")
 
         # the recording, scored here: RMSE of error_rad
         manifest = json.loads(get(session, f"fingerlab/{args.rig}/runs/{run_id}"))["data"]
