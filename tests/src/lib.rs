@@ -20,6 +20,7 @@ use zenoh::Wait;
 pub mod camera;
 pub mod corpus;
 pub mod http;
+pub mod lab;
 pub mod netns;
 
 /// A binary of this workspace (built by `cargo build --workspace --bins`, which the test script runs).
