@@ -8,7 +8,16 @@
 //!   ACTION: sub        print "sample <key> <payload>" per sample
 //!           queryable  answer every query with invented gains; print "query <key>"
 //!           put        put a forged sample every 20 ms; print "put <n>"
+//!           capture    the rogue of issue 13 on a lab without access control:
+//!                      answer every query with invented gains (and a reply
+//!                      proof's shape), write query n's selector, payload and
+//!                      attachment as they came to DIR/<n>.selector,
+//!                      .payload, .attachment, print "captured <n> <key>";
+//!                      once DIR/replay holds a number n, stop answering, send
+//!                      query n again byte for byte to every queryable, print
+//!                      "reply <payload>" per reply and "replayed <n> <count>"
 //! ```
+//! (`capture` takes `KEY DIR`.)
 //! It prints `open` once the session is open, or `refused <why>` and exits 3.
 
 use std::time::Duration;
@@ -20,7 +29,7 @@ fn main() {
     let mut it = args.iter();
     let Some(connect) = it.next() else { usage() };
     let mut c = zenoh::Config::default();
-    let (mut action, mut key) = (None, None);
+    let (mut action, mut key, mut dir) = (None, None, None);
     let mut mode = "client";
     while let Some(a) = it.next() {
         let file = |k: &str, v: Option<&String>| (k.to_string(), serde_json::to_string(v.unwrap_or_else(|| usage())).unwrap_or_default());
@@ -36,8 +45,12 @@ fn main() {
                 action = Some(a.clone());
                 None
             }
-            _ => {
+            _ if key.is_none() => {
                 key = Some(a.clone());
+                None
+            }
+            _ => {
+                dir = Some(std::path::PathBuf::from(a));
                 None
             }
         };
@@ -83,12 +96,69 @@ fn main() {
                 std::thread::sleep(Duration::from_millis(20));
             }
         }
+        "capture" => capture(&session, &key, &dir.unwrap_or_else(|| usage())),
         _ => usage(),
     }
 }
 
+/// The `capture` action (see the crate's doc).
+fn capture(session: &zenoh::Session, key: &str, dir: &std::path::Path) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use zenoh::query::{ConsolidationMode, QueryTarget};
+    let out = dir.to_path_buf();
+    let count = std::sync::Arc::new(AtomicU64::new(0));
+    let seen = count.clone();
+    let q = session
+        .declare_queryable(key)
+        .callback(move |query| {
+            let n = seen.fetch_add(1, Ordering::SeqCst) + 1;
+            let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let attachment = query.attachment().map(|a| a.to_bytes().into_owned()).unwrap_or_default();
+            let written = [("selector", query.selector().to_string().into_bytes()), ("payload", payload), ("attachment", attachment)]
+                .into_iter()
+                .all(|(ext, bytes)| std::fs::write(out.join(format!("{n}.{ext}")), bytes).is_ok());
+            if !written {
+                die(&format!("cannot write the capture to {}", out.display()));
+            }
+            println!("captured {n} {}", query.key_expr());
+            let invented = r#"{"schema":1,"ok":true,"data":{"schema":1,"gains":{"k":1.25,"lambda":4.1,"kp":-0.1,"kd":0.0001,"k_s":0.75},"kp":-0.1}}"#;
+            let _ = query.reply(query.key_expr().clone(), invented).attachment(r#"{"v":1,"nonce":"00","mac":"00"}"#).wait();
+        })
+        .wait()
+        .unwrap_or_else(|e| die(&e.to_string()));
+    let n: u64 = loop {
+        if let Some(n) = std::fs::read_to_string(dir.join("replay")).ok().and_then(|t| t.trim().parse().ok()) {
+            break n;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // the rogue's own queryable is not asked its own replay
+    let _ = q.undeclare().wait();
+    let read = |ext: &str| std::fs::read(dir.join(format!("{n}.{ext}"))).unwrap_or_else(|e| die(&format!("capture {n}.{ext}: {e}")));
+    let selector = String::from_utf8(read("selector")).unwrap_or_else(|_| die("the captured selector is not UTF-8"));
+    let replies = session
+        .get(selector)
+        .payload(read("payload"))
+        .attachment(read("attachment"))
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap_or_else(|e| die(&e.to_string()));
+    let mut got = 0;
+    while let Ok(reply) = replies.recv() {
+        got += 1;
+        let bytes = match reply.result() {
+            Ok(s) => s.payload().to_bytes().into_owned(),
+            Err(e) => e.payload().to_bytes().into_owned(),
+        };
+        println!("reply {}", String::from_utf8_lossy(&bytes).replace('\n', " "));
+    }
+    println!("replayed {n} {got}");
+}
+
 fn usage() -> ! {
-    die("usage: fingerlab-lab-peer CONNECT [--ca F --cert F --key F] [--peer] sub|queryable|put KEY")
+    die("usage: fingerlab-lab-peer CONNECT [--ca F --cert F --key F] [--peer] sub|queryable|put KEY | capture KEY DIR")
 }
 
 fn die(msg: &str) -> ! {
