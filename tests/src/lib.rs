@@ -32,6 +32,13 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
+/// The official zenoh router, `zenohd` 1.10.2: on `PATH` or in `~/.cargo/bin`.
+pub fn zenohd() -> PathBuf {
+    let on_path = std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join("zenohd")).find(|f| f.is_file()));
+    let in_cargo = || std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo/bin/zenohd")).filter(|f| f.is_file());
+    on_path.or_else(in_cargo).expect("zenohd is not installed: `cargo install zenohd --version 1.10.2 --locked` (scripts/test.sh does)")
+}
+
 /// A free TCP port on 127.0.0.1 (bound, then released).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
@@ -87,6 +94,21 @@ impl ServerProc {
         );
         std::fs::write(&config, top).expect("write config");
         let log = dir.join(format!("server-{port}.log"));
+        Self::spawn(config, log, data, port, http_port)
+    }
+
+    /// Starts a server with exactly the configuration `toml` (written to
+    /// `dir/<name>.toml`; its log is `dir/<name>.log`), for a test that sets
+    /// `[zenoh]` itself: a client of a router, TLS. `data`, `port` and
+    /// `http_port` are what `toml` says (only recorded here; 0 for a
+    /// listener the config does not have).
+    pub fn start_toml(dir: &Path, name: &str, toml: &str, data: &Path, port: u16, http_port: u16) -> Self {
+        let config = dir.join(format!("{name}.toml"));
+        std::fs::write(&config, toml).expect("write config");
+        Self::spawn(config, dir.join(format!("{name}.log")), data, port, http_port)
+    }
+
+    fn spawn(config: PathBuf, log: PathBuf, data: &Path, port: u16, http_port: u16) -> Self {
         let mut child = Command::new(binary("fingerlab-server"))
             .arg("--config")
             .arg(&config)
@@ -113,7 +135,9 @@ impl ServerProc {
                 Ok(line) => banner.push(line),
                 Err(_) => {
                     let _ = child.kill();
-                    panic!("server did not become ready; it printed: {banner:?}");
+                    let _ = child.wait();
+                    let logged = std::fs::read_to_string(&log).unwrap_or_default();
+                    panic!("server did not become ready; it printed: {banner:?}; its log:\n{logged}");
                 }
             }
         }
