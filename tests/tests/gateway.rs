@@ -9,23 +9,16 @@
 //!
 //! One start of everything, several checks after it.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use fingerlab_tests::http::{Http, next_json, stream_at};
-use fingerlab_tests::{ServerProc, binary, free_port, wait_for};
+use fingerlab_tests::{ServerProc, binary, free_port, wait_for, zenohd};
 use serde_json::{Value, json};
 use zenoh::Wait;
 
 const OPERATOR: &str = "ada-gateway-token";
-
-fn zenohd() -> PathBuf {
-    let on_path = std::env::var_os("PATH")
-        .and_then(|p| std::env::split_paths(&p).map(|d| d.join("zenohd")).find(|f| f.is_file()))
-        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo/bin/zenohd")).filter(|f| f.is_file()));
-    on_path.expect("zenohd is not installed: `cargo install zenohd --version 1.10.2 --locked` (scripts/test.sh does)")
-}
 
 /// A child killed when dropped.
 struct Proc(Child);

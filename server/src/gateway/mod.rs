@@ -15,10 +15,10 @@
 //! and goes no further (docs/DEPLOY.md, threat model: the gateway is the
 //! lab's, trusted like the rigs; it keeps no token).
 //!
-//! - [`config`]: `gateway.toml`;
-//! - [`rigs`]: the zenoh side — discovery, reads, proven commands;
-//! - [`routes`]: the HTTP side;
-//! - [`stream`]: the WebSocket stream from the rig's zenoh streams.
+//! - [`config`], the configuration: `gateway.toml`;
+//! - [`rigs`], the zenoh side: discovery, reads, proven commands;
+//! - [`routes`], the HTTP side;
+//! - [`stream`], the WebSocket stream from the rig's zenoh streams.
 
 pub mod config;
 pub mod rigs;

@@ -29,13 +29,15 @@ enum In {
     Event(Vec<u8>),
 }
 
+/// How a payload of one of the rig's streams enters the client's queue.
+type Wrap = fn(Vec<u8>) -> In;
+
 /// Serves one client until it goes (or the rig's streams cannot be subscribed).
 pub async fn client(mut socket: WebSocket, gw: Arc<Gw>, keys: Keys, status: StatusMsg, p: Stream) {
     let (tx, mut rx) = tokio::sync::mpsc::channel::<In>(QUEUE);
     let lost = Arc::new(AtomicU64::new(0));
     let mut subscribers = Vec::new();
-    let streams: [(String, fn(Vec<u8>) -> In); 4] =
-        [(keys.angle(), In::Angle), (keys.pressure(), In::Pressure), (keys.state(), In::State), (keys.events(), In::Event)];
+    let streams: [(String, Wrap); 4] = [(keys.angle(), In::Angle), (keys.pressure(), In::Pressure), (keys.state(), In::State), (keys.events(), In::Event)];
     for (key, wrap) in streams {
         let (tx, lost) = (tx.clone(), lost.clone());
         let sub = gw
