@@ -153,11 +153,12 @@ fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
     let o = fl(&site, &["gains", "rig1", "--kp", "-0.4"], &ada);
     let out = text(&o);
     assert!(o.status.success() && out.contains("Kp -0.4") && !out.contains("Kp -0.1"), "the rig's own reply: {out}");
-    assert!(rogue_put.wait_line(Duration::from_secs(5), |l| l.starts_with("put 50")).is_some(), "the rogue kept putting");
+    // 2 s of forging (a put every 20 ms) after the listener opened, while rig1 publishes at 50 Hz
+    assert!(rogue_put.wait_line(Duration::from_secs(10), |l| l.starts_with("put 150")).is_some(), "the rogue kept putting");
     let heard = listener.drain();
     let real = heard.iter().filter(|l| l.starts_with("sample fingerlab/rig1/angle") && !l.contains("forged")).count();
     let forged = heard.iter().filter(|l| l.contains("forged")).count();
-    assert!(real > 50, "the listener hears rig1 itself ({real} samples)");
+    assert!(real >= 50, "the listener hears rig1 itself ({real} samples)");
     assert_eq!(forged, 0, "forged samples reached a subscriber");
     let asked: Vec<String> = rogue_q.drain().into_iter().filter(|l| l.starts_with("query")).collect();
     assert!(asked.is_empty(), "the rogue queryable was given queries: {asked:?}");
