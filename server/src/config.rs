@@ -325,6 +325,25 @@ pub struct HttpConfig {
     pub web_dir: Option<PathBuf>,
     /// Samples a stream client may fall behind by before its oldest are dropped (and counted).
     pub stream_queue: usize,
+    /// HTTPS (`[http.tls]`): the certificate chain and key the server
+    /// presents; needed for a `listen` beyond loopback. With it every
+    /// response also carries HSTS (docs/HTTP.md, HTTPS).
+    pub tls: Option<HttpTls>,
+    /// Allow a `listen` beyond loopback without TLS: bearer tokens and
+    /// everything else travel in clear. Warned at every start.
+    pub insecure: bool,
+}
+
+/// The certificate files of HTTPS (PEM), e.g. a rig's certificate from
+/// `fingerlab-server lab-certs --san ADDR` or one of the lab's own PKI.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HttpTls {
+    /// The server's certificate, then any intermediates (its names must
+    /// include the host or address clients use in the URL).
+    pub cert: PathBuf,
+    /// Its private key (PKCS#8, PKCS#1 or SEC1).
+    pub key: PathBuf,
 }
 
 impl Default for HttpConfig {
@@ -337,6 +356,8 @@ impl Default for HttpConfig {
             cors_origins: vec![],
             web_dir: None,
             stream_queue: 8192,
+            tls: None,
+            insecure: false,
         }
     }
 }
@@ -640,6 +661,18 @@ impl ServerConfig {
 }
 
 impl HttpConfig {
+    /// The warning printed at every start (banner and log) while
+    /// `insecure` is in effect: a `listen` beyond loopback without TLS.
+    pub fn insecure_warning(&self) -> Option<String> {
+        (self.enabled && self.insecure && self.tls.is_none() && !is_loopback_endpoint(&self.listen)).then(|| {
+            format!(
+                "WARNING: http.insecure = true: http.listen {} is beyond loopback without TLS; bearer tokens and everything else \
+                 travel in clear to anyone on the path (set [http.tls] to serve HTTPS)",
+                self.listen
+            )
+        })
+    }
+
     fn check(&self, no_tokens: bool) -> Result<(), ConfigError> {
         if !self.enabled {
             return Ok(());
@@ -651,6 +684,20 @@ impl HttpConfig {
             return Err(ConfigError::Invalid(format!(
                 "no tokens are configured, so the server binds loopback only; http.listen '{}' is not a loopback address \
                  (configure [[tokens]] to listen beyond this machine)",
+                self.listen
+            )));
+        }
+        if let Some(t) = &self.tls {
+            for (what, p) in [("cert", &t.cert), ("key", &t.key)] {
+                if !p.is_file() || std::fs::File::open(p).is_err() {
+                    return Err(ConfigError::Invalid(format!("http.tls.{what}: '{}' is not a readable file", p.display())));
+                }
+            }
+        }
+        if self.tls.is_none() && !self.insecure && !is_loopback_endpoint(&self.listen) {
+            return Err(ConfigError::Invalid(format!(
+                "http.listen '{}' is beyond loopback: set [http.tls] (cert, key: PEM files; `fingerlab-server lab-certs --san ADDR` \
+                 makes them) to serve HTTPS, or set http.insecure = true to send bearer tokens and data in clear",
                 self.listen
             )));
         }
@@ -775,6 +822,50 @@ mod tests {
         let parsed: ServerConfig =
             toml::from_str("[zenoh]\nmode = \"client\"\nconnect = [\"tls/10.0.0.1:7447\"]\n[zenoh.tls]\nca = \"a\"\ncert = \"b\"\nkey = \"c\"\n").unwrap();
         assert_eq!(parsed.zenoh.tls.unwrap().cert, PathBuf::from("b"));
+    }
+
+    #[test]
+    fn http_beyond_loopback_needs_tls_or_insecure() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = |n: &str| {
+            let p = dir.path().join(n);
+            std::fs::write(&p, "x").unwrap();
+            p
+        };
+        let tls = HttpTls { cert: file("twin.pem"), key: file("twin.key") };
+        let mut c = ServerConfig::default();
+        // loopback in clear, as always
+        c.check().unwrap();
+        assert_eq!(c.http.insecure_warning(), None);
+        c.tokens = vec![TokenConfig { name: "ada".into(), role: fingerlab_proto::Role::Operator, sha256: "0".repeat(64) }];
+        c.http.listen = "0.0.0.0:8443".into();
+        let e = c.check().unwrap_err().to_string();
+        assert!(e.contains("http.listen '0.0.0.0:8443' is beyond loopback") && e.contains("[http.tls]") && e.contains("http.insecure = true"), "{e}");
+        c.http.tls = Some(tls.clone());
+        c.check().unwrap();
+        assert_eq!(c.http.insecure_warning(), None);
+        // the files must be there, named by their field
+        c.http.tls = Some(HttpTls { cert: dir.path().join("missing.pem"), ..tls.clone() });
+        let e = c.check().unwrap_err().to_string();
+        assert!(e.contains("http.tls.cert") && e.contains("missing.pem"), "{e}");
+        c.http.tls = Some(HttpTls { key: dir.path().to_path_buf(), ..tls.clone() });
+        assert!(c.check().unwrap_err().to_string().contains("http.tls.key"), "a folder is not a key file");
+        // insecure: accepted, and warned about
+        c.http.tls = None;
+        c.http.insecure = true;
+        c.check().unwrap();
+        let w = c.http.insecure_warning().expect("a warning");
+        assert!(w.starts_with("WARNING: http.insecure = true") && w.contains("0.0.0.0:8443") && w.contains("in clear"), "{w}");
+        // without tokens the server stays on loopback, TLS or not
+        c.tokens.clear();
+        c.http.tls = Some(tls);
+        assert!(c.check().unwrap_err().to_string().contains("no tokens are configured"));
+        // the table as a file spells it; a field it does not know is refused
+        let parsed: ServerConfig = toml::from_str("[http]\nlisten = \"0.0.0.0:8443\"\n[http.tls]\ncert = \"a.pem\"\nkey = \"a.key\"\n").unwrap();
+        assert_eq!(parsed.http.tls, Some(HttpTls { cert: "a.pem".into(), key: "a.key".into() }));
+        assert!(!parsed.http.insecure);
+        let e = toml::from_str::<ServerConfig>("[http.tls]\ncert = \"a\"\nkey = \"b\"\nca = \"c\"\n").unwrap_err().to_string();
+        assert!(e.contains("unknown field `ca`"), "{e}");
     }
 
     #[test]
