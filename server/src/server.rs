@@ -225,7 +225,10 @@ impl Server {
             banner.push("WARNING: zenoh.insecure = true: zenoh endpoints beyond loopback may be plain TCP; anyone who reaches them reads the streams and can publish on them".into());
         }
         if let Some(h) = &http {
-            banner.push(format!("http on http://{}/ : dashboard at /, API under /api/v1 (described at /api/v1/openapi.json)", h.local_addr));
+            banner.extend(crate::http::tls::banner_lines(&cfg.http, h.local_addr));
+        }
+        if let Some(w) = cfg.http.insecure_warning() {
+            tracing::warn!("{w}");
         }
         banner.push(format!("keys under fingerlab/{}/ ; recording runs in {}", cfg.rig, cfg.data_dir.join("runs").display()));
         if handler.tokens_required() {

@@ -7,7 +7,8 @@
 //! Every response, whatever produced it (a route, a refusal, a 404, a
 //! timeout, the dashboard's files, a refused WebSocket upgrade), carries the
 //! security headers of [`SECURITY_HEADERS`] (docs/ARCHITECTURE.md, Security; docs/QUALITY.md
-//! R8): a strict Content-Security-Policy, `nosniff` and no referrer.
+//! R8): a strict Content-Security-Policy, `nosniff` and no referrer. Over
+//! HTTPS ([`tls`], `[http.tls]`) every response also carries [`tls::HSTS`].
 //!
 //! It runs on its own small tokio runtime beside the zenoh adapter; the loop
 //! never waits for it (the stream is a subscriber of the telemetry hub, with
@@ -17,13 +18,15 @@
 //! - [`reply`]: bodies, bearer tokens, error codes to HTTP statuses;
 //! - [`stream`]: the WebSocket hub, decimated per client, bounded queues;
 //! - [`metrics`]: the Prometheus text;
-//! - [`dashboard`]: the dashboard's files, built in or from `http.web_dir`.
+//! - [`dashboard`]: the dashboard's files, built in or from `http.web_dir`;
+//! - [`tls`]: serving the router, plain or HTTPS.
 
 pub mod api;
 pub mod dashboard;
 pub mod metrics;
 pub mod reply;
 pub mod stream;
+pub mod tls;
 
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
@@ -158,6 +161,8 @@ impl HttpAdapter {
     ) -> anyhow::Result<Self> {
         let cfg = &config.http;
         let dashboard = Source::from_config(cfg.web_dir.as_deref())?;
+        // certificate errors now, before anything listens
+        let tls = cfg.tls.as_ref().map(tls::server_config).transpose()?;
         if dashboard == Source::Embedded && !dashboard::is_built() {
             tracing::warn!("the dashboard is not built into this server: / says how to build it");
         }
@@ -191,7 +196,7 @@ impl HttpAdapter {
             tokio::net::TcpListener::from_std(listener)?
         };
         runtime.spawn(async move {
-            let serve = axum::serve(listener, router.into_make_service_with_connect_info::<std::net::SocketAddr>()).with_graceful_shutdown(async {
+            let serve = tls::serve(listener, router, tls, async {
                 let _ = stopped.await;
             });
             if let Err(e) = serve.await {
