@@ -33,9 +33,13 @@ pub struct RemoteArgs {
     /// Name shown as the control lease holder [default: user@host].
     #[arg(long, env = "FINGERLAB_CLIENT", value_name = "NAME")]
     pub client: Option<String>,
-    /// Talk to the rig's HTTP interface at this URL (e.g. http://127.0.0.1:8080) instead of zenoh.
+    /// Talk to the rig's HTTP interface at this URL instead of zenoh: https://HOST:PORT, or
+    /// http://127.0.0.1:PORT on this machine (plain http:// beyond loopback is refused: the token would travel in clear).
     #[arg(long, env = "FINGERLAB_HTTP", value_name = "URL")]
     pub http: Option<String>,
+    /// The lab CA (PEM) an https:// server's certificate must chain to, instead of the public roots.
+    #[arg(long, env = "FINGERLAB_HTTP_CA", value_name = "CA.pem")]
+    pub http_ca: Option<std::path::PathBuf>,
     /// Seconds to wait for a reply.
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     pub timeout: f64,
@@ -175,11 +179,28 @@ impl Remote {
             return Err(Failure::refused("config.timeout_out_of_range", "--timeout must be > 0 s"));
         }
         let base = url.trim_end_matches('/').to_string();
-        if !base.starts_with("http://") {
-            return Err(Failure::refused("config.bad_url", format!("--http '{url}' must be an http:// URL, e.g. http://127.0.0.1:8080")));
+        // the host as ureq will read it (the same parser), so that what is checked is what is reached
+        let uri = base.parse::<ureq::http::Uri>().ok();
+        let https = uri.as_ref().and_then(|u| u.scheme_str()) == Some("https");
+        let Some(host) = uri.as_ref().filter(|u| https || u.scheme_str() == Some("http")).and_then(|u| u.host()).map(unbracket).filter(|h| !h.is_empty())
+        else {
+            return Err(Failure::refused("config.bad_url", format!("--http '{url}' must be an https:// or http:// URL, e.g. https://lab.example.org:8443")));
+        };
+        if !https && !is_loopback_host(host) {
+            return Err(Failure::refused(
+                "config.insecure_url",
+                format!("--http '{url}': plain http:// is for this machine only (127.0.0.1, ::1, localhost): the token would travel in clear; use https://"),
+            ));
+        }
+        if !https && args.http_ca.is_some() {
+            return Err(Failure::refused("config.bad_url", format!("--http-ca is for https:// URLs; '{url}' is plain http://")));
         }
         let timeout = Duration::from_secs_f64(args.timeout);
-        let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(timeout)).build().into();
+        let mut tls = ureq::tls::TlsConfig::builder().provider(ureq::tls::TlsProvider::Rustls).unversioned_rustls_crypto_provider(ring_provider());
+        if let Some(ca) = &args.http_ca {
+            tls = tls.root_certs(ureq::tls::RootCerts::Specific(std::sync::Arc::new(lab_ca(ca)?)));
+        }
+        let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(timeout)).tls_config(tls.build()).build().into();
         let client = client_of(args)?;
         let http = HttpRemote { agent, base: base.clone(), token: args.token.clone(), client: client.clone() };
         Ok(Self { session: None, http: Some(http), identity: Identity { client, host: None, key: None }, timeout, endpoint: base })
@@ -302,6 +323,39 @@ impl Remote {
     }
 }
 
+/// rustls' `ring` provider, for HTTPS.
+#[expect(deprecated, reason = "ring, as zenoh's TLS uses it (no aws-lc-rs C build); rustls 0.23.48 deprecates it for lacking post-quantum key exchange")]
+fn ring_provider() -> std::sync::Arc<rustls::crypto::CryptoProvider> {
+    std::sync::Arc::new(rustls::crypto::ring::default_provider())
+}
+
+/// A URL's host without the brackets of an IPv6 address.
+fn unbracket(host: &str) -> &str {
+    host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host)
+}
+
+/// Whether a URL's host is this machine: `localhost`, or a loopback address.
+fn is_loopback_host(host: &str) -> bool {
+    host.eq_ignore_ascii_case("localhost") || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The certificates of `--http-ca` (PEM; at least one).
+fn lab_ca(path: &std::path::Path) -> Result<Vec<ureq::tls::Certificate<'static>>, Failure> {
+    let pem = std::fs::read(path).map_err(|e| Failure::bad_file(path, "config.bad_ca", format!("--http-ca: {e}")))?;
+    let mut certs = vec![];
+    for item in ureq::tls::parse_pem(&pem) {
+        match item {
+            Ok(ureq::tls::PemItem::Certificate(c)) => certs.push(c),
+            Ok(_) => {}
+            Err(e) => return Err(Failure::bad_file(path, "config.bad_ca", format!("--http-ca: not PEM: {e}"))),
+        }
+    }
+    if certs.is_empty() {
+        return Err(Failure::bad_file(path, "config.bad_ca", "--http-ca: no PEM certificate in it"));
+    }
+    Ok(certs)
+}
+
 /// The HTTP transport: zenoh keys mapped to the routes of docs/HTTP.md.
 struct HttpRemote {
     agent: ureq::Agent,
@@ -328,7 +382,15 @@ impl HttpRemote {
     fn send(&self, key: &str, payload: Option<Vec<u8>>) -> Result<Vec<u8>, Failure> {
         let (post, path) = route(key).ok_or_else(|| Failure::refused("rig.no_route", format!("{key} has no HTTP route")))?;
         let url = format!("{}{path}", self.base);
-        let unreachable = |e: ureq::Error| Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {url}: {e}"));
+        let unreachable = |e: ureq::Error| match e {
+            // a certificate that does not chain to the trusted roots, a name it does not hold, a server that is not TLS
+            ureq::Error::Rustls(e) => Failure::new(
+                Exit::Unreachable,
+                "rig.tls_failed",
+                format!("TLS with {url} failed: {e} (is --http-ca the CA that signed the server's certificate, and does it name this host?)"),
+            ),
+            e => Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {url}: {e}")),
+        };
         let auth = self.token.as_ref().map(|t| format!("Bearer {t}"));
         let result = if post {
             let body = payload.unwrap_or_default();
@@ -349,7 +411,22 @@ impl HttpRemote {
 
 #[cfg(test)]
 mod tests {
-    use super::route;
+    use super::{is_loopback_host, route, unbracket};
+
+    fn host(url: &str) -> String {
+        unbracket(url.parse::<ureq::http::Uri>().unwrap().host().unwrap()).to_string()
+    }
+
+    #[test]
+    fn url_hosts_and_loopback() {
+        assert_eq!(host("http://127.0.0.1:8080/x"), "127.0.0.1");
+        assert_eq!(host("http://[::1]:8080"), "::1");
+        assert_eq!(host("https://user@lab.example.org:8443/?q"), "lab.example.org");
+        assert_eq!(host("http://127.0.0.1@10.0.0.1:80"), "10.0.0.1");
+        assert!(is_loopback_host("127.0.0.1") && is_loopback_host("::1") && is_loopback_host("LOCALHOST") && is_loopback_host("127.1.2.3"));
+        // a name that only begins like loopback is not loopback
+        assert!(!is_loopback_host("127.0.0.1.example.org") && !is_loopback_host("10.0.0.1") && !is_loopback_host("localhost.example.org"));
+    }
 
     #[test]
     fn keys_map_to_routes() {
