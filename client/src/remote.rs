@@ -329,6 +329,16 @@ fn ring_provider() -> std::sync::Arc<rustls::crypto::CryptoProvider> {
     std::sync::Arc::new(rustls::crypto::ring::default_provider())
 }
 
+/// The TLS failure behind an HTTP error, if it is one: ureq reports a
+/// handshake's error as its own or, from the stream, inside an I/O error.
+fn tls_error(e: &ureq::Error) -> Option<&rustls::Error> {
+    match e {
+        ureq::Error::Rustls(tls) => Some(tls),
+        ureq::Error::Io(io) => io.get_ref().and_then(|inner| inner.downcast_ref::<rustls::Error>()),
+        _ => None,
+    }
+}
+
 /// A URL's host without the brackets of an IPv6 address.
 fn unbracket(host: &str) -> &str {
     host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host)
@@ -382,14 +392,14 @@ impl HttpRemote {
     fn send(&self, key: &str, payload: Option<Vec<u8>>) -> Result<Vec<u8>, Failure> {
         let (post, path) = route(key).ok_or_else(|| Failure::refused("rig.no_route", format!("{key} has no HTTP route")))?;
         let url = format!("{}{path}", self.base);
-        let unreachable = |e: ureq::Error| match e {
+        let unreachable = |e: ureq::Error| match tls_error(&e) {
             // a certificate that does not chain to the trusted roots, a name it does not hold, a server that is not TLS
-            ureq::Error::Rustls(e) => Failure::new(
+            Some(tls) => Failure::new(
                 Exit::Unreachable,
                 "rig.tls_failed",
-                format!("TLS with {url} failed: {e} (is --http-ca the CA that signed the server's certificate, and does it name this host?)"),
+                format!("TLS with {url} failed: {tls} (is --http-ca the CA that signed the server's certificate, and does it name this host?)"),
             ),
-            e => Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {url}: {e}")),
+            None => Failure::new(Exit::Unreachable, "rig.unreachable", format!("cannot reach {url}: {e}")),
         };
         let auth = self.token.as_ref().map(|t| format!("Bearer {t}"));
         let result = if post {
@@ -411,7 +421,17 @@ impl HttpRemote {
 
 #[cfg(test)]
 mod tests {
-    use super::{is_loopback_host, route, unbracket};
+    use super::{is_loopback_host, route, tls_error, unbracket};
+
+    #[test]
+    fn tls_failures_are_told_from_other_errors_wherever_ureq_puts_them() {
+        let bad = || rustls::Error::InvalidCertificate(rustls::CertificateError::UnknownIssuer);
+        assert_eq!(tls_error(&ureq::Error::Rustls(bad())), Some(&bad()));
+        let wrapped = ureq::Error::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, bad()));
+        assert_eq!(tls_error(&wrapped), Some(&bad()));
+        assert_eq!(tls_error(&ureq::Error::Io(std::io::ErrorKind::ConnectionRefused.into())), None);
+        assert_eq!(tls_error(&ureq::Error::Timeout(ureq::Timeout::Global)), None);
+    }
 
     fn host(url: &str) -> String {
         unbracket(url.parse::<ureq::http::Uri>().unwrap().host().unwrap()).to_string()
