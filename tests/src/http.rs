@@ -1,6 +1,7 @@
 //! HTTP helpers for the end-to-end tests: a blocking client for the server's
 //! REST routes (bearer tokens, any body and content type, every status
-//! returned rather than raised) and a WebSocket client for its stream.
+//! returned rather than raised) and a WebSocket client for its stream, over
+//! plain HTTP or HTTPS with a given CA (rustls with the `ring` provider).
 
 use std::time::Duration;
 
@@ -53,6 +54,25 @@ impl Http {
     pub fn new(base: &str) -> Self {
         let agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(60))).build().into();
         Self { agent, base: base.to_string() }
+    }
+
+    /// A client of an HTTPS server at `base` whose certificate must chain to
+    /// `ca` (PEM), or to Mozilla's public roots when `ca` is `None`.
+    pub fn https(base: &str, ca: Option<&std::path::Path>) -> Self {
+        let mut tls = ureq::tls::TlsConfig::builder().provider(ureq::tls::TlsProvider::Rustls).unversioned_rustls_crypto_provider(ring_provider());
+        if let Some(ca) = ca {
+            let pem = std::fs::read(ca).expect("read the CA");
+            tls = tls.root_certs(ureq::tls::RootCerts::new_with_certs(&[ureq::tls::Certificate::from_pem(&pem).expect("a PEM CA")]));
+        }
+        let agent =
+            ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(60))).tls_config(tls.build()).build().into();
+        Self { agent, base: base.to_string() }
+    }
+
+    /// `GET path`, the transport's error returned rather than raised.
+    pub fn try_get(&self, path: &str) -> Result<Resp, ureq::Error> {
+        let r = self.agent.get(format!("{}{path}", self.base)).call()?;
+        Ok(Self::finish(Ok(r), path))
     }
 
     fn finish(r: Result<ureq::http::Response<ureq::Body>, ureq::Error>, what: &str) -> Resp {
@@ -136,8 +156,48 @@ fn handshake(tcp: std::net::TcpStream, port: u16, query: &str) -> Ws {
     ws
 }
 
+/// rustls' `ring` provider.
+#[expect(deprecated, reason = "ring, as zenoh's TLS uses it (no aws-lc-rs C build); rustls 0.23.48 deprecates it for lacking post-quantum key exchange")]
+fn ring_provider() -> std::sync::Arc<rustls::crypto::CryptoProvider> {
+    std::sync::Arc::new(rustls::crypto::ring::default_provider())
+}
+
+/// A rustls client configuration that trusts `ca` (PEM) only.
+pub fn tls_client(ca: &std::path::Path) -> std::sync::Arc<rustls::ClientConfig> {
+    use rustls_pki_types::{CertificateDer, pem::PemObject};
+    let mut roots = rustls::RootCertStore::empty();
+    for c in CertificateDer::pem_file_iter(ca).expect("read the CA") {
+        roots.add(c.expect("a PEM certificate")).expect("a CA certificate");
+    }
+    let provider = ring_provider();
+    let config = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("TLS versions")
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    std::sync::Arc::new(config)
+}
+
+/// A TLS connection to `127.0.0.1:port` checked against `ca`.
+pub type TlsTcp = rustls::StreamOwned<rustls::ClientConnection, std::net::TcpStream>;
+
+/// A WebSocket to the server's stream over TLS.
+pub type Wss = tungstenite::WebSocket<TlsTcp>;
+
+/// Opens `wss://127.0.0.1:port/api/v1/stream?<query>`, the server's
+/// certificate checked against `ca` (for the name 127.0.0.1).
+pub fn stream_tls(port: u16, ca: &std::path::Path, query: &str) -> Wss {
+    let tcp = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    tcp.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+    let name = rustls_pki_types::ServerName::try_from("127.0.0.1").expect("server name");
+    let conn = rustls::ClientConnection::new(tls_client(ca), name).expect("TLS client");
+    let url = format!("wss://127.0.0.1:{port}/api/v1/stream?{query}");
+    let (ws, _) = tungstenite::client(url, rustls::StreamOwned::new(conn, tcp)).expect("websocket handshake over TLS");
+    ws
+}
+
 /// The next JSON text message of a stream.
-pub fn next_json(ws: &mut Ws) -> Value {
+pub fn next_json<S: std::io::Read + std::io::Write>(ws: &mut tungstenite::WebSocket<S>) -> Value {
     loop {
         match ws.read().expect("stream message") {
             tungstenite::Message::Text(t) => return serde_json::from_str(&t).expect("JSON message"),
