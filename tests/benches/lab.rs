@@ -521,8 +521,13 @@ fn report_latency(rows: &[[PathWindow; 4]]) {
 /// One rig count in one window.
 #[derive(Clone, Copy, Default)]
 struct ScaleWindow {
-    /// Samples the rigs published in the window (sum over rigs).
+    /// Samples 100 Hz asks for in the window (sum over rigs).
+    nominal: u64,
+    /// Samples the rigs published in the window (sum over rigs): fewer than
+    /// `nominal` when a loop missed deadlines (it skips the missed steps).
     expected: u64,
+    /// Deadline misses of the rigs' loops (sum).
+    deadline_misses: u64,
     /// % of those samples that reached every subscriber.
     every_subscriber: f64,
     /// Samples x subscribers not delivered.
@@ -533,6 +538,10 @@ struct ScaleWindow {
     server_cpu_mean: f64,
     server_cpu_max: f64,
     bench_cpu: f64,
+    /// Router CPU per message delivered to a subscriber (us).
+    router_us_per_msg: f64,
+    /// Server CPU per sample it published (us; the loop's spin included).
+    server_us_per_step: f64,
     p50: u64,
     p99: u64,
     max: u64,
@@ -614,8 +623,13 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
         let mut lat: Vec<u64> = recs.iter().flatten().map(|r| r.latency_us).collect();
         lat.sort_unstable();
         let server_cpu = &cpu[2..];
+        // CPU fractions over the window against the samples published in it
+        let delivered_per_s = delivered as f64 / seconds;
+        let published_per_s = expected as f64 / seconds;
         let r = ScaleWindow {
+            nominal: (100.0 * seconds) as u64 * rigs as u64,
             expected,
+            deadline_misses: after.iter().zip(&before).map(|(a, b)| counter(a, b, "deadline_misses")).sum(),
             every_subscriber: 100.0 * every as f64 / expected.max(1) as f64,
             missing: (expected * subscribers as u64).saturating_sub(delivered),
             hub_dropped: after.iter().zip(&before).map(|(a, b)| counter(a, b, "telemetry_dropped")).sum(),
@@ -623,22 +637,28 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
             server_cpu_mean: server_cpu.iter().sum::<f64>() / server_cpu.len().max(1) as f64,
             server_cpu_max: server_cpu.iter().copied().fold(0.0, f64::max),
             bench_cpu: cpu[1],
+            router_us_per_msg: cpu[0] / 100.0 * 1e6 / delivered_per_s.max(1e-9),
+            server_us_per_step: server_cpu.iter().sum::<f64>() / 100.0 * 1e6 / published_per_s.max(1e-9),
             p50: quantile(&lat, 0.5),
             p99: quantile(&lat, 0.99),
             max: lat.last().copied().unwrap_or(0),
         };
-        let misses: u64 = after.iter().zip(&before).map(|(a, b)| counter(a, b, "deadline_misses")).sum();
         println!(
-            "P11 scale {rigs} rigs window {}: {} samples x {subscribers} subscribers, to every subscriber {:.3} %, missing {}, dropped by the hubs {}, \
-             deadline misses {misses}; CPU (% of one core): router {:.1}, server mean {:.1} max {:.1}, subscribers' process {:.1}; latency p50 {} us p99 {} us max {:.1} ms",
+            "P11 scale {rigs} rigs window {}: {} of {} samples published, deadline misses {}; x {subscribers} subscribers: to every subscriber {:.3} %, missing {}, \
+             dropped by the hubs {}; CPU (% of one core): router {:.1} ({:.1} us per message delivered), server mean {:.1} max {:.1} ({:.0} us per sample), \
+             subscribers' process {:.1}; latency p50 {} us p99 {} us max {:.1} ms",
             w + 1,
             r.expected,
+            r.nominal,
+            r.deadline_misses,
             r.every_subscriber,
             r.missing,
             r.hub_dropped,
             r.router_cpu,
+            r.router_us_per_msg,
             r.server_cpu_mean,
             r.server_cpu_max,
+            r.server_us_per_step,
             r.bench_cpu,
             r.p50,
             r.p99,
@@ -655,7 +675,9 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
 fn scale_summary(windows: &[ScaleWindow]) -> ScaleWindow {
     let med = |f: fn(&ScaleWindow) -> f64| median(&windows.iter().map(f).collect::<Vec<_>>());
     ScaleWindow {
+        nominal: windows.iter().map(|w| w.nominal).sum(),
         expected: windows.iter().map(|w| w.expected).sum(),
+        deadline_misses: windows.iter().map(|w| w.deadline_misses).sum(),
         every_subscriber: med(|w| w.every_subscriber),
         missing: windows.iter().map(|w| w.missing).sum(),
         hub_dropped: windows.iter().map(|w| w.hub_dropped).sum(),
@@ -663,6 +685,8 @@ fn scale_summary(windows: &[ScaleWindow]) -> ScaleWindow {
         server_cpu_mean: med(|w| w.server_cpu_mean),
         server_cpu_max: med(|w| w.server_cpu_max),
         bench_cpu: med(|w| w.bench_cpu),
+        router_us_per_msg: med(|w| w.router_us_per_msg),
+        server_us_per_step: med(|w| w.server_us_per_step),
         p50: med(|w| w.p50 as f64) as u64,
         p99: med(|w| w.p99 as f64) as u64,
         max: windows.iter().map(|w| w.max).max().unwrap_or(0),
@@ -670,19 +694,27 @@ fn scale_summary(windows: &[ScaleWindow]) -> ScaleWindow {
 }
 
 fn report_scale(rows: &[(usize, ScaleWindow)], subscribers: usize) {
-    println!("\nP11 scale: rigs at 100 Hz, {subscribers} subscribers on one router: medians over the windows (samples and missing: sums)");
     println!(
-        "| rigs | samples | missing (of samples x subscribers) | router CPU | router CPU per rig | server CPU per rig | subscribers' process CPU | latency p50 | p99 | max |"
+        "\nP11 scale: rigs at 100 Hz, {subscribers} subscribers on one router: medians over the windows \
+         (samples, deadline misses and missing: sums; CPU in % of one core)"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| rigs | samples published (of nominal) | deadline misses | missing (of samples x subscribers) | router CPU | router CPU per rig | \
+         router CPU per message | server CPU per rig | server CPU per sample | subscribers' process CPU | latency p50 | p99 | max |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (rigs, r) in rows {
         println!(
-            "| {rigs} | {} | {} | {:.1} % | {:.1} % | {:.1} % | {:.1} % | {} us | {} us | {:.1} ms |",
+            "| {rigs} | {} ({}) | {} | {} | {:.1} % | {:.1} % | {:.1} us | {:.1} % | {:.0} us | {:.1} % | {} us | {} us | {:.1} ms |",
             r.expected,
+            r.nominal,
+            r.deadline_misses,
             r.missing,
             r.router_cpu,
             r.router_cpu / *rigs as f64,
+            r.router_us_per_msg,
             r.server_cpu_mean,
+            r.server_us_per_step,
             r.bench_cpu,
             r.p50,
             r.p99,
@@ -693,9 +725,11 @@ fn report_scale(rows: &[(usize, ScaleWindow)], subscribers: usize) {
         && n2 > n1
     {
         println!(
-            "P11 scale growth {n2} rigs / {n1} rig(s) ({:.0} x the rigs): router CPU {:.2} x, server CPU per rig {:.2} x, subscribers' process CPU {:.2} x, latency p50 {:.2} x, p99 {:.2} x",
+            "P11 scale growth {n2} rigs / {n1} rig(s) ({:.0} x the rigs): router CPU {:.2} x, router CPU per message {:.2} x, \
+             server CPU per rig {:.2} x, subscribers' process CPU {:.2} x, latency p50 {:.2} x, p99 {:.2} x",
             *n2 as f64 / *n1 as f64,
             b.router_cpu / a.router_cpu.max(0.01),
+            b.router_us_per_msg / a.router_us_per_msg.max(0.001),
             b.server_cpu_mean / a.server_cpu_mean.max(0.01),
             b.bench_cpu / a.bench_cpu.max(0.01),
             b.p50 as f64 / a.p50.max(1) as f64,
