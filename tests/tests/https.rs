@@ -37,6 +37,7 @@ fn lab_certs(dir: &Path) -> Certs {
         routers: vec!["router".into()],
         sans: vec!["127.0.0.1".into()],
         router_listen: "tls/127.0.0.1:7447".into(),
+        router_connect: None,
         days: 1,
     };
     run(&args).expect("lab certificates");
@@ -362,6 +363,7 @@ fn across_hosts_in_namespaces_insecure_warns_and_https_works() {
         routers: vec!["router".into()],
         sans: vec![format!("twin={rig_addr}")],
         router_listen: "tls/10.77.0.1:7447".into(),
+        router_connect: None,
         days: 1,
     };
     run(&args).expect("lab certificates");

@@ -93,7 +93,7 @@ impl GatewayConfig {
         self.zenoh.check()?;
         // the rigs hold the tokens: the gateway may listen beyond loopback, with the rules for HTTP there
         self.http.check(false)?;
-        let mut banner = Vec::new();
+        let mut banner: Vec<String> = self.http.insecure_warning().into_iter().collect();
         if self.zenoh.insecure {
             banner.push("WARNING: zenoh.insecure = true: the gateway's zenoh link may be unencrypted; anyone on the path reads the streams".into());
         }

@@ -53,6 +53,8 @@ impl Gateway {
         let zcfg = crate::zenoh_adapter::zenoh_config(&cfg.zenoh)?;
         let session = runtime.block_on(async { zenoh::open(zcfg).await }).map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let dashboard = crate::http::dashboard::Source::from_config(cfg.http.web_dir.as_deref())?;
+        // certificate errors now, before anything listens
+        let tls = cfg.http.tls.as_ref().map(crate::http::tls::server_config).transpose()?;
         let listener = std::net::TcpListener::bind(&cfg.http.listen).with_context(|| format!("http: cannot listen on {}", cfg.http.listen))?;
         listener.set_nonblocking(true)?;
         let local_addr = listener.local_addr()?;
@@ -65,15 +67,19 @@ impl Gateway {
             tokio::net::TcpListener::from_std(listener)?
         };
         runtime.spawn(async move {
-            let serve = axum::serve(listener, router.into_make_service_with_connect_info::<std::net::SocketAddr>()).with_graceful_shutdown(async {
+            let stopped = async {
                 let _ = stopped.await;
-            });
-            if let Err(e) = serve.await {
+            };
+            if let Err(e) = crate::http::tls::serve(listener, router, tls, stopped).await {
                 tracing::error!("gateway http server ended: {e}");
             }
         });
         let mut banner = banner;
-        banner.push(format!("gateway: lab page http://{local_addr}/, zenoh {:?} {}", cfg.zenoh.mode, cfg.zenoh.connect.join(", ")));
+        let scheme = if cfg.http.tls.is_some() { "https" } else { "http" };
+        banner.push(format!("gateway: lab page {scheme}://{local_addr}/, zenoh {:?} {}", cfg.zenoh.mode, cfg.zenoh.connect.join(", ")));
+        if cfg.http.tls.is_some() {
+            banner.push("https: HSTS on every response".into());
+        }
         Ok(Self { runtime: Some(runtime), stop: Some(stop), local_addr, banner })
     }
 
