@@ -52,6 +52,7 @@ pub fn tokens_toml(tokens: &[(&str, &str, &str)]) -> String {
 pub struct Site {
     // dropped in this order: processes, then namespaces, then files
     rigs: Vec<(String, HostProc)>,
+    gateway: Option<(String, u16, HostProc)>,
     router: Option<HostProc>,
     /// The namespaces.
     pub lab: Lab,
@@ -86,7 +87,18 @@ impl Site {
         assert!(o.status.success(), "lab-certs: {}", text(&o));
         let probe = identities.windows(2).find(|w| w[0] == "--client").map(|w| w[1].to_string());
         let router_config = certs.join("router.json5");
-        Site { rigs: vec![], router: None, lab, tmp, certs: Some(certs), endpoint: format!("tls/{ROUTER_ADDR}:7447"), router_config, probe, router_starts: 0 }
+        Site {
+            rigs: vec![],
+            gateway: None,
+            router: None,
+            lab,
+            tmp,
+            certs: Some(certs),
+            endpoint: format!("tls/{ROUTER_ADDR}:7447"),
+            router_config,
+            probe,
+            router_starts: 0,
+        }
     }
 
     /// A lab that has not set TLS and access control up: the router listens
@@ -101,7 +113,18 @@ impl Site {
              scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n}}\n"
         );
         std::fs::write(&router_config, conf).expect("write router config");
-        Site { rigs: vec![], router: None, lab, tmp, certs: None, endpoint: format!("tcp/{ROUTER_ADDR}:7447"), router_config, probe: None, router_starts: 0 }
+        Site {
+            rigs: vec![],
+            gateway: None,
+            router: None,
+            lab,
+            tmp,
+            certs: None,
+            endpoint: format!("tcp/{ROUTER_ADDR}:7447"),
+            router_config,
+            probe: None,
+            router_starts: 0,
+        }
     }
 
     /// The file `name` in the lab's folder.
@@ -197,6 +220,60 @@ impl Site {
                 banner.into_inner()
             })
             .collect()
+    }
+
+    /// Starts `fingerlab-server gateway` on `host`, a zenoh client of the
+    /// router as identity `who` (a `--client` of lab-certs; TLS lab only),
+    /// its HTTP on that host's own loopback (plain HTTP: loopback needs no
+    /// TLS, docs/DEPLOY.md), and waits until it says `ready`.
+    pub fn start_gateway(&mut self, host: &str, who: &str) {
+        let certs = self.certs.as_ref().expect("a TLS lab");
+        let c = |n: &str| certs.join(n).display().to_string();
+        // a free port inside a fresh namespace: nothing else listens there
+        let port = 18443;
+        let cfg = self.path("gateway.toml");
+        let conf = format!(
+            "[zenoh]\nmode = \"client\"\nconnect = [\"{ep}\"]\n\n[zenoh.tls]\nca = \"{ca}\"\ncert = \"{cert}\"\nkey = \"{key}\"\n\n\
+             [http]\nlisten = \"127.0.0.1:{port}\"\n\n[gateway]\nname = \"{who}\"\nquery_timeout_s = 2.0\n",
+            ep = self.endpoint,
+            ca = c("ca.pem"),
+            cert = c(&format!("{who}.pem")),
+            key = c(&format!("{who}.key")),
+        );
+        std::fs::write(&cfg, conf).expect("write gateway config");
+        let p = self.lab.spawn(host, &binary("fingerlab-server"), &["gateway", "--config", cfg.to_str().expect("utf-8 path")], &self.path("gateway.log"));
+        assert!(p.wait_line(Duration::from_secs(30), |l| l == "ready").is_some(), "the gateway did not start: {}", self.log("gateway"));
+        self.gateway = Some((host.to_string(), port, p));
+    }
+
+    /// The rigs the gateway's `/api/v1/rigs` (what the lab page shows)
+    /// lists, read on the gateway's host; empty when it does not answer.
+    pub fn gateway_rigs(&self) -> Vec<String> {
+        let (host, port, _) = self.gateway.as_ref().expect("a gateway started");
+        let script = format!(
+            "import json, urllib.request\nr = urllib.request.urlopen('http://127.0.0.1:{port}/api/v1/rigs', timeout=10)\n\
+             print(' '.join(e['rig'] for e in json.load(r)))\n"
+        );
+        let o = self.lab.run(host, Path::new("python3"), &["-c", &script], &[]);
+        if !o.status.success() {
+            return vec![];
+        }
+        String::from_utf8_lossy(&o.stdout).split_whitespace().map(str::to_string).collect()
+    }
+
+    /// Polls the gateway's rig list until `pred` holds; how long that took,
+    /// or `None` after `timeout`.
+    pub fn wait_gateway_lists(&self, timeout: Duration, pred: impl Fn(&[String]) -> bool) -> Option<Duration> {
+        let t0 = Instant::now();
+        loop {
+            if pred(&self.gateway_rigs()) {
+                return Some(t0.elapsed());
+            }
+            if t0.elapsed() > timeout {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
     }
 
     /// The CLI's connection flags as identity `who` (TLS) or plain, with a

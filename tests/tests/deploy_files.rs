@@ -30,7 +30,8 @@ fn tls_files(cfg: &toml::Table) -> Vec<String> {
 }
 
 /// Loads a rig's configuration with the server's loader and checks it as the
-/// server does at start, its TLS files replaced by empty ones that exist.
+/// server does at start, its TLS files (zenoh's and HTTP's) replaced by
+/// empty ones that exist.
 fn check_rig(text: &str, what: &str) -> ServerConfig {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("rig.toml");
@@ -39,6 +40,13 @@ fn check_rig(text: &str, what: &str) -> ServerConfig {
     if let Some(tls) = &mut cfg.zenoh.tls {
         for (i, f) in [&mut tls.ca, &mut tls.cert, &mut tls.key].into_iter().enumerate() {
             let stand_in = dir.path().join(format!("tls{i}.pem"));
+            std::fs::write(&stand_in, "").unwrap();
+            *f = stand_in;
+        }
+    }
+    if let Some(tls) = &mut cfg.http.tls {
+        for (i, f) in [&mut tls.cert, &mut tls.key].into_iter().enumerate() {
+            let stand_in = dir.path().join(format!("http-tls{i}.pem"));
             std::fs::write(&stand_in, "").unwrap();
             *f = stand_in;
         }

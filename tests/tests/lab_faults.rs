@@ -20,7 +20,10 @@
 //!    client meets is that the control lease expires when its holder goes
 //!    silent. So rig1's loop goes on (its own recording keeps growing while
 //!    it is cut off), the run completes gap-free, nothing trips, and the
-//!    lease has expired. rig1 is listed again once the link is back.
+//!    lease has expired. rig1 is listed again once the link is back. The
+//!    same holds for the lab page's source, the `/api/v1/rigs` of a
+//!    `fingerlab-server gateway` on `client` (the browser test
+//!    `web/tests/lab.mjs` shows the page dropping a rig that leaves that list).
 //!
 //! A safety trip fails the test, but for one kind: a trip of the deadline
 //! watchdog (`safety.deadline_missed`), which a machine too busy to wake the
@@ -146,7 +149,7 @@ fn a_rigs_loop_and_recording_outlive_a_router_restart_and_a_link_cut() {
 
 fn scenario() -> Result<(), Stalled> {
     let started = Instant::now();
-    let mut site = Site::tls(&["rig1", "rig2", "client"], &["--rig", "rig1", "--rig", "rig2", "--client", "ada"]);
+    let mut site = Site::tls(&["rig1", "rig2", "client"], &["--rig", "rig1", "--rig", "rig2", "--client", "ada", "--client", "gateway"]);
     site.start_router();
     let tables = format!("{}\n[lease]\ntimeout_s = {LEASE_S:?}\n", tokens_toml(&[("ada", "operator", TOKEN)]));
     site.start_rig("rig1", &tables);
@@ -154,6 +157,14 @@ fn scenario() -> Result<(), Stalled> {
     site.wait_rigs_ready();
     let ada = site.cli("ada");
     assert!(site.wait_listed(&ada, Duration::from_secs(15), |l| has(l, "rig1") && has(l, "rig2")).is_some(), "rigs: {:?}", site.listed(&ada));
+    // the lab page's source: the gateway's /api/v1/rigs, the gateway on `client`
+    site.start_gateway("client", "gateway");
+    assert!(
+        site.wait_gateway_lists(Duration::from_secs(15), |l| has(l, "rig1") && has(l, "rig2")).is_some(),
+        "the gateway lists both rigs: {:?} {}",
+        site.gateway_rigs(),
+        site.log("gateway")
+    );
     let up = started.elapsed();
 
     // ---- 1. the router killed and started again during a run on rig2 --------
@@ -222,6 +233,10 @@ fn scenario() -> Result<(), Stalled> {
         cut_for.as_secs_f64()
     );
     let gone = gone.unwrap_or_else(|| panic!("rig1 still listed 30 s after its link was cut: {:?}", site.listed(&ada)));
+    // and from the lab page (the gateway's list, which the page redraws every 2 s)
+    let page_gone = site.wait_gateway_lists(Duration::from_secs(15), |l| !has(l, "rig1") && has(l, "rig2")).map(|_| cut.elapsed());
+    eprintln!("lab_faults: rig1 left the gateway's /api/v1/rigs (the lab page) {} after the cut", secs(page_gone, "cut + 15 s"));
+    assert!(page_gone.is_some(), "rig1 still on the lab page after its link was cut: {:?}", site.gateway_rigs());
     assert!(gone.as_secs_f64() < ZENOH_LEASE_S + 5.0, "rig1 left the list only {:.1} s after the cut", gone.as_secs_f64());
     // its loop and recording go on while it is cut off (the recorder flushes every 0.5 s)
     stalled_in("rig1", &site.data_dir("rig1"), &run1)?;
@@ -241,6 +256,9 @@ fn scenario() -> Result<(), Stalled> {
     eprintln!("lab_faults: rig1's link back after {:.1} s down: rig1 listed again {} after it", (back - cut).as_secs_f64(), secs(reappeared, "30 s"));
     let reappeared = reappeared.unwrap_or_else(|| panic!("rig1 not listed again after its link came back: {}", site.log("rig1")));
     assert!(reappeared < Duration::from_secs(15), "rig1 listed again only {:.1} s after the link came back", reappeared.as_secs_f64());
+    let page_back = site.wait_gateway_lists(Duration::from_secs(15), |l| has(l, "rig1") && has(l, "rig2")).map(|_| back.elapsed());
+    eprintln!("lab_faults: rig1 back on the gateway's /api/v1/rigs {} after the link came back", secs(page_back, "15 s more"));
+    assert!(page_back.is_some(), "rig1 not on the lab page again after its link came back: {:?}", site.gateway_rigs());
     let after_cut = status(&site, "rig1", &ada);
     let rate = step_rate(&before_cut, &after_cut);
     eprintln!("lab_faults: rig1's loop across the cut: {rate:.1} steps/s, {} deadline misses added", misses(&after_cut) - misses(&before_cut));
