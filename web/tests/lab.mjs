@@ -34,23 +34,30 @@ function zenohdBin() {
   return bin;
 }
 
-/** A child process whose output is kept; `ready` resolves when it printed `readyText`. */
+/** A child process whose output is kept; `ready` resolves when it printed
+ * `readyText` (at once when there is none), and fails if it exits before. */
 function start(bin, args, what, readyText) {
   const child = spawn(bin, args, { stdio: ["ignore", "pipe", "pipe"] });
   let printed = "";
+  let isReady = !readyText;
   const exited = new Promise((ok) => child.on("exit", ok));
   const ready = new Promise((ok, fail) => {
-    const timer = setTimeout(() => fail(new Error(`${what} not ready after 60 s: ${printed}`)), 60000);
+    if (isReady) ok();
+    const timer = readyText ? setTimeout(() => fail(new Error(`${what} not ready after 60 s: ${printed}`)), 60000) : null;
     const seen = (d) => {
       printed += d;
-      if (readyText && printed.includes(readyText)) {
+      if (!isReady && printed.includes(readyText)) {
+        isReady = true;
         clearTimeout(timer);
         ok();
       }
     };
     child.stdout.on("data", seen);
     child.stderr.on("data", seen);
-    child.on("exit", (c) => fail(new Error(`${what} exited ${c}: ${printed}`)));
+    child.on("exit", (c) => {
+      clearTimeout(timer);
+      if (!isReady) fail(new Error(`${what} exited ${c}: ${printed}`));
+    });
   });
   return {
     child,
