@@ -196,7 +196,7 @@ fn scenario() -> Result<(), Stalled> {
         secs(listed_again, "20 s"),
     );
     let samples_again = samples_again.unwrap_or_else(|| panic!("no sample reached the client's subscriber after the router restart: {}", site.log("sub")));
-    assert!(samples_again < Duration::from_secs(10), "the subscriber got samples again only {:.1} s after the restart", samples_again.as_secs_f64());
+    assert!(samples_again < Duration::from_secs(5), "R7: the subscriber got samples again only {:.1} s after the restart", samples_again.as_secs_f64());
     assert!(listed_again.is_some(), "rig2 not listed after the router restart: {}", site.log("rig2"));
     assert!(listed_again < Some(Duration::from_secs(15)), "rig2 listed again only {} after the restart", secs(listed_again, ""));
     // rig1 came back with it (the next fault is rig1's)
