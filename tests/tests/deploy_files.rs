@@ -445,4 +445,31 @@ fn every_repository_path_the_deployment_files_name_exists() {
         assert_eq!(get("User"), Some("fingerlab"), "{unit}: not root");
         assert!(deploy_md.contains(unit.trim_start_matches("deploy/")), "docs/DEPLOY.md shows {unit}");
     }
+
+    // the rig's unit: not root either, hardened but for the devices it drives
+    // (serial port, camera) and the real-time scheduling it may ask for
+    let unit = "deploy/fingerlab-server.service";
+    let text = read(unit);
+    let keys: Vec<(&str, &str)> = text.lines().filter(|l| !l.starts_with('#')).filter_map(|l| l.split_once('=')).collect();
+    let get = |k: &str| keys.iter().find(|(kk, _)| *kk == k).map(|(_, v)| *v);
+    let all = |k: &str| keys.iter().filter(|(kk, _)| *kk == k).map(|(_, v)| *v).collect::<Vec<_>>();
+    assert_eq!(get("ExecStart"), Some("/usr/local/bin/fingerlab-server --config /etc/fingerlab/rig.toml"), "{unit}");
+    assert!(deploy_md.contains("/etc/fingerlab/rig.toml"), "docs/DEPLOY.md says where the rig's config goes");
+    for (k, v) in [
+        ("User", "fingerlab"),
+        ("NoNewPrivileges", "yes"),
+        ("ProtectSystem", "strict"),
+        ("ProtectHome", "yes"),
+        ("DevicePolicy", "closed"),
+        ("CapabilityBoundingSet", ""),
+        ("StateDirectory", "fingerlab"),
+        ("WorkingDirectory", "/var/lib/fingerlab"),
+        ("LimitRTPRIO", "99"),
+        ("LimitMEMLOCK", "infinity"),
+    ] {
+        assert_eq!(get(k), Some(v), "{unit}: {k}={v}");
+    }
+    assert_eq!(all("DeviceAllow"), ["char-ttyACM rw", "char-ttyUSB rw", "char-video4linux rw"], "{unit}: the serial port and the camera only");
+    // SCHED_FIFO with RLIMIT_RTPRIO: RestrictRealtime would forbid it
+    assert_eq!(get("RestrictRealtime"), None, "{unit}: the loop may ask for SCHED_FIFO");
 }
