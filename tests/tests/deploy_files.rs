@@ -473,3 +473,41 @@ fn every_repository_path_the_deployment_files_name_exists() {
     // SCHED_FIFO with RLIMIT_RTPRIO: RestrictRealtime would forbid it
     assert_eq!(get("RestrictRealtime"), None, "{unit}: the loop may ask for SCHED_FIFO");
 }
+
+/// systemd's own reading of the units, where `systemd-analyze` is installed
+/// (Debian's systemd; skipped, and said so, where it is not): `verify` finds
+/// nothing wrong but the binaries not being installed on this machine, and
+/// `security --offline` rates each unit's exposure at most 4.0 of 10
+/// ("OK"; an unhardened service is about 9.6, "UNSAFE").
+#[test]
+fn systemd_reads_the_units_and_rates_them_hardened() {
+    if std::process::Command::new("systemd-analyze").arg("--version").output().is_err() {
+        eprintln!("deploy_files: systemd-analyze is not installed: the units' systemd check is skipped");
+        return;
+    }
+    for unit in ["zenohd.service", "fingerlab-gateway.service", "fingerlab-server.service"] {
+        let path = root().join("deploy").join(unit);
+        let o = std::process::Command::new("systemd-analyze").args(["verify", "--man=no"]).arg(&path).output().expect("systemd-analyze verify");
+        let complaints: Vec<String> = String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .filter(|l| !l.contains("is not executable: No such file or directory"))
+            .filter(|l| !l.trim().is_empty())
+            .map(str::to_string)
+            .collect();
+        assert!(complaints.is_empty(), "systemd-analyze verify {unit}: {complaints:?}");
+        let o = std::process::Command::new("systemd-analyze")
+            .args(["security", "--offline=yes", "--no-pager"])
+            .arg(&path)
+            .output()
+            .expect("systemd-analyze security");
+        let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+        let level: f64 = out
+            .lines()
+            .find_map(|l| {
+                l.split_once("Overall exposure level for ").and_then(|(_, r)| r.split_once(": ")).and_then(|(_, r)| r.split_whitespace().next()?.parse().ok())
+            })
+            .unwrap_or_else(|| panic!("systemd-analyze security {unit}: no exposure level in {out}"));
+        eprintln!("deploy_files: systemd-analyze security {unit}: exposure {level}");
+        assert!(level <= 4.0, "{unit}: exposure {level} of 10 (at most 4.0)");
+    }
+}
