@@ -601,6 +601,9 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
         let slices: Vec<&[Rec]> = recs.iter().map(Vec::as_slice).collect();
         let range = ranges(&slices);
         let (mut expected, mut delivered, mut every) = (0u64, 0u64, 0u64);
+        // where deliveries went missing: samples no subscriber got (lost before
+        // the router's fan-out, or in it for all), and subscribers short of any
+        let (mut reached_none, mut short) = (0u64, vec![false; recs.len()]);
         for rig in 0..rigs as u16 {
             let Some(&(lo, hi)) = range.get(&rig) else {
                 // nobody heard this rig in the window: what it should have published, none delivered
@@ -609,17 +612,20 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
             };
             expected += hi - lo + 1;
             let mut reached = vec![0usize; (hi - lo + 1) as usize];
-            for r in &recs {
+            for (i, r) in recs.iter().enumerate() {
                 let mut seqs: Vec<u64> = r.iter().filter(|x| x.rig == rig).map(|x| x.seq).collect();
                 seqs.sort_unstable();
                 seqs.dedup();
                 delivered += seqs.len() as u64;
+                short[i] |= (seqs.len() as u64) < hi - lo + 1;
                 for s in seqs {
                     reached[(s - lo) as usize] += 1;
                 }
             }
             every += reached.iter().filter(|&&n| n == subscribers).count() as u64;
+            reached_none += reached.iter().filter(|&&n| n == 0).count() as u64;
         }
+        let short = short.iter().filter(|&&b| b).count();
         let mut lat: Vec<u64> = recs.iter().flatten().map(|r| r.latency_us).collect();
         lat.sort_unstable();
         let server_cpu = &cpu[2..];
@@ -644,8 +650,8 @@ fn scale(dir: &Path, rigs: usize, subscribers: usize, seconds: f64, windows: usi
             max: lat.last().copied().unwrap_or(0),
         };
         println!(
-            "P11 scale {rigs} rigs window {}: {} of {} samples published, deadline misses {}; x {subscribers} subscribers: to every subscriber {:.3} %, missing {}, \
-             dropped by the hubs {}; CPU (% of one core): router {:.1} ({:.1} us per message delivered), server mean {:.1} max {:.1} ({:.0} us per sample), \
+            "P11 scale {rigs} rigs window {}: {} of {} samples published, deadline misses {}; x {subscribers} subscribers: to every subscriber {:.3} %, missing {} \
+             ({reached_none} samples no subscriber got, {short} subscribers short of any), dropped by the hubs {}; CPU (% of one core): router {:.1} ({:.1} us per message delivered), server mean {:.1} max {:.1} ({:.0} us per sample), \
              subscribers' process {:.1}; latency p50 {} us p99 {} us max {:.1} ms",
             w + 1,
             r.expected,

@@ -14,7 +14,7 @@ use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
 /// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 22] = [
+const ROUTES: [(&str, &str); 23] = [
     ("post", "/api/v1/reference"),
     ("post", "/api/v1/gains"),
     ("post", "/api/v1/method"),
@@ -24,6 +24,7 @@ const ROUTES: [(&str, &str); 22] = [
     ("post", "/api/v1/fault"),
     ("post", "/api/v1/calibrate"),
     ("get", "/api/v1/status"),
+    ("get", "/api/v1/rigs"),
     ("get", "/api/v1/session"),
     ("get", "/api/v1/limits"),
     ("get", "/api/v1/presets"),
