@@ -19,6 +19,7 @@ pub mod keys;
 pub mod manifest;
 pub mod messages;
 pub mod run_csv;
+pub mod run_mcap;
 pub mod sign;
 pub mod trajectory;
 pub mod validate;

@@ -354,3 +354,51 @@ pub struct EventMsg {
     /// The loop step the event happened at, where it came from the loop.
     pub seq: Option<u64>,
 }
+
+/// What a live rig publishes on `angle` and `pressure` for one step (the
+/// server for every step, `fingerlab replay` for every recorded one), so the
+/// payloads are the same whoever sends them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveStep {
+    /// The step counter of the stream (the loop's since start; the run's in a replay).
+    pub seq: u64,
+    /// The stream's time (s).
+    pub t_s: f64,
+    /// Run number, if the step belongs to a run.
+    pub run: Option<u64>,
+    /// Whether the backend measures pressure.
+    pub has_pressure: bool,
+    /// Whether the row holds twin truth.
+    pub has_truth: bool,
+    /// Wall clock at sending (us since the Unix epoch).
+    pub published_unix_us: u64,
+}
+
+impl LiveStep {
+    /// The `angle` and `pressure` messages of `row` (the run CSV's values of this step).
+    pub fn messages(&self, row: &crate::run_csv::Row) -> (AngleMsg, PressureMsg) {
+        let in_run = self.run.is_some();
+        let opt = |v: f64| in_run.then_some(v);
+        let angle = AngleMsg {
+            schema: SCHEMA,
+            t_s: self.t_s,
+            seq: self.seq,
+            run: self.run,
+            run_t_s: opt(row.t_s),
+            reference_rad: opt(row.reference_rad),
+            angle_rad: row.angle_rad,
+            nominal_rad: opt(row.nominal_rad),
+            error_rad: opt(row.error_rad),
+            true_angle_rad: self.has_truth.then_some(row.true_angle_rad),
+            published_unix_us: self.published_unix_us,
+        };
+        let pressure = PressureMsg {
+            schema: SCHEMA,
+            t_s: self.t_s,
+            seq: self.seq,
+            command_kpa: row.command_kpa,
+            pressure_kpa: self.has_pressure.then_some(row.pressure_kpa),
+        };
+        (angle, pressure)
+    }
+}

@@ -35,24 +35,145 @@ pub fn header() -> String {
     h
 }
 
+/// One sample as the run CSV's columns hold it: the values the file has, in
+/// its units (kPa, not Pa), so that CSV and MCAP carry the same numbers and
+/// either converts to the other without a rounding (`fingerlab export`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Row {
+    /// Time since the run started (s).
+    pub t_s: f64,
+    /// Reference r (rad).
+    pub reference_rad: f64,
+    /// Measured angle y (rad).
+    pub angle_rad: f64,
+    /// Nominal output y_a (rad).
+    pub nominal_rad: f64,
+    /// r - y (rad).
+    pub error_rad: f64,
+    /// f (rad).
+    pub f_rad: f64,
+    /// Applied command (kPa).
+    pub command_kpa: f64,
+    /// Measured pressure (kPa).
+    pub pressure_kpa: f64,
+    /// The twin's true angle (rad).
+    pub true_angle_rad: f64,
+    /// Output disturbance (rad).
+    pub disturbance_rad: f64,
+    /// r_a (rad).
+    pub r_a_rad: f64,
+    /// Step of the run.
+    pub seq: u64,
+}
+
+impl Row {
+    /// The row of `s`.
+    pub fn of(s: &Sample) -> Self {
+        Self {
+            t_s: s.t_s,
+            reference_rad: s.reference_rad,
+            angle_rad: s.angle_rad,
+            nominal_rad: s.nominal_rad,
+            error_rad: s.error_rad,
+            f_rad: s.f_rad,
+            command_kpa: s.command_pa / 1e3,
+            pressure_kpa: s.pressure_pa / 1e3,
+            true_angle_rad: s.true_angle_rad,
+            disturbance_rad: s.disturbance_rad,
+            r_a_rad: s.r_a_rad,
+            seq: s.seq,
+        }
+    }
+
+    /// The row of a parsed table's line `values` (the table must have the [`COLUMNS`]).
+    pub fn from_table(table: &Table, values: &[f64]) -> Result<Self, RunCsvError> {
+        let mut at = [0usize; 12];
+        for (k, name) in COLUMNS.iter().enumerate() {
+            at[k] = table
+                .header
+                .iter()
+                .position(|h| h == name)
+                .ok_or_else(|| csv_error("run.missing_column", format!("line 1: no column '{name}' (found: {})", table.header.join(", "))))?;
+        }
+        let v = |k: usize| values[at[k]];
+        let seq = v(11);
+        if seq < 0.0 || seq.fract() != 0.0 {
+            return Err(csv_error("run.bad_number", format!("seq {seq} is not a step number")));
+        }
+        Ok(Self {
+            t_s: v(0),
+            reference_rad: v(1),
+            angle_rad: v(2),
+            nominal_rad: v(3),
+            error_rad: v(4),
+            f_rad: v(5),
+            command_kpa: v(6),
+            pressure_kpa: v(7),
+            true_angle_rad: v(8),
+            disturbance_rad: v(9),
+            r_a_rad: v(10),
+            seq: seq as u64,
+        })
+    }
+
+    /// Every row of a parsed table.
+    pub fn all(table: &Table) -> Result<Vec<Self>, RunCsvError> {
+        table.rows.iter().map(|r| Self::from_table(table, r)).collect()
+    }
+
+    /// Back to a sample (Pa from kPa: exact only up to that rounding; the
+    /// formats themselves carry the kPa).
+    pub fn sample(&self) -> Sample {
+        Sample {
+            t_s: self.t_s,
+            reference_rad: self.reference_rad,
+            angle_rad: self.angle_rad,
+            nominal_rad: self.nominal_rad,
+            error_rad: self.error_rad,
+            f_rad: self.f_rad,
+            command_pa: self.command_kpa * 1e3,
+            pressure_pa: self.pressure_kpa * 1e3,
+            true_angle_rad: self.true_angle_rad,
+            disturbance_rad: self.disturbance_rad,
+            r_a_rad: self.r_a_rad,
+            seq: self.seq,
+        }
+    }
+}
+
 /// Appends one row (with its newline).
 pub fn push_row(out: &mut String, s: &Sample) {
+    push(out, &Row::of(s));
+}
+
+/// Appends one [`Row`] (with its newline).
+pub fn push(out: &mut String, r: &Row) {
     let _ = writeln!(
         out,
         "{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.t_s,
-        s.reference_rad,
-        s.angle_rad,
-        s.nominal_rad,
-        s.error_rad,
-        s.f_rad,
-        s.command_pa / 1e3,
-        s.pressure_pa / 1e3,
-        s.true_angle_rad,
-        s.disturbance_rad,
-        s.r_a_rad,
-        s.seq
+        r.t_s,
+        r.reference_rad,
+        r.angle_rad,
+        r.nominal_rad,
+        r.error_rad,
+        r.f_rad,
+        r.command_kpa,
+        r.pressure_kpa,
+        r.true_angle_rad,
+        r.disturbance_rad,
+        r.r_a_rad,
+        r.seq
     );
+}
+
+/// The CSV text of `rows`.
+pub fn rows_to_csv(rows: &[Row]) -> String {
+    let mut out = String::with_capacity(rows.len() * 160 + 200);
+    out.push_str(&header());
+    for r in rows {
+        push(&mut out, r);
+    }
+    out
 }
 
 /// The CSV text of `samples`.

@@ -15,7 +15,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use crossbeam_channel::{Receiver, Sender};
 use fingerlab_control::sim::Sample;
-use fingerlab_proto::{AngleMsg, PressureMsg, SCHEMA};
+use fingerlab_proto::run_csv::Row;
+use fingerlab_proto::{AngleMsg, LiveStep, PressureMsg};
 
 /// One loop step as it leaves the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,30 +39,9 @@ impl Telemetry {
     /// The `angle` and `pressure` messages of this step (docs/ZENOH.md), the
     /// same for every interface that sends them.
     pub fn messages(&self) -> (AngleMsg, PressureMsg) {
-        let s = &self.sample;
-        let in_run = self.run.is_some();
-        let opt = |v: f64| in_run.then_some(v);
-        let angle = AngleMsg {
-            schema: SCHEMA,
-            t_s: self.t_s,
-            seq: self.seq,
-            run: self.run,
-            run_t_s: opt(s.t_s),
-            reference_rad: opt(s.reference_rad),
-            angle_rad: s.angle_rad,
-            nominal_rad: opt(s.nominal_rad),
-            error_rad: opt(s.error_rad),
-            true_angle_rad: self.has_truth.then_some(s.true_angle_rad),
-            published_unix_us: unix_us(),
-        };
-        let pressure = PressureMsg {
-            schema: SCHEMA,
-            t_s: self.t_s,
-            seq: self.seq,
-            command_kpa: s.command_pa / 1e3,
-            pressure_kpa: self.has_pressure.then_some(s.pressure_pa / 1e3),
-        };
-        (angle, pressure)
+        let step =
+            LiveStep { seq: self.seq, t_s: self.t_s, run: self.run, has_pressure: self.has_pressure, has_truth: self.has_truth, published_unix_us: unix_us() };
+        step.messages(&Row::of(&self.sample))
     }
 }
 
