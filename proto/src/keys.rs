@@ -104,6 +104,14 @@ impl Keys {
     pub fn run_samples(&self, run_id: &str) -> String {
         self.key(&format!("runs/{run_id}/samples"))
     }
+    /// Query: `snapshots` lists trip snapshots; `snapshots/<id>` one manifest; `snapshots/<id>/samples` its samples.
+    pub fn snapshots(&self) -> String {
+        self.key("snapshots")
+    }
+    /// The queryable's key expression for every snapshots query.
+    pub fn snapshots_all(&self) -> String {
+        self.key("snapshots/**")
+    }
     /// Liveliness token: present while the server runs.
     pub fn alive(&self) -> String {
         self.key("alive")

@@ -536,11 +536,17 @@ impl Default for RealtimeConfig {
 pub struct RecorderConfig {
     /// Flush to the OS at least this often (s); a SIGKILL loses at most this much.
     pub flush_interval_s: f64,
+    /// Write each run's `run.mcap` beside its CSV (for Foxglove, Lichtblick, MCAP readers).
+    pub mcap: bool,
+    /// Annotated camera frames into the MCAP per second (0: none; at most 5).
+    pub camera_frames_hz: f64,
+    /// Seconds of samples kept for a trip snapshot (`data/snapshots/`; 0: no snapshots; at most 60).
+    pub trip_snapshot_s: f64,
 }
 
 impl Default for RecorderConfig {
     fn default() -> Self {
-        Self { flush_interval_s: 0.5 }
+        Self { flush_interval_s: 0.5, mcap: true, camera_frames_hz: 0.0, trip_snapshot_s: 10.0 }
     }
 }
 
@@ -632,6 +638,12 @@ impl ServerConfig {
         }
         if !(self.recorder.flush_interval_s > 0.0 && self.recorder.flush_interval_s <= 1.0) {
             return Err(ConfigError::Invalid("recorder.flush_interval_s must be in (0, 1] (R4: at most 1 s lost)".into()));
+        }
+        if !(0.0..=5.0).contains(&self.recorder.camera_frames_hz) {
+            return Err(ConfigError::Invalid("recorder.camera_frames_hz must be in [0, 5] (0: no frames in the MCAP)".into()));
+        }
+        if !(0.0..=60.0).contains(&self.recorder.trip_snapshot_s) {
+            return Err(ConfigError::Invalid("recorder.trip_snapshot_s must be in [0, 60] (0: no trip snapshots)".into()));
         }
         if !(0..=99).contains(&self.realtime.priority) {
             return Err(ConfigError::Invalid("realtime.priority must be 0 (off) or 1-99".into()));

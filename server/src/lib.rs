@@ -12,7 +12,7 @@
 //!   the markers found and the angle measured; [`child`]: a helper process
 //!   started, watched and restarted;
 //! - [`supervisor`]: clamp, slew limit, watchdogs, emergency stop; [`trip`]: why the safe state was entered;
-//! - [`recorder`] and [`runs`]: every run to disk and back;
+//! - [`recorder`] and [`runs`]: every run to disk and back; [`snapshots`]: the seconds before a trip;
 //! - [`handler`]: the one command handler all adapters call (rights, lease,
 //!   validation, change);
 //! - [`zenoh_adapter`]: streams, queryables and liveliness over zenoh;
@@ -33,6 +33,7 @@ pub mod histogram;
 pub mod http;
 pub mod lab_certs;
 pub mod recorder;
+pub mod snapshots;
 pub mod rt;
 pub mod rt_loop;
 pub mod runs;

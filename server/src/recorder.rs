@@ -5,16 +5,19 @@
 //!   (the same file `fingerlab sim` writes, so runs are scored and plotted alike);
 //! - `events.jsonl`: every event during the run, one JSON object a line;
 //! - `manifest.json`: rig, method, gains, reference, seed, twin, version,
-//!   start and stop, status, sample count and dropped samples.
+//!   start and stop, status, sample count and dropped samples;
+//! - `run.mcap` (unless `recorder.mcap = false`): the same samples, events
+//!   and manifest as the robotics tools open them (`fingerlab_proto::run_mcap`),
+//!   with annotated camera frames at `recorder.camera_frames_hz` (off by default).
 //!
-//! Why CSV plus a manifest rather than MCAP: the CSV is the project's one run
-//! format (the CLI reads and writes it), a crash leaves every complete line
-//! readable with any tool, and appending needs no index. MCAP export can be
-//! added beside it.
+//! The CSV stays the project's own run format (the CLI reads and writes it;
+//! a crash leaves every complete line readable with any tool); the MCAP is for
+//! Foxglove, Lichtblick and the MCAP readers. `fingerlab export` converts
+//! either into the other without loss.
 //!
 //! Writing happens on this thread, never on the loop's. Files are flushed to
-//! the OS at least every `flush_interval` (0.5 s by default), so a SIGKILL
-//! loses at most that much.
+//! the OS at least every `flush_interval` (0.5 s by default), and the MCAP's
+//! chunk is ended then too, so a SIGKILL loses at most that much of either.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -28,8 +31,29 @@ use fingerlab_proto::EventMsg;
 
 use crate::telemetry::Telemetry;
 pub use fingerlab_proto::RunManifest;
-use fingerlab_proto::run_csv;
+use fingerlab_proto::run_csv::{self, Row};
+use fingerlab_proto::run_mcap::{self, RecordedEvent, RunWriter};
 use serde::Serialize;
+
+/// A source of annotated camera frames (JPEG), when there is a camera.
+pub type FrameSource = std::sync::Arc<dyn Fn() -> Option<Vec<u8>> + Send + Sync>;
+
+/// What the recorder writes besides the CSV.
+#[derive(Clone, Default)]
+pub struct RecorderOptions {
+    /// Write `run.mcap` beside `samples.csv`.
+    pub mcap: bool,
+    /// Camera frames into the MCAP per second (0: none).
+    pub camera_frames_hz: f64,
+    /// Where frames come from.
+    pub frames: Option<FrameSource>,
+}
+
+impl std::fmt::Debug for RecorderOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecorderOptions").field("mcap", &self.mcap).field("camera_frames_hz", &self.camera_frames_hz).finish()
+    }
+}
 
 /// Control messages to the recorder (samples come on their own channel).
 #[derive(Debug)]
@@ -63,6 +87,18 @@ struct OpenRun {
     manifest: RunManifest,
     samples: BufWriter<File>,
     events: BufWriter<File>,
+    mcap: Option<RunWriter<BufWriter<File>>>,
+    /// Server time minus run time, known from the run's first step (events carry server time).
+    offset_s: Option<f64>,
+    /// Run time of the last camera frame written.
+    last_frame_s: Option<f64>,
+}
+
+impl OpenRun {
+    fn mcap_failed(&mut self, e: run_mcap::RunMcapError) {
+        tracing::error!("recorder: {} of {}: {e}; the run goes on with the CSV only", e.code, self.manifest.run_id);
+        self.mcap = None;
+    }
 }
 
 /// Writes `value` to `path` atomically (temporary file, then rename).
@@ -75,6 +111,7 @@ pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> std::io::Result
 /// The recorder thread's state.
 pub struct Recorder {
     runs_dir: PathBuf,
+    options: RecorderOptions,
     flush_every: Duration,
     open: HashMap<u64, OpenRun>,
     line: String,
@@ -85,10 +122,10 @@ pub struct Recorder {
 
 impl Recorder {
     /// A recorder writing under `<data_dir>/runs`.
-    pub fn new(data_dir: &Path, flush_every: Duration) -> std::io::Result<Self> {
+    pub fn new(data_dir: &Path, flush_every: Duration, options: RecorderOptions) -> std::io::Result<Self> {
         let runs_dir = data_dir.join("runs");
         std::fs::create_dir_all(&runs_dir)?;
-        Ok(Self { runs_dir, flush_every, open: HashMap::new(), line: String::with_capacity(256), last_flush: Instant::now(), orphans: 0 })
+        Ok(Self { runs_dir, options, flush_every, open: HashMap::new(), line: String::with_capacity(256), last_flush: Instant::now(), orphans: 0 })
     }
 
     /// Runs until both channels are closed.
@@ -136,11 +173,11 @@ impl Recorder {
     /// A step from the hub: the recorder subscribes to the steps of runs only.
     fn telemetry(&mut self, t: &Telemetry, control: &Receiver<RecorderMsg>) {
         if let Some(run) = t.run {
-            self.sample(run, t.sample, control);
+            self.sample(run, t.sample, t.t_s, control);
         }
     }
 
-    fn sample(&mut self, run: u64, s: Sample, control: &Receiver<RecorderMsg>) {
+    fn sample(&mut self, run: u64, s: Sample, server_t_s: f64, control: &Receiver<RecorderMsg>) {
         if !self.open.contains_key(&run) {
             // its Start may still be queued behind: take control messages up to it
             while let Ok(m) = control.try_recv() {
@@ -155,13 +192,37 @@ impl Recorder {
             self.orphans += 1;
             return;
         };
+        let row = Row::of(&s);
         self.line.clear();
-        run_csv::push_row(&mut self.line, &s);
+        run_csv::push(&mut self.line, &row);
         if let Err(e) = open.samples.write_all(self.line.as_bytes()) {
             tracing::error!("recorder: cannot write {}: {e}", open.dir.display());
             return;
         }
         open.manifest.samples += 1;
+        open.offset_s.get_or_insert(server_t_s - s.t_s);
+        if let Some(w) = open.mcap.as_mut() {
+            if let Err(e) = w.row(&row) {
+                open.mcap_failed(e);
+            }
+        }
+        self.frame(run, s.t_s);
+    }
+
+    /// A camera frame into the run's MCAP, when one is due.
+    fn frame(&mut self, run: u64, t_s: f64) {
+        let (hz, Some(frames)) = (self.options.camera_frames_hz, self.options.frames.as_ref()) else { return };
+        let Some(open) = self.open.get_mut(&run) else { return };
+        if hz <= 0.0 || open.mcap.is_none() || open.last_frame_s.is_some_and(|last| t_s - last < 1.0 / hz) {
+            return;
+        }
+        open.last_frame_s = Some(t_s);
+        let Some(jpeg) = frames() else { return };
+        if let Some(w) = open.mcap.as_mut() {
+            if let Err(e) = w.jpeg(t_s, &jpeg, "camera") {
+                open.mcap_failed(e);
+            }
+        }
     }
 
     fn control(&mut self, msg: RecorderMsg, samples: &Receiver<Telemetry>, control: &Receiver<RecorderMsg>) {
@@ -173,9 +234,16 @@ impl Recorder {
             }
             RecorderMsg::Event { run, event } => {
                 if let Some(open) = self.open.get_mut(&run) {
-                    let mut line = serde_json::to_string(&event).unwrap_or_default();
+                    let run_t_s = open.offset_s.map_or(0.0, |o| (event.t_s - o).max(0.0));
+                    let recorded = RecordedEvent { event, run_t_s };
+                    let mut line = serde_json::to_string(&recorded).unwrap_or_default();
                     line.push('\n');
                     let _ = open.events.write_all(line.as_bytes());
+                    if let Some(w) = open.mcap.as_mut() {
+                        if let Err(e) = w.event(&recorded) {
+                            open.mcap_failed(e);
+                        }
+                    }
                 }
             }
             RecorderMsg::Stop { run, status, code, dropped } => {
@@ -197,7 +265,20 @@ impl Recorder {
         samples.flush()?;
         let events = BufWriter::new(File::create(dir.join("events.jsonl"))?);
         write_json_atomic(&dir.join("manifest.json"), &manifest)?;
-        self.open.insert(manifest.run_number, OpenRun { dir, manifest, samples, events });
+        let camera = self.options.camera_frames_hz > 0.0 && self.options.frames.is_some();
+        let mcap = if self.options.mcap {
+            let file = BufWriter::with_capacity(1 << 16, File::create(dir.join(run_mcap::FILE_NAME))?);
+            match RunWriter::new(file, &manifest, camera).and_then(|mut w| w.flush().map(|_| w)) {
+                Ok(w) => Some(w),
+                Err(e) => {
+                    tracing::error!("recorder: {} of {}: {e}; recording the CSV only", e.code, manifest.run_id);
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        self.open.insert(manifest.run_number, OpenRun { dir, manifest, samples, events, mcap, offset_s: None, last_frame_s: None });
         Ok(())
     }
 
@@ -210,6 +291,14 @@ impl Recorder {
         open.manifest.stop_code = Some(code.to_string());
         open.manifest.stopped_at = Some(humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string());
         open.manifest.dropped_samples = dropped;
+        if let Some(w) = open.mcap.take() {
+            match w.finish(&open.manifest).map(|file| file.into_inner().map(|f| f.sync_all())) {
+                Ok(Ok(Ok(()))) => {}
+                Ok(Ok(Err(e))) => tracing::error!("recorder: cannot sync the MCAP of {}: {e}", open.manifest.run_id),
+                Ok(Err(e)) => tracing::error!("recorder: cannot flush the MCAP of {}: {e}", open.manifest.run_id),
+                Err(e) => tracing::error!("recorder: {} of {}: {e}", e.code, open.manifest.run_id),
+            }
+        }
         if let Err(e) = write_json_atomic(&open.dir.join("manifest.json"), &open.manifest) {
             tracing::error!("recorder: cannot write manifest of {}: {e}", open.manifest.run_id);
         }
@@ -219,6 +308,10 @@ impl Recorder {
         for open in self.open.values_mut() {
             let _ = open.samples.flush();
             let _ = open.events.flush();
+            // ends the MCAP's chunk: a crash from here on keeps every sample so far
+            if let Some(Err(e)) = open.mcap.as_mut().map(RunWriter::flush) {
+                open.mcap_failed(e);
+            }
         }
         self.last_flush = Instant::now();
     }

@@ -26,6 +26,11 @@ impl Runs {
         Self { dir: data_dir.join("runs") }
     }
 
+    /// Trip snapshots under `<data_dir>/snapshots` (the same files as a run; `crate::snapshots`).
+    pub fn snapshots(data_dir: &Path) -> Self {
+        Self { dir: data_dir.join("snapshots") }
+    }
+
     /// Every run's manifest, oldest first.
     pub fn list(&self) -> Vec<RunManifest> {
         let Ok(entries) = std::fs::read_dir(&self.dir) else { return vec![] };
@@ -54,17 +59,20 @@ impl Runs {
         Ok(text)
     }
 
-    /// One of a run's recorded files (`manifest.json`, `samples.csv`, `events.jsonl`) and its content type.
+    /// One of a run's recorded files (`manifest.json`, `samples.csv`, `events.jsonl`, `run.mcap`) and its content type.
     pub fn file(&self, id: &str, name: &str) -> Result<(Vec<u8>, &'static str), ProtoError> {
         self.manifest(id)?;
         let content_type = match name {
             "manifest.json" => "application/json",
             "samples.csv" => "text/csv",
             "events.jsonl" => "application/jsonl",
+            fingerlab_proto::run_mcap::FILE_NAME => "application/octet-stream",
             _ => {
-                return Err(
-                    ProtoError::new(ErrorCode::RunsNotFound, format!("a run has manifest.json, samples.csv and events.jsonl, not '{name}'")).field("name")
-                );
+                return Err(ProtoError::new(
+                    ErrorCode::RunsNotFound,
+                    format!("a run has manifest.json, samples.csv, events.jsonl and {}, not '{name}'", fingerlab_proto::run_mcap::FILE_NAME),
+                )
+                .field("name"));
             }
         };
         let bytes =

@@ -16,7 +16,8 @@ use crate::camera::{CameraAngle, CameraProcess, CameraShared, FrameReader, LastC
 use crate::config::{BackendKind, MeasurementKind, ServerConfig};
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
-use crate::recorder::{Recorder, RecorderMsg};
+use crate::recorder::{Recorder, RecorderMsg, RecorderOptions};
+use crate::snapshots::Snapshots;
 use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
 use crate::runs::Runs;
 use crate::serial::{LinkCounters, SerialBackend};
@@ -102,6 +103,7 @@ pub struct Server {
     loop_thread: Option<JoinHandle<()>>,
     events_thread: Option<JoinHandle<()>>,
     recorder_thread: Option<JoinHandle<()>>,
+    snapshots_thread: Option<JoinHandle<()>>,
     recorder: crossbeam_channel::Sender<RecorderMsg>,
     zenoh: Option<ZenohAdapter>,
     http: Option<HttpAdapter>,
@@ -143,6 +145,8 @@ impl Server {
         let mut telemetry = TelemetryHub::new();
         let zenoh_rx = telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone());
         let record_rx = telemetry.subscribe(Steps::InRun, 1 << 17, shared.recorder_dropped.clone());
+        let snapshot_rx = (cfg.recorder.trip_snapshot_s > 0.0)
+            .then(|| telemetry.subscribe(Steps::All, ((cfg.recorder.trip_snapshot_s * cfg.rate_hz) as usize).max(1024), Arc::new(std::sync::atomic::AtomicU64::new(0))));
         let http_rx = cfg.http.enabled.then(|| telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone()));
 
         let (backend, link) = backend_from_config(&cfg, dt)?;
@@ -171,9 +175,20 @@ impl Server {
             banner.push(c.banner.clone());
         }
 
-        let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s))
+        let options = RecorderOptions { mcap: cfg.recorder.mcap, camera_frames_hz: cfg.recorder.camera_frames_hz, frames: camera.as_ref().map(Camera::snapshot) };
+        let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s), options)
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
         let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(record_rx, recctl_rx))?;
+        // the seconds before a trip (snapshot_ctl ends with the handler, and the thread with it)
+        let snapshots_thread = match snapshot_rx {
+            Some(rx) => {
+                let (tx, ctl) = crossbeam_channel::bounded(16);
+                handler.set_snapshots(tx);
+                let ring = Snapshots::new(&cfg.data_dir, cfg.recorder.trip_snapshot_s, dt, cfg.recorder.mcap);
+                Some(std::thread::Builder::new().name("snapshots".into()).spawn(move || ring.run(rx, ctl))?)
+            }
+            None => None,
+        };
 
         let http = match http_rx {
             Some(rx) => Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), camera.as_ref().map(Camera::snapshot), rx)?),
@@ -250,6 +265,7 @@ impl Server {
             loop_thread: Some(loop_thread),
             events_thread: Some(events_thread),
             recorder_thread: Some(recorder_thread),
+            snapshots_thread,
             recorder: recctl_tx,
             zenoh: Some(zenoh),
             http,
@@ -265,6 +281,10 @@ impl Server {
             let _ = t.join();
         }
         if let Some(t) = self.events_thread.take() {
+            let _ = t.join();
+        }
+        // the loop's end dropped the hub: the ring's queue is closed
+        if let Some(t) = self.snapshots_thread.take() {
             let _ = t.join();
         }
         let _ = self.recorder.send(RecorderMsg::Close);

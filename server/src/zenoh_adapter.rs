@@ -1,6 +1,6 @@
 //! The zenoh adapter (docs/ARCHITECTURE.md, zenoh interface): publishers for `angle`,
 //! `pressure`, `state`, `events`; queryables for the commands, `status` and
-//! `runs/**`; the liveliness token. A thin shell around [`Handler`].
+//! `runs/**`, `snapshots/**`; the liveliness token. A thin shell around [`Handler`].
 //!
 //! Queries are handed from zenoh's callback to a worker thread, so a slow
 //! command (a million-point reference) never holds up zenoh's own threads.
@@ -106,6 +106,7 @@ enum Read {
     /// Who the caller is: proven like a command when it carries a proof.
     Session,
     Runs,
+    Snapshots,
 }
 
 fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<'static>> {
@@ -140,7 +141,7 @@ impl ZenohAdapter {
                 .map_err(|e| anyhow::anyhow!("zenoh queryable: {e}"))?;
             queryables.push(q);
         }
-        for (key, read) in [(keys.status(), Read::Status), (keys.limits(), Read::Limits), (keys.session(), Read::Session), (keys.runs_all(), Read::Runs)] {
+        for (key, read) in [(keys.status(), Read::Status), (keys.limits(), Read::Limits), (keys.session(), Read::Session), (keys.runs_all(), Read::Runs), (keys.snapshots_all(), Read::Snapshots)] {
             let tx = job_tx.clone();
             let q = session
                 .declare_queryable(key)
@@ -157,6 +158,7 @@ impl ZenohAdapter {
         let token = session.liveliness().declare_token(keys.alive()).wait().map_err(|e| anyhow::anyhow!("zenoh liveliness: {e}"))?;
 
         let runs_prefix = keys.runs();
+        let snapshots_prefix = keys.snapshots();
         let h = handler.clone();
         let rig_keys = keys.clone();
         let worker = std::thread::Builder::new().name("zenoh-commands".into()).spawn(move || {
@@ -185,10 +187,12 @@ impl ZenohAdapter {
                         let reply = Reply::accepted(serde_json::to_value(h.session_info(caller)).ok()).to_json();
                         reply_proven(&query, &key, reply, proven.as_ref());
                     }
-                    Job::Read(Read::Runs, query) => {
+                    Job::Read(read @ (Read::Runs | Read::Snapshots), query) => {
                         let key = query.key_expr().as_str().to_string();
-                        let rest = key.strip_prefix(&runs_prefix).unwrap_or("").trim_start_matches('/').to_string();
-                        match h.runs_query(&rest) {
+                        let prefix = if matches!(read, Read::Runs) { &runs_prefix } else { &snapshots_prefix };
+                        let rest = key.strip_prefix(prefix.as_str()).unwrap_or("").trim_start_matches('/').to_string();
+                        let answer = if matches!(read, Read::Runs) { h.runs_query(&rest) } else { h.snapshots_query(&rest) };
+                        match answer {
                             Ok((_, Some(csv))) => {
                                 let _ = query.reply(query.key_expr().clone(), csv).encoding(Encoding::TEXT_CSV).wait();
                             }

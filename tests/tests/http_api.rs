@@ -14,7 +14,7 @@ use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
 /// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 23] = [
+const ROUTES: [(&str, &str); 26] = [
     ("post", "/api/v1/reference"),
     ("post", "/api/v1/gains"),
     ("post", "/api/v1/method"),
@@ -34,6 +34,9 @@ const ROUTES: [(&str, &str); 23] = [
     ("get", "/api/v1/runs/{id}/samples.csv"),
     ("get", "/api/v1/runs/{id}/scores"),
     ("get", "/api/v1/runs/{id}/files/{name}"),
+    ("get", "/api/v1/snapshots"),
+    ("get", "/api/v1/snapshots/{id}"),
+    ("get", "/api/v1/snapshots/{id}/files/{name}"),
     ("get", "/api/v1/stream"),
     ("get", "/api/v1/camera.jpg"),
     ("get", "/metrics"),

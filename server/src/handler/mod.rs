@@ -64,6 +64,9 @@ pub struct Handler {
     recorder: Sender<RecorderMsg>,
     shared: Arc<LoopShared>,
     runs: Runs,
+    snapshots: Runs,
+    /// The snapshot thread, when trip snapshots are on.
+    snapshot_tx: std::sync::OnceLock<Sender<crate::snapshots::SnapshotMsg>>,
     outlets: Mutex<Vec<Arc<dyn Outlet>>>,
     started: Instant,
     /// The serial link's counters and device, when the backend is serial.
@@ -108,6 +111,8 @@ impl Handler {
         Self {
             auth: Auth::new(&config.tokens),
             runs: Runs::new(&config.data_dir),
+            snapshots: Runs::snapshots(&config.data_dir),
+            snapshot_tx: std::sync::OnceLock::new(),
             config,
             backend,
             state: Mutex::new(state),
@@ -146,6 +151,11 @@ impl Handler {
     }
 
     fn emit(&self, kind: &str, code: Option<&str>, message: String, seq: Option<u64>, state: &State) {
+        self.emit_event(kind, code, message, seq, state);
+    }
+
+    /// [`Handler::emit`], returning the event.
+    fn emit_event(&self, kind: &str, code: Option<&str>, message: String, seq: Option<u64>, state: &State) -> EventMsg {
         let event = EventMsg { schema: SCHEMA, t_s: self.t_s(), time: now_rfc3339(), kind: kind.into(), code: code.map(str::to_string), message, seq };
         if let Some(run) = state.book.current_number() {
             let _ = self.recorder.send(RecorderMsg::Event { run, event: event.clone() });
@@ -153,6 +163,7 @@ impl Handler {
         for o in self.outlets.lock().unwrap_or_else(|p| p.into_inner()).iter() {
             o.event(&event);
         }
+        event
     }
 
     fn publish_state(&self, state: &State) {
@@ -243,12 +254,45 @@ impl Handler {
 
     /// `runs/**`: `rest` is what follows `runs` in the key (`""`, `<id>`, `<id>/samples`).
     pub fn runs_query(&self, rest: &str) -> Result<(serde_json::Value, Option<String>), ProtoError> {
-        let parts: Vec<&str> = rest.split('/').filter(|p| !p.is_empty()).collect();
-        match parts.as_slice() {
-            [] | ["list"] => Ok((serde_json::to_value(self.runs.list()).unwrap_or_default(), None)),
-            [id] => Ok((serde_json::to_value(self.runs.manifest(id)?).unwrap_or_default(), None)),
-            [id, "samples"] => Ok((serde_json::Value::Null, Some(self.runs.samples(id)?))),
-            _ => Err(reject(ErrorCode::RunsBadQuery, format!("'runs/{rest}' is not runs, runs/<id> or runs/<id>/samples"))),
+        archive_query(&self.runs, "runs", rest)
+    }
+
+    /// `snapshots/**`: the same reads as [`Handler::runs_query`], of the trip snapshots.
+    pub fn snapshots_query(&self, rest: &str) -> Result<(serde_json::Value, Option<String>), ProtoError> {
+        archive_query(&self.snapshots, "snapshots", rest)
+    }
+
+    /// Where trips send their snapshot (`crate::snapshots`).
+    pub fn set_snapshots(&self, tx: Sender<crate::snapshots::SnapshotMsg>) {
+        let _ = self.snapshot_tx.set(tx);
+    }
+
+    /// The manifest of a recording of the rig as it is set now.
+    #[allow(clippy::too_many_arguments)]
+    fn manifest(&self, state: &State, id: String, number: u64, label: Option<String>, started_by: String, seed: u64, planned: u64) -> RunManifest {
+        RunManifest {
+            schema: SCHEMA,
+            run_id: id,
+            run_number: number,
+            rig: self.config.rig.clone(),
+            label,
+            started_by,
+            method: state.method,
+            gains: GainsMsg::from(state.gains),
+            reference: state.reference.clone(),
+            dt_s: 1.0 / self.config.rate_hz,
+            seed,
+            backend: self.backend.into(),
+            twin: (self.backend == "twin").then(|| self.config.twin.plant.clone()),
+            version: env!("CARGO_PKG_VERSION").into(),
+            started_at: now_rfc3339(),
+            stopped_at: None,
+            status: "running".into(),
+            stop_code: None,
+            samples: 0,
+            planned_samples: planned,
+            dropped_samples: 0,
+            columns: fingerlab_proto::run_csv::COLUMNS.iter().map(|c| c.to_string()).collect(),
         }
     }
 
@@ -419,30 +463,7 @@ impl Handler {
         let number = state.book.next_number();
         let id = run_book::run_id(SystemTime::now(), number);
         let seed = seed.unwrap_or(self.config.twin.seed);
-        let manifest = RunManifest {
-            schema: SCHEMA,
-            run_id: id.clone(),
-            run_number: number,
-            rig: self.config.rig.clone(),
-            label: label.clone(),
-            started_by: caller.describe(),
-            method: state.method,
-            gains: GainsMsg::from(state.gains),
-            reference: state.reference.clone(),
-            dt_s: dt,
-            seed,
-            backend: self.backend.into(),
-            twin: (self.backend == "twin").then(|| self.config.twin.plant.clone()),
-            version: env!("CARGO_PKG_VERSION").into(),
-            started_at: now_rfc3339(),
-            stopped_at: None,
-            status: "running".into(),
-            stop_code: None,
-            samples: 0,
-            planned_samples: plan.samples,
-            dropped_samples: 0,
-            columns: fingerlab_proto::run_csv::COLUMNS.iter().map(|c| c.to_string()).collect(),
-        };
+        let manifest = self.manifest(state, id.clone(), number, label.clone(), caller.describe(), seed, plan.samples);
         // the recorder hears of the run before the loop produces its first sample
         self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject(ErrorCode::ServerStopped, "the recorder has ended"))?;
         self.send(LoopCmd::Start { run: number, seed, samples: plan.samples })?;
@@ -472,7 +493,13 @@ impl Handler {
             LoopEvent::Tripped { trip, seq } => {
                 state.safety =
                     SafetyState { state: "tripped".into(), reason: Some(trip.message().into()), code: Some(trip.code().into()), trips: state.safety.trips + 1 };
-                self.emit("safety_trip", Some(trip.code()), trip.message().into(), Some(seq), &state);
+                let event = self.emit_event("safety_trip", Some(trip.code()), trip.message().into(), Some(seq), &state);
+                if let Some(tx) = self.snapshot_tx.get() {
+                    let run = state.book.current_number().unwrap_or(0);
+                    let label = Some(format!("trip snapshot: {}", trip.message()));
+                    let manifest = self.manifest(&state, String::new(), run, label, "safety".into(), self.config.twin.seed, 0);
+                    let _ = tx.try_send(crate::snapshots::SnapshotMsg::Trip { manifest: Box::new(manifest), event });
+                }
             }
             LoopEvent::MethodSwitched { method, seq } => {
                 self.emit("method_switch", None, format!("method is now {method}"), Some(seq), &state);
@@ -492,5 +519,17 @@ impl Handler {
     /// Asks the loop to vent and end.
     pub fn shutdown(&self) {
         let _ = self.loop_tx.send(LoopCmd::Shutdown);
+    }
+}
+
+/// The reads of an archive of recordings (`runs/**`, `snapshots/**`): `rest`
+/// is what follows `<what>` in the key (`""`, `<id>`, `<id>/samples`).
+fn archive_query(archive: &Runs, what: &str, rest: &str) -> Result<(serde_json::Value, Option<String>), ProtoError> {
+    let parts: Vec<&str> = rest.split('/').filter(|p| !p.is_empty()).collect();
+    match parts.as_slice() {
+        [] | ["list"] => Ok((serde_json::to_value(archive.list()).unwrap_or_default(), None)),
+        [id] => Ok((serde_json::to_value(archive.manifest(id)?).unwrap_or_default(), None)),
+        [id, "samples"] => Ok((serde_json::Value::Null, Some(archive.samples(id)?))),
+        _ => Err(reject(ErrorCode::RunsBadQuery, format!("'{what}/{rest}' is not {what}, {what}/<id> or {what}/<id>/samples"))),
     }
 }

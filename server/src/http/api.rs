@@ -33,7 +33,7 @@ use fingerlab_proto::{Command, Interface};
     modifiers(&BearerAuth),
     // the WebSocket stream's payloads (no route returns them, so they are named here for the dashboard's types)
     components(schemas(fingerlab_proto::StateMsg, fingerlab_proto::EventMsg, fingerlab_proto::AngleMsg, fingerlab_proto::PressureMsg)),
-    tags((name = "commands", description = "Writes: the zenoh cmd/* queries"), (name = "queries", description = "Reads"), (name = "runs", description = "Recorded runs"))
+    tags((name = "commands", description = "Writes: the zenoh cmd/* queries"), (name = "queries", description = "Reads"), (name = "runs", description = "Recorded runs and trip snapshots"))
 )]
 struct ApiDoc;
 
@@ -69,6 +69,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_run_samples))
         .routes(routes!(get_run_scores))
         .routes(routes!(get_run_file))
+        .routes(routes!(get_snapshots))
+        .routes(routes!(get_snapshot))
+        .routes(routes!(get_snapshot_file))
         .routes(routes!(get_stream))
         .routes(routes!(get_camera))
         .routes(routes!(get_metrics))
@@ -280,12 +283,39 @@ async fn get_run_scores(State(app): State<AppState>, Path(id): Path<String>) -> 
     }
 }
 
-/// One of the recording's own files: `manifest.json`, `samples.csv` or `events.jsonl`.
+/// One of the recording's own files: `manifest.json`, `samples.csv`, `events.jsonl` or `run.mcap`.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/files/{name}", tag = "runs",
-    params(("id" = String, Path), ("name" = String, Path, description = "manifest.json, samples.csv or events.jsonl")),
+    params(("id" = String, Path), ("name" = String, Path, description = "manifest.json, samples.csv, events.jsonl or run.mcap")),
     responses((status = 200, description = "the file"), (status = 404, body = Reply)))]
 async fn get_run_file(State(app): State<AppState>, Path((id, name)): Path<(String, String)>) -> Response {
     match app.runs.file(&id, &name) {
+        Ok((bytes, content_type)) => download(content_type, format!("{id}-{name}"), bytes),
+        Err(e) => error(&e),
+    }
+}
+
+/// Every trip snapshot's manifest, oldest first (zenoh `snapshots`): the seconds before each safety trip.
+#[utoipa::path(get, path = "/api/v1/snapshots", tag = "runs", responses((status = 200, body = Vec<RunManifest>)))]
+async fn get_snapshots(State(app): State<AppState>) -> Response {
+    ok_json(&app.snapshots.list())
+}
+
+/// One trip snapshot's manifest (zenoh `snapshots/<id>`).
+#[utoipa::path(get, path = "/api/v1/snapshots/{id}", tag = "runs", params(("id" = String, Path)),
+    responses((status = 200, body = RunManifest), (status = 400, body = Reply), (status = 404, body = Reply)))]
+async fn get_snapshot(State(app): State<AppState>, Path(id): Path<String>) -> Response {
+    match app.snapshots.manifest(&id) {
+        Ok(m) => ok_json(&m),
+        Err(e) => error(&e),
+    }
+}
+
+/// One of a trip snapshot's files: `manifest.json`, `samples.csv`, `events.jsonl` or `run.mcap`.
+#[utoipa::path(get, path = "/api/v1/snapshots/{id}/files/{name}", tag = "runs",
+    params(("id" = String, Path), ("name" = String, Path, description = "manifest.json, samples.csv, events.jsonl or run.mcap")),
+    responses((status = 200, description = "the file"), (status = 404, body = Reply)))]
+async fn get_snapshot_file(State(app): State<AppState>, Path((id, name)): Path<(String, String)>) -> Response {
+    match app.snapshots.file(&id, &name) {
         Ok((bytes, content_type)) => download(content_type, format!("{id}-{name}"), bytes),
         Err(e) => error(&e),
     }

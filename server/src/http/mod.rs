@@ -83,6 +83,8 @@ pub struct App {
     pub config: Arc<ServerConfig>,
     /// The run archive.
     pub runs: Runs,
+    /// The trip snapshots.
+    pub snapshots: Runs,
     /// The camera's latest annotated frame (`None`: no camera configured).
     pub camera: Option<CameraSnapshot>,
     /// The OpenAPI document (set once the router is built).
@@ -216,6 +218,7 @@ impl HttpAdapter {
         })?;
         let app = Arc::new(App {
             runs: Runs::new(&config.data_dir),
+            snapshots: Runs::snapshots(&config.data_dir),
             handler,
             shared,
             hub: hub.clone(),
