@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2"
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2" "mcap==1.6.0" "jsonschema==4.26.0"
 
 # ---- gates first: formatting (rustfmt.toml) and lints ([workspace.lints],
 # every warning an error), so that a style slip fails in seconds, not after

@@ -88,8 +88,10 @@ struct OpenRun {
     samples: BufWriter<File>,
     events: BufWriter<File>,
     mcap: Option<RunWriter<BufWriter<File>>>,
-    /// Server time minus run time, known from the run's first step (events carry server time).
-    offset_s: Option<f64>,
+    /// Loop step minus run step, known from the run's first step (events carry the loop's step).
+    step_offset: Option<u64>,
+    /// Run time of the last sample written.
+    last_t_s: f64,
     /// Run time of the last camera frame written.
     last_frame_s: Option<f64>,
 }
@@ -173,11 +175,11 @@ impl Recorder {
     /// A step from the hub: the recorder subscribes to the steps of runs only.
     fn telemetry(&mut self, t: &Telemetry, control: &Receiver<RecorderMsg>) {
         if let Some(run) = t.run {
-            self.sample(run, t.sample, t.t_s, control);
+            self.sample(run, t.sample, t.seq, control);
         }
     }
 
-    fn sample(&mut self, run: u64, s: Sample, server_t_s: f64, control: &Receiver<RecorderMsg>) {
+    fn sample(&mut self, run: u64, s: Sample, loop_seq: u64, control: &Receiver<RecorderMsg>) {
         if !self.open.contains_key(&run) {
             // its Start may still be queued behind: take control messages up to it
             while let Ok(m) = control.try_recv() {
@@ -200,7 +202,8 @@ impl Recorder {
             return;
         }
         open.manifest.samples += 1;
-        open.offset_s.get_or_insert(server_t_s - s.t_s);
+        open.step_offset.get_or_insert(loop_seq.saturating_sub(s.seq));
+        open.last_t_s = s.t_s;
         if let Some(w) = open.mcap.as_mut() {
             if let Err(e) = w.row(&row) {
                 open.mcap_failed(e);
@@ -234,7 +237,11 @@ impl Recorder {
             }
             RecorderMsg::Event { run, event } => {
                 if let Some(open) = self.open.get_mut(&run) {
-                    let run_t_s = open.offset_s.map_or(0.0, |o| (event.t_s - o).max(0.0));
+                    // at its step of the run, when it came from the loop; else at the last sample so far
+                    let run_t_s = match (event.seq, open.step_offset) {
+                        (Some(q), Some(o)) if q >= o => (q - o) as f64 * open.manifest.dt_s,
+                        _ => open.last_t_s,
+                    };
                     let recorded = RecordedEvent { event, run_t_s };
                     let mut line = serde_json::to_string(&recorded).unwrap_or_default();
                     line.push('\n');
@@ -278,7 +285,7 @@ impl Recorder {
         } else {
             None
         };
-        self.open.insert(manifest.run_number, OpenRun { dir, manifest, samples, events, mcap, offset_s: None, last_frame_s: None });
+        self.open.insert(manifest.run_number, OpenRun { dir, manifest, samples, events, mcap, step_offset: None, last_t_s: 0.0, last_frame_s: None });
         Ok(())
     }
 

@@ -17,10 +17,10 @@ use crate::config::{BackendKind, MeasurementKind, ServerConfig};
 use crate::handler::Handler;
 use crate::http::HttpAdapter;
 use crate::recorder::{Recorder, RecorderMsg, RecorderOptions};
-use crate::snapshots::Snapshots;
 use crate::rt_loop::{self, LoopOutputs, LoopParts, LoopShared};
 use crate::runs::Runs;
 use crate::serial::{LinkCounters, SerialBackend};
+use crate::snapshots::Snapshots;
 use crate::supervisor::Supervisor;
 use crate::telemetry::{Steps, TelemetryHub};
 use crate::zenoh_adapter::ZenohAdapter;
@@ -145,8 +145,9 @@ impl Server {
         let mut telemetry = TelemetryHub::new();
         let zenoh_rx = telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone());
         let record_rx = telemetry.subscribe(Steps::InRun, 1 << 17, shared.recorder_dropped.clone());
-        let snapshot_rx = (cfg.recorder.trip_snapshot_s > 0.0)
-            .then(|| telemetry.subscribe(Steps::All, ((cfg.recorder.trip_snapshot_s * cfg.rate_hz) as usize).max(1024), Arc::new(std::sync::atomic::AtomicU64::new(0))));
+        let snapshot_rx = (cfg.recorder.trip_snapshot_s > 0.0).then(|| {
+            telemetry.subscribe(Steps::All, ((cfg.recorder.trip_snapshot_s * cfg.rate_hz) as usize).max(1024), Arc::new(std::sync::atomic::AtomicU64::new(0)))
+        });
         let http_rx = cfg.http.enabled.then(|| telemetry.subscribe(Steps::All, 16_384, shared.telemetry_dropped.clone()));
 
         let (backend, link) = backend_from_config(&cfg, dt)?;
@@ -175,7 +176,8 @@ impl Server {
             banner.push(c.banner.clone());
         }
 
-        let options = RecorderOptions { mcap: cfg.recorder.mcap, camera_frames_hz: cfg.recorder.camera_frames_hz, frames: camera.as_ref().map(Camera::snapshot) };
+        let options =
+            RecorderOptions { mcap: cfg.recorder.mcap, camera_frames_hz: cfg.recorder.camera_frames_hz, frames: camera.as_ref().map(Camera::snapshot) };
         let recorder = Recorder::new(&cfg.data_dir, Duration::from_secs_f64(cfg.recorder.flush_interval_s), options)
             .with_context(|| format!("cannot record under {}", cfg.data_dir.display()))?;
         let recorder_thread = std::thread::Builder::new().name("recorder".into()).spawn(move || recorder.run(record_rx, recctl_rx))?;

@@ -97,8 +97,7 @@ impl Snapshots {
     /// Writes the ring as a recording; returns its folder.
     fn write(&self, mut manifest: RunManifest, event: EventMsg) -> std::io::Result<PathBuf> {
         let Some(first) = self.ring.front().copied() else { return Err(std::io::Error::other("no steps yet")) };
-        let rows: Vec<Row> =
-            self.ring.iter().map(|t| Row { t_s: t.t_s - first.t_s, seq: t.seq, ..Row::of(&t.sample) }).collect();
+        let rows: Vec<Row> = self.ring.iter().map(|t| Row { t_s: t.t_s - first.t_s, seq: t.seq, ..Row::of(&t.sample) }).collect();
         let span = rows.last().map_or(0.0, |r| r.t_s);
         let trip_at = (event.t_s - first.t_s).max(0.0);
         let now = SystemTime::now();
@@ -168,7 +167,15 @@ mod tests {
             "status": "", "stop_code": null, "samples": 0, "planned_samples": 0, "dropped_samples": 0, "columns": []
         }))
         .unwrap();
-        let event = EventMsg { schema: 1, t_s: 8.49, time: String::new(), kind: "safety_trip".into(), code: Some("safety.camera_lost".into()), message: "lost".into(), seq: Some(1349) };
+        let event = EventMsg {
+            schema: 1,
+            t_s: 8.49,
+            time: String::new(),
+            kind: "safety_trip".into(),
+            code: Some("safety.camera_lost".into()),
+            message: "lost".into(),
+            seq: Some(1349),
+        };
         ctl_tx.send(SnapshotMsg::Trip { manifest: Box::new(manifest), event }).unwrap();
         ctl_tx.send(SnapshotMsg::Close).unwrap();
         snaps.run(rx, ctl_rx);

@@ -141,7 +141,13 @@ impl ZenohAdapter {
                 .map_err(|e| anyhow::anyhow!("zenoh queryable: {e}"))?;
             queryables.push(q);
         }
-        for (key, read) in [(keys.status(), Read::Status), (keys.limits(), Read::Limits), (keys.session(), Read::Session), (keys.runs_all(), Read::Runs), (keys.snapshots_all(), Read::Snapshots)] {
+        for (key, read) in [
+            (keys.status(), Read::Status),
+            (keys.limits(), Read::Limits),
+            (keys.session(), Read::Session),
+            (keys.runs_all(), Read::Runs),
+            (keys.snapshots_all(), Read::Snapshots),
+        ] {
             let tx = job_tx.clone();
             let q = session
                 .declare_queryable(key)

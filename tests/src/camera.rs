@@ -156,6 +156,47 @@ pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<()
 /// from the trip on; a camera whose frames the vision refuses trips
 /// `safety.vision_refused` with the reason; a restarted camera takes a new
 /// run without a server restart.
+/// The trip snapshot of the camera_stale trip at step `trip_seq`: listed over
+/// zenoh and HTTP, its samples the 10 s of steps before the trip, the run's
+/// recorded ones (`run_rows`) among them unchanged.
+fn trip_snapshot(s: &zenoh::Session, server: &ServerProc, rate: f64, trip_seq: u64, run_rows: &[Vec<String>]) {
+    let mut listed = Value::Null;
+    let found = wait_for(Duration::from_secs(10), || {
+        listed = query(s, "fingerlab/twin/snapshots", None, None)["data"].clone();
+        listed.as_array().is_some_and(|l| l.iter().any(|m| m["stop_code"] == "safety.camera_stale" && m["status"] == "snapshot"))
+    });
+    assert!(found, "no camera_stale snapshot listed: {listed}");
+    let m = listed.as_array().unwrap().iter().rev().find(|m| m["stop_code"] == "safety.camera_stale").cloned().unwrap();
+    let id = m["run_id"].as_str().unwrap();
+    let over_http = crate::http::Http::new(&server.http_url()).get(&format!("/api/v1/snapshots/{id}"), None).json();
+    assert_eq!(over_http, m, "HTTP and zenoh list the same snapshot");
+    let dir = server.data_dir.join("snapshots").join(id);
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let table = fingerlab_proto::run_csv::Table::parse(&text).unwrap();
+    let seq = table.column("seq").unwrap();
+    let t = table.column("t_s").unwrap();
+    let steps = (10.0 * rate).round() as usize;
+    let last = *seq.last().unwrap() as u64;
+    println!("trip snapshot {id}: {} steps, {} to {last}, {:.3} s; the trip at step {trip_seq}", seq.len(), seq[0], t.last().unwrap());
+    assert_eq!(seq.len(), steps, "10 s of steps at {rate} Hz");
+    assert!(last + 1 >= trip_seq && last <= trip_seq, "the snapshot ends at step {last}, the trip was at {trip_seq}");
+    assert!(seq.windows(2).all(|w| w[1] == w[0] + 1.0), "the snapshot's steps are consecutive");
+    assert!((t.last().unwrap() - t[0] - (steps as f64 - 1.0) / rate).abs() < 1e-6);
+    // the run's last recorded samples are in it with the same values
+    let angle = table.column("angle_rad").unwrap();
+    let angle_at = |q: u64| seq.iter().position(|x| *x as u64 == q).map(|k| angle[k]);
+    let ang_col = 2; // run CSV: t_s, reference_rad, angle_rad, ...
+    for (k, row) in run_rows.iter().enumerate().rev().take(5) {
+        let q = trip_seq - (run_rows.len() - k) as u64;
+        assert_eq!(angle_at(q), Some(row[ang_col].parse::<f64>().unwrap()), "step {q}");
+    }
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    let trip: Value = serde_json::from_str(events.lines().next().unwrap()).unwrap();
+    assert_eq!((trip["code"].as_str(), trip["seq"].as_u64()), (Some("safety.camera_stale"), Some(trip_seq)), "{trip}");
+    let mcap = fingerlab_proto::run_mcap::read(&std::fs::read(dir.join("run.mcap")).unwrap()).unwrap();
+    assert_eq!(mcap.rows, fingerlab_proto::run_csv::Row::all(&table).unwrap(), "the snapshot's MCAP holds its CSV's samples");
+}
+
 pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
     let p = prefix(&format!("kill{rate}"));
     let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nprefix = \"{p}\"\n"));
@@ -198,6 +239,8 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
     });
     check_stalled(&events)?;
     assert!(pressurised, "the run never pressurised the finger");
+    // a trip snapshot holds the 10 s before the trip (recorder.trip_snapshot_s): the server has been up that long first
+    assert!(wait_for(Duration::from_secs(20), || status(&s)["uptime_s"].as_f64().is_some_and(|u| u >= 10.5)), "the server is not up for 10 s");
     camera.kill();
     // (the loop also trips while idle, e.g. before the first camera: only trips of this run count)
     let stale = |e: &Value| e["kind"] == "safety_trip" && e["code"] == "safety.camera_stale" && e["seq"].as_u64().is_some_and(|q| q >= start_seq);
@@ -222,6 +265,7 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
         trip["message"]
     );
     assert!(trip_seq - last_frame_step <= 3, "tripped {} periods after the last frame", trip_seq - last_frame_step);
+    trip_snapshot(&s, &server, rate, trip_seq, &rows);
 
     // the command is 0 kPa from the trip step on (the pressure stream carries it)
     assert!(
