@@ -12,6 +12,7 @@
 //! | `/fingerlab/<rig>/pressure` | `fingerlab.Pressure` | `seq`, `t_s`, `command_kpa`, `pressure_kpa` |
 //! | `/fingerlab/<rig>/state` | `fingerlab.ControllerState` | `seq`, `t_s`, `nominal_rad`, `f_rad`, `r_a_rad` |
 //! | `/fingerlab/<rig>/events` | `fingerlab.Event` | the live event (`EventMsg`) and `run_t_s` |
+//! | `/fingerlab/<rig>/log` | `foxglove.Log` | the same events as a log (Foxglove's Log panel) |
 //! | `/fingerlab/<rig>/camera` | `foxglove.CompressedImage` | annotated JPEG frames, when enabled |
 //!
 //! The three sample channels together hold exactly the run CSV's twelve
@@ -50,13 +51,15 @@ pub enum Stream {
     State,
     /// Events.
     Events,
+    /// The events as `foxglove.Log` lines.
+    Log,
     /// Annotated camera frames.
     Camera,
 }
 
 impl Stream {
     /// Every stream, in channel order.
-    pub const ALL: [Stream; 5] = [Stream::Angle, Stream::Pressure, Stream::State, Stream::Events, Stream::Camera];
+    pub const ALL: [Stream; 6] = [Stream::Angle, Stream::Pressure, Stream::State, Stream::Events, Stream::Log, Stream::Camera];
 
     /// The last part of the topic.
     pub fn name(self) -> &'static str {
@@ -65,6 +68,7 @@ impl Stream {
             Stream::Pressure => "pressure",
             Stream::State => "state",
             Stream::Events => "events",
+            Stream::Log => "log",
             Stream::Camera => "camera",
         }
     }
@@ -81,6 +85,7 @@ impl Stream {
             Stream::Pressure => "fingerlab.Pressure",
             Stream::State => "fingerlab.ControllerState",
             Stream::Events => "fingerlab.Event",
+            Stream::Log => "foxglove.Log",
             Stream::Camera => "foxglove.CompressedImage",
         }
     }
@@ -92,6 +97,7 @@ impl Stream {
             Stream::Pressure => PRESSURE_SCHEMA,
             Stream::State => STATE_SCHEMA,
             Stream::Events => EVENT_SCHEMA,
+            Stream::Log => LOG_SCHEMA,
             Stream::Camera => IMAGE_SCHEMA,
         }
     }
@@ -168,6 +174,26 @@ const EVENT_SCHEMA: &str = r#"{
   },
   "required": ["schema", "t_s", "time", "kind", "code", "message", "seq", "run_t_s"],
   "additionalProperties": false
+}"#;
+
+const LOG_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "foxglove.Log",
+  "description": "A log message",
+  "type": "object",
+  "properties": {
+    "timestamp": {
+      "type": "object",
+      "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+      "required": ["sec", "nsec"]
+    },
+    "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5], "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+    "message": {"type": "string"},
+    "name": {"type": "string"},
+    "file": {"type": "string"},
+    "line": {"type": "integer", "minimum": 0}
+  },
+  "required": ["timestamp", "level", "message", "name", "file", "line"]
 }"#;
 
 const IMAGE_SCHEMA: &str = r#"{
@@ -311,7 +337,7 @@ pub fn start_ns(manifest: &RunManifest) -> u64 {
 /// Writes a run MCAP.
 pub struct RunWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
-    channels: [Option<u16>; 5],
+    channels: [Option<u16>; 6],
     base_ns: u64,
     sequence: u32,
     json: Vec<u8>,
@@ -333,7 +359,7 @@ impl<W: Write + Seek> RunWriter<W> {
             .profile("")
             .library(format!("fingerlab {}", env!("CARGO_PKG_VERSION")));
         let mut mcap = options.create(w).map_err(write_failed)?;
-        let mut channels = [None; 5];
+        let mut channels = [None; 6];
         for (k, stream) in Stream::ALL.into_iter().enumerate() {
             if stream == Stream::Camera && !camera {
                 continue;
@@ -370,9 +396,25 @@ impl<W: Write + Seek> RunWriter<W> {
         self.put(Stream::State, r.t_s, &s)
     }
 
-    /// One event.
+    /// One event, and its log line.
     pub fn event(&mut self, e: &RecordedEvent) -> Result<(), RunMcapError> {
-        self.put(Stream::Events, e.run_t_s, e)
+        self.put(Stream::Events, e.run_t_s, e)?;
+        let time = self.log_time(e.run_t_s);
+        let level = match e.event.kind.as_str() {
+            "safety_trip" | "estop" => 4,
+            "rejected" | "fault_injected" => 3,
+            _ => 2,
+        };
+        let code = e.event.code.as_deref().map(|c| format!(" [{c}]")).unwrap_or_default();
+        let line = serde_json::json!({
+            "timestamp": {"sec": time / 1_000_000_000, "nsec": time % 1_000_000_000},
+            "level": level,
+            "message": format!("{}{code}", e.event.message),
+            "name": e.event.kind,
+            "file": "",
+            "line": 0,
+        });
+        self.put(Stream::Log, e.run_t_s, &line)
     }
 
     /// One annotated camera frame (JPEG) at run time `t_s`; needs the camera channel.
@@ -463,7 +505,7 @@ pub fn read(bytes: &[u8]) -> Result<RunMcap, RunMcapError> {
             }
             Some(Stream::Events) => events.push(serde_json::from_slice(data).map_err(|e| bad("an event message", e))?),
             Some(Stream::Camera) => frames += 1,
-            None => {}
+            Some(Stream::Log) | None => {}
         }
     }
     let rows = parts.values().filter_map(|(a, p, s)| Some(join(a.as_ref()?, p.as_ref()?, s.as_ref()?))).collect();

@@ -511,3 +511,51 @@ fn systemd_reads_the_units_and_rates_them_hardened() {
         assert!(level <= 4.0, "{unit}: exposure {level} of 10 (at most 4.0)");
     }
 }
+
+/// The Foxglove/Lichtblick layout plots only numeric fields the recorder
+/// writes (their JSON Schemas, `fingerlab_proto::run_mcap`) and logs the
+/// log stream, and its tree names only panels it configures.
+#[test]
+fn the_foxglove_layout_names_fields_the_recorder_writes() {
+    use fingerlab_proto::run_mcap::Stream;
+    let layout: serde_json::Value = serde_json::from_str(&read("deploy/foxglove/fingerlab-run.json")).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    let mut plotted = BTreeSet::new();
+    for (id, config) in panels {
+        if id.starts_with("Plot!") {
+            for path in config["paths"].as_array().unwrap() {
+                let value = path["value"].as_str().unwrap();
+                let (topic, field) = value.split_once('.').unwrap_or_else(|| panic!("{id}: '{value}' is not <topic>.<field>"));
+                let stream = Stream::ALL.into_iter().find(|s| s.topic("twin") == topic).unwrap_or_else(|| panic!("{id}: no stream {topic}"));
+                let schema: serde_json::Value = serde_json::from_str(stream.schema()).unwrap();
+                assert_eq!(schema["properties"][field]["type"], "number", "{id}: {value} is not a number the recorder writes");
+                plotted.insert(field.to_string());
+            }
+        } else if id.starts_with("Log!") {
+            assert_eq!(config["topicToRender"], Stream::Log.topic("twin"), "{id}");
+        } else {
+            panic!("a panel this test does not know: {id}");
+        }
+    }
+    // the paper's plots: reference and angle, command and pressure, error
+    for field in ["reference_rad", "angle_rad", "command_kpa", "pressure_kpa", "error_rad"] {
+        assert!(plotted.contains(field), "the layout does not plot {field}");
+    }
+    fn leaves(node: &serde_json::Value, out: &mut Vec<String>) {
+        match node {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            serde_json::Value::Object(o) => {
+                for k in ["first", "second"] {
+                    leaves(&o[k], out);
+                }
+            }
+            other => panic!("not a layout node: {other}"),
+        }
+    }
+    let mut shown = vec![];
+    leaves(&layout["layout"], &mut shown);
+    shown.sort();
+    let mut configured: Vec<String> = panels.keys().cloned().collect();
+    configured.sort();
+    assert_eq!(shown, configured, "the layout shows exactly the panels it configures");
+}

@@ -44,7 +44,10 @@ fn a_server_run_s_mcap_reads_in_python_equal_to_its_csv_with_valid_schemas() {
     println!("python mcap reader: {found}");
     assert_eq!(found["samples"], m["samples"], "{found}");
     assert_eq!(found["samples"], 1500);
-    assert_eq!(found["topics"], serde_json::json!(["/fingerlab/twin/angle", "/fingerlab/twin/events", "/fingerlab/twin/pressure", "/fingerlab/twin/state"]));
+    assert_eq!(
+        found["topics"],
+        serde_json::json!(["/fingerlab/twin/angle", "/fingerlab/twin/events", "/fingerlab/twin/log", "/fingerlab/twin/pressure", "/fingerlab/twin/state"])
+    );
     assert!(found["events"].as_u64().unwrap() >= 2, "run_start and run_stop: {found}");
     // and the Rust reader agrees, events with their time in the run
     let run = run_mcap::read(&std::fs::read(dir.join(run_mcap::FILE_NAME)).unwrap()).unwrap();
