@@ -12,10 +12,12 @@ Checks:
   row of that step, float for float (complete: every row; cut: the CSV rows
   the MCAP has, and it has a prefix of them);
 - log time = the manifest's started_at + the sample's t_s;
+- camera frames are base64 JPEGs;
 - the last fingerlab.manifest metadata equals manifest.json (complete only).
 Prints one JSON line with what it found; exits non-zero on the first mismatch.
 """
 
+import base64
 import csv
 import json
 import sys
@@ -79,7 +81,7 @@ def main():
     found, metadata = messages_complete(run / "run.mcap") if mode == "complete" else messages_streamed(run / "run.mcap")
     start_ns = round(datetime.fromisoformat(manifest["started_at"].replace("Z", "+00:00")).timestamp() * 1e9)
 
-    validators, joined, topics, events = {}, {}, set(), 0
+    validators, joined, topics, events, frames = {}, {}, set(), 0, 0
     for schema, channel, message in found:
         if schema is None or schema.encoding != "jsonschema" or channel.message_encoding != "json":
             fail(f"{channel.topic}: not JSON with a JSON Schema")
@@ -97,6 +99,11 @@ def main():
             joined.setdefault(value["seq"], {}).update(value)
         elif stream == "events":
             events += 1
+        elif stream == "camera":
+            jpeg = base64.b64decode(value["data"], validate=True)
+            if value["format"] != "jpeg" or not jpeg.startswith(b"\xff\xd8") or not jpeg.endswith(b"\xff\xd9"):
+                fail(f"{channel.topic}: a frame that is not a JPEG ({value['format']}, {len(jpeg)} bytes)")
+            frames += 1
 
     complete = {seq: v for seq, v in joined.items() if len(v) == 12}
     for seq, v in sorted(complete.items()):
@@ -121,6 +128,7 @@ def main():
         "csv_samples": len(csv_rows),
         "last_t_s": max((v["t_s"] for v in complete.values()), default=None),
         "events": events,
+        "frames": frames,
         "topics": sorted(topics),
         "schemas_checked": len(validators),
     }))

@@ -76,7 +76,8 @@ fn trailing_held(rows: &[Vec<String>]) -> usize {
 /// sample streamed and recorded, no frame lost or refused, safety ok.
 pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<(), Stalled> {
     let p = prefix(&format!("loop{rate}"));
-    let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nprefix = \"{p}\"\n"));
+    // annotated frames into the run's MCAP at 2 per second (recorder.camera_frames_hz)
+    let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[recorder]\ncamera_frames_hz = 2.0\n[camera]\nprefix = \"{p}\"\n"));
     assert!(server.banner.iter().any(|l| l.starts_with("camera: frames over iceoryx2")), "{:?}", server.banner);
     let s = session(&server.endpoint());
     assert!(wait_for(Duration::from_secs(15), || status(&s)["camera"]["calibrated"] == true), "the camera never calibrated: {}", status(&s));
@@ -148,14 +149,21 @@ pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<()
     assert!((camera_rmse - twin_rmse).abs() <= 0.25 * twin_rmse, "through images {camera_rmse} vs twin {twin_rmse}");
     assert_eq!(cam["frames_lost"], 0, "frames the camera sent and the server never saw: {cam}");
     assert_eq!(cam["frames_refused"], 0, "frames the vision refused: {cam}");
+    // the MCAP holds the annotated frames at 2 per second, as foxglove.CompressedImage JPEGs
+    let mcap_path = server.data_dir.join("runs").join(&run_id).join("run.mcap");
+    let mcap = fingerlab_proto::run_mcap::read(&std::fs::read(&mcap_path).unwrap()).unwrap();
+    let expected = (planned as f64 / rate * 2.0).floor() as u64;
+    println!("the run's MCAP: {} samples, {} camera frames", mcap.rows.len(), mcap.frames);
+    assert_eq!(mcap.rows.len() as u64, planned);
+    assert!(mcap.frames.abs_diff(expected) <= 1, "{} frames in the MCAP, {expected} expected at 2 per second", mcap.frames);
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
+    let out = Command::new("python3").arg(script).arg(mcap_path.parent().unwrap()).arg("complete").output().unwrap();
+    assert!(out.status.success(), "check_mcap.py: {}", String::from_utf8_lossy(&out.stderr));
+    let found: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(found["topics"].as_array().unwrap().iter().any(|t| t == "/fingerlab/twin/camera"), "{found}");
     Ok(())
 }
 
-/// A camera killed mid-run at loop rate `rate`: `safety.camera_stale` within 3
-/// periods of the last frame (from the server's recording), the command 0 kPa
-/// from the trip on; a camera whose frames the vision refuses trips
-/// `safety.vision_refused` with the reason; a restarted camera takes a new
-/// run without a server restart.
 /// The trip snapshot of the camera_stale trip at step `trip_seq`: listed over
 /// zenoh and HTTP, its samples the 10 s of steps before the trip, the run's
 /// recorded ones (`run_rows`) among them unchanged.
@@ -197,6 +205,11 @@ fn trip_snapshot(s: &zenoh::Session, server: &ServerProc, rate: f64, trip_seq: u
     assert_eq!(mcap.rows, fingerlab_proto::run_csv::Row::all(&table).unwrap(), "the snapshot's MCAP holds its CSV's samples");
 }
 
+/// A camera killed mid-run at loop rate `rate`: `safety.camera_stale` within 3
+/// periods of the last frame (from the server's recording), the command 0 kPa
+/// from the trip on; a camera whose frames the vision refuses trips
+/// `safety.vision_refused` with the reason; a restarted camera takes a new
+/// run without a server restart.
 pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
     let p = prefix(&format!("kill{rate}"));
     let server = ServerProc::start(rate, &format!("measurement = \"camera\"\n[camera]\nspawn = false\nprefix = \"{p}\"\n"));
