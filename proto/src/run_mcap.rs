@@ -466,6 +466,9 @@ pub struct RunMcap {
     pub complete: bool,
 }
 
+/// The three records of one step as they are found.
+type Parts = (Option<AngleRecord>, Option<PressureRecord>, Option<StateRecord>);
+
 /// Reads a run MCAP, also one cut short by a crash (up to its last complete chunk).
 pub fn read(bytes: &[u8]) -> Result<RunMcap, RunMcapError> {
     let unreadable = |e: mcap::McapError| RunMcapError { code: "mcap.unreadable", message: format!("not a readable MCAP: {e}") };
@@ -484,7 +487,7 @@ pub fn read(bytes: &[u8]) -> Result<RunMcap, RunMcapError> {
             Err(_) => break, // cut short: what came before stands
         }
     }
-    let mut parts: BTreeMap<u64, (Option<AngleRecord>, Option<PressureRecord>, Option<StateRecord>)> = BTreeMap::new();
+    let mut parts: BTreeMap<u64, Parts> = BTreeMap::new();
     let mut events = vec![];
     let mut frames = 0;
     for message in mcap::MessageStream::new_with_options(bytes, options).map_err(unreadable)? {
