@@ -85,6 +85,20 @@ pub enum Command {
     #[command(after_help = "Example plan (plan.toml):\n  methods = [\"proposed\", \"c-rcf\"]\n  references = [\"staircase\"]\n  seed = 1\n\n\
         Example:\n  fingerlab experiment twin plan.toml --out out/experiment")]
     Experiment(ExperimentArgs),
+    /// Convert a recorded run between its forms: run.mcap from samples.csv, manifest.json and events.jsonl, or back.
+    #[command(after_help = "Lossless: --to mcap then --to csv gives the same samples.csv, byte for byte, and an equal manifest.\n\n\
+        Example:\n  fingerlab export runs/20261212T110000Z-1 --to mcap\n  \
+        fingerlab export runs/20261212T110000Z-1/run.mcap --to csv --out copy")]
+    Export(ExportArgs),
+    /// Play a recorded run (CSV or MCAP) on zenoh as a rig, or rerun it on the digital twin (--twin).
+    #[command(after_help = "Without --twin the run goes out under the rig id <rig>-replay with the live rig's keys and payloads \
+        (angle, pressure, events, state at 1 Hz, status, liveliness): `fingerlab rigs` lists it, `fingerlab watch twin-replay` shows it.\n\
+        With --twin the run's reference (from its reference_rad column), method, gains, seed and twin parameters run on the twin \
+        as `fingerlab sim` runs them; the twin's CSV, scores and figures beside the recording's go to --out.\n\n\
+        Example:\n  fingerlab replay runs/20261212T110000Z-1 --speed 4\n  \
+        fingerlab replay runs/20261212T110000Z-1/run.mcap --from 10 --to 20 --rig lab-demo\n  \
+        fingerlab replay runs/20261212T110000Z-1 --twin --out out/rerun")]
+    Replay(ReplayArgs),
     /// Print a shell completion script.
     #[command(after_help = "Example:\n  fingerlab completions bash > /etc/bash_completion.d/fingerlab")]
     Completions {
@@ -225,7 +239,8 @@ pub struct CompareArgs {
     #[arg(long, value_name = "all|none|ID,ID..", default_value = "all")]
     pub methods: String,
     /// Recorded runs to score and plot beside the simulated ones: folders from
-    /// `fingerlab fetch` (samples.csv + manifest.json) or run CSV files.
+    /// `fingerlab fetch` or the recorder (samples.csv + manifest.json, or only
+    /// run.mcap), run CSV files, or run MCAP files (.mcap), each scored alike.
     #[arg(long, value_name = "RUN", num_args = 1..)]
     pub runs: Vec<PathBuf>,
     /// Number of seeds (0..N) every method runs on.
@@ -464,6 +479,64 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// The forms of a recorded run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// `run.mcap` (Foxglove, Lichtblick, any MCAP reader).
+    Mcap,
+    /// `samples.csv`, `manifest.json`, `events.jsonl`.
+    Csv,
+}
+
+/// `fingerlab export`.
+#[derive(Debug, Clone, Args)]
+pub struct ExportArgs {
+    /// The run: a folder (samples.csv + manifest.json + events.jsonl, and/or run.mcap) or a .mcap file.
+    #[arg(value_name = "RUN")]
+    pub run: PathBuf,
+    /// The form to write.
+    #[arg(long, value_enum, value_name = "mcap|csv")]
+    pub to: ExportFormat,
+    /// Folder to write into [default: the run's own folder].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Overwrite files that exist.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `fingerlab replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The run: a folder (samples.csv + manifest.json + events.jsonl, or only run.mcap) or a .mcap file.
+    #[arg(value_name = "RUN")]
+    pub run: PathBuf,
+    /// Pace: 1 is the recorded pace, N is N times faster (0.5: half as fast).
+    #[arg(long, value_name = "X", default_value_t = 1.0, allow_negative_numbers = true, conflicts_with = "twin")]
+    pub speed: f64,
+    /// Start at this run time (s) [default: the first sample].
+    #[arg(long, value_name = "S", allow_negative_numbers = true, conflicts_with = "twin")]
+    pub from: Option<f64>,
+    /// End at this run time (s), included [default: the last sample].
+    #[arg(long, value_name = "S", allow_negative_numbers = true, conflicts_with = "twin")]
+    pub to: Option<f64>,
+    /// The rig id to publish under [default: the manifest's rig with `-replay`, e.g. twin-replay].
+    #[arg(long, value_name = "ID", conflicts_with = "twin")]
+    pub rig: Option<String>,
+    /// Instead of publishing: rerun the recorded run on the digital twin and compare the two.
+    #[arg(long)]
+    pub twin: bool,
+    /// With --twin: output folder (twin.csv, summary.md, summary.json, runs/, figures/) [default: RUN/twin, or NAME-twin beside a NAME.mcap].
+    #[arg(long, value_name = "DIR", requires = "twin")]
+    pub out: Option<PathBuf>,
+    /// Print the summary (with --twin: the scores) as JSON.
     #[arg(long)]
     pub json: bool,
     /// Connection.

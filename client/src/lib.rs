@@ -1,9 +1,11 @@
 //! `fingerlab`: the command-line tool. Offline, it runs the paper's
 //! experiments on the digital twin (`sim`, `compare`, `sweep`, `identify`)
-//! and regenerates `docs/RESULTS.md` from them (`report`);
+//! and regenerates `docs/RESULTS.md` from them (`report`); it converts a
+//! recorded run between its CSV and MCAP forms (`export`) and reruns one on
+//! the twin (`replay --twin`);
 //! remotely, it operates any rig over zenoh (`rigs`, `status`, `watch`,
 //! `upload`, `gains`, `method`, `run`, `estop`, `runs`, `fetch`,
-//! `experiment`).
+//! `experiment`) and plays a recorded run back as a rig (`replay`).
 //!
 //! The binary is a thin shell: [`cli`] declares the flags, [`setup`] turns
 //! them into validated configurations of `fingerlab-control`, and each
@@ -19,6 +21,7 @@ pub mod plots;
 pub mod remote;
 pub mod report;
 pub mod run_csv;
+pub mod run_files;
 pub mod setup;
 
 use cli::{Cli, Command};
@@ -44,6 +47,8 @@ pub fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Runs(a) => commands::runs::runs(a),
         Command::Fetch(a) => commands::runs::fetch(a),
         Command::Experiment(a) => commands::experiment::run(a),
+        Command::Export(a) => commands::export::run(a),
+        Command::Replay(a) => commands::replay::run(a),
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(*shell, &mut cmd, "fingerlab", &mut std::io::stdout());

@@ -472,6 +472,9 @@ type Parts = (Option<AngleRecord>, Option<PressureRecord>, Option<StateRecord>);
 /// Reads a run MCAP, also one cut short by a crash (up to its last complete chunk).
 pub fn read(bytes: &[u8]) -> Result<RunMcap, RunMcapError> {
     let unreadable = |e: mcap::McapError| RunMcapError { code: "mcap.unreadable", message: format!("not a readable MCAP: {e}") };
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RunMcapError { code: "mcap.unreadable", message: "not an MCAP file (no MCAP magic at its start)".into() });
+    }
     let options = mcap::read::Options::IgnoreEndMagic.into();
     let complete = mcap::read::footer(bytes).is_ok();
     let mut manifest = None;
@@ -624,6 +627,13 @@ mod tests {
             assert!(run.rows.len() as u64 >= whole, "cut at {cut}: {} rows, {whole} were flushed", run.rows.len());
             assert_eq!(run.rows, (0..run.rows.len() as u64).map(row).collect::<Vec<_>>());
             assert!(!run.complete || cut == bytes.len());
+        }
+    }
+
+    #[test]
+    fn what_is_not_an_mcap_is_refused() {
+        for bytes in [&b""[..], b"t_s,angle_rad\n0,1\n", b"\x89MCA"] {
+            assert_eq!(read(bytes).unwrap_err().code, "mcap.unreadable");
         }
     }
 

@@ -18,7 +18,7 @@ use crate::cli::CompareArgs;
 use crate::failure::{Failure, read_text, write_file};
 use crate::plots::{Chart, Figure, PALETTE, Series};
 use crate::report::{MethodSummary, SeedScores, markdown_table};
-use crate::{run_csv, setup};
+use crate::{run_csv, run_files, setup};
 
 /// One run in a comparison: simulated (a method on a seed) or recorded.
 #[derive(Debug, Clone)]
@@ -35,9 +35,15 @@ pub struct Entry {
     pub samples: Vec<Sample>,
 }
 
-/// Reads a recorded run: a folder from `fingerlab fetch` (samples.csv and
-/// manifest.json) or a run CSV file.
+/// Reads a recorded run: a folder from `fingerlab fetch` or the server's
+/// recorder (samples.csv and manifest.json, or only run.mcap), a run CSV
+/// file, or a run MCAP file. An MCAP run gives the same entry as the CSV it
+/// was exported from (or to), so it is scored and drawn exactly alike.
 pub fn recorded(path: &Path) -> Result<Entry, Failure> {
+    let csv_in_folder = path.is_dir() && path.join(run_files::SAMPLES).is_file();
+    if !csv_in_folder && (path.is_dir() || run_files::is_mcap_file(path)) {
+        return recorded_mcap(path);
+    }
     let (csv, manifest) = if path.is_dir() { (path.join("samples.csv"), Some(path.join("manifest.json"))) } else { (path.to_path_buf(), None) };
     let table = run_csv::parse(&csv, &read_text(&csv)?)?;
     let col = |name: &str| table.column(&csv, name);
@@ -69,20 +75,52 @@ pub fn recorded(path: &Path) -> Result<Entry, Failure> {
             r_a_rad: 0.0,
         })
         .collect();
-    let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "run".into());
-    let mut entry = Entry { name: stem.clone(), description: format!("recorded run {}", path.display()), method: None, seed: 0, samples };
+    let mut entry = Entry { name: stem(path), description: format!("recorded run {}", path.display()), method: None, seed: 0, samples };
     if let Some(m) = manifest.filter(|m| m.exists()) {
         let v: serde_json::Value = serde_json::from_str(&read_text(&m)?).map_err(|e| Failure::bad_file(&m, "run.bad_manifest", e))?;
-        entry.method = v["method"].as_str().and_then(|s| s.parse().ok());
-        entry.seed = v["seed"].as_u64().unwrap_or(0);
-        entry.name = v["label"].as_str().map(str::to_string).unwrap_or(stem);
-        entry.description = format!(
-            "recorded run {} on rig {} ({}, {})",
-            v["run_id"].as_str().unwrap_or("?"),
-            v["rig"].as_str().unwrap_or("?"),
-            v["method"].as_str().unwrap_or("?"),
-            v["status"].as_str().unwrap_or("?")
-        );
+        name_by_manifest(&mut entry, &v, stem(path));
+    }
+    Ok(entry)
+}
+
+/// The name of a recorded run without a label: its folder's (or file's) name.
+fn stem(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "run".into())
+}
+
+fn name_by_manifest(entry: &mut Entry, v: &serde_json::Value, stem: String) {
+    entry.method = v["method"].as_str().and_then(|s| s.parse().ok());
+    entry.seed = v["seed"].as_u64().unwrap_or(0);
+    entry.name = v["label"].as_str().map(str::to_string).unwrap_or(stem);
+    entry.description = format!(
+        "recorded run {} on rig {} ({}, {})",
+        v["run_id"].as_str().unwrap_or("?"),
+        v["rig"].as_str().unwrap_or("?"),
+        v["method"].as_str().unwrap_or("?"),
+        v["status"].as_str().unwrap_or("?")
+    );
+}
+
+/// A run MCAP (a `.mcap` file, or a run folder's `run.mcap`), read into the
+/// entry its CSV gives: the same columns, the same conversions, the same names.
+fn recorded_mcap(path: &Path) -> Result<Entry, Failure> {
+    // a folder without samples.csv: its run.mcap; a .mcap file: itself
+    let (_, file) = run_files::locate(path)?;
+    let run = run_files::read_mcap(&file)?;
+    if !run.complete {
+        eprintln!("warning: {} was cut short; its samples up to its last complete chunk are compared", file.display());
+    }
+    // a folder's run.mcap is named after the folder, as its CSV is
+    let stem = if path.is_dir() || file.file_name().is_some_and(|n| n == run_files::MCAP) {
+        file.parent().map(stem).unwrap_or_else(|| "run".into())
+    } else {
+        stem(&file)
+    };
+    let samples = run.rows.iter().enumerate().map(|(k, r)| Sample { seq: k as u64, r_a_rad: 0.0, ..r.sample() }).collect();
+    let mut entry = Entry { name: stem.clone(), description: format!("recorded run {}", path.display()), method: None, seed: 0, samples };
+    if let Some(m) = &run.manifest {
+        let v = serde_json::to_value(m).map_err(|e| Failure::bad_file(&file, "run.bad_manifest", e))?;
+        name_by_manifest(&mut entry, &v, stem);
     }
     Ok(entry)
 }
@@ -395,4 +433,39 @@ fn write_figures(dir: &Path, entries: &[Entry]) -> Result<(), Failure> {
             .write(&dir.join("errors"))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run_files::tests::run_folder;
+    use fingerlab_proto::RunManifest;
+
+    #[test]
+    fn an_mcap_run_is_scored_exactly_like_its_csv() {
+        let tmp = tempfile::tempdir().unwrap();
+        let csv_dir = tmp.path().join("csv").join("20261218T100000Z-3");
+        let (m, _) = run_folder(&csv_dir, 3.0);
+        let run = run_files::read(&csv_dir).unwrap();
+        // the same run as a folder that holds only run.mcap, and as that file
+        let mcap_dir = tmp.path().join("mcap").join("20261218T100000Z-3");
+        run_files::write_mcap(&mcap_dir.join(run_files::MCAP), &m, &run.rows, &run.events).unwrap();
+        let from_csv = recorded(&csv_dir).unwrap();
+        assert_eq!((from_csv.name.as_str(), from_csv.method, from_csv.seed, from_csv.samples.len()), ("trial", Some(Method::Proposed), 4, 300));
+        for path in [mcap_dir.clone(), mcap_dir.join(run_files::MCAP)] {
+            let from_mcap = recorded(&path).unwrap();
+            assert_eq!(from_mcap.samples, from_csv.samples, "{}", path.display());
+            assert_eq!(
+                (&from_mcap.name, &from_mcap.description, from_mcap.method, from_mcap.seed),
+                (&from_csv.name, &from_csv.description, from_csv.method, from_csv.seed)
+            );
+            let json = |e: Entry| serde_json::to_value(summaries(&[e])).unwrap();
+            assert_eq!(json(from_mcap), json(from_csv.clone()));
+        }
+        // without a label, a folder's run.mcap is named after the folder, like its CSV
+        let unlabelled = RunManifest { label: None, ..m };
+        run_files::write_mcap(&mcap_dir.join(run_files::MCAP), &unlabelled, &run.rows, &run.events).unwrap();
+        assert_eq!(recorded(&mcap_dir.join(run_files::MCAP)).unwrap().name, "20261218T100000Z-3");
+        assert_eq!(recorded(&tmp.path().join("nope.mcap")).unwrap_err().code, "run.not_found");
+    }
 }

@@ -4,10 +4,12 @@
 pub mod compare;
 pub mod estop;
 pub mod experiment;
+pub mod export;
 pub mod gains;
 pub mod identify;
 pub mod lease;
 pub mod method;
+pub mod replay;
 pub mod report;
 pub mod rigs;
 pub mod run;
