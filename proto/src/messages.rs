@@ -71,9 +71,11 @@ impl Reply {
 pub struct AngleMsg {
     /// Always 1.
     pub schema: u32,
-    /// Time since the server started (s).
+    /// Time since the server started (s); in a replay (`<rig>-replay`,
+    /// `fingerlab replay`) the recorded run's time.
     pub t_s: f64,
-    /// Loop step counter since the server started; consecutive, never repeats.
+    /// Loop step counter since the server started; consecutive, never
+    /// repeats. In a replay, the recorded step counter of the run.
     pub seq: u64,
     /// The run this sample belongs to (run number since start), if a run is active.
     pub run: Option<u64>,
@@ -99,7 +101,7 @@ pub struct AngleMsg {
 pub struct PressureMsg {
     /// Always 1.
     pub schema: u32,
-    /// Time since the server started (s).
+    /// Time since the server started (s); in a replay, the run's time (as the angle message's).
     pub t_s: f64,
     /// Loop step counter (the same as the angle message's).
     pub seq: u64,

@@ -81,8 +81,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn loop_phase(seconds: f64, mcap: bool) -> Value {
-    let server = ServerProc::start(1000.0, &format!("[recorder]\nmcap = {mcap}\n"));
+/// One run of `seconds` at 1 kHz on a fresh server, with or without the
+/// MCAP, on the default scheduler or with `realtime` = (priority, cpu).
+fn loop_phase(seconds: f64, mcap: bool, realtime: Option<(i32, usize)>) -> Value {
+    let rt = realtime.map(|(priority, cpu)| format!("[realtime]\npriority = {priority}\ncpu = {cpu}\n")).unwrap_or_default();
+    let server = ServerProc::start(1000.0, &format!("{rt}[recorder]\nmcap = {mcap}\n"));
     let s = session(&server.endpoint());
     let before = status(&s)["timing"].clone();
     let r = query(&s, "fingerlab/twin/cmd/run", Some(format!(r#"{{"schema":1,"action":"start","duration_s":{seconds}}}"#).as_bytes()), None);
@@ -93,7 +96,7 @@ fn loop_phase(seconds: f64, mcap: bool) -> Value {
     let dir = server.data_dir.join("runs").join(&run_id);
     let size = |f: &str| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len());
     serde_json::json!({
-        "mcap": mcap, "status": m["status"], "samples": m["samples"], "dropped": m["dropped_samples"],
+        "mcap": mcap, "status": m["status"], "stop_code": m["stop_code"], "samples": m["samples"], "dropped": m["dropped_samples"],
         "deadline_misses": t["deadline_misses"].as_u64().unwrap_or(0) - before["deadline_misses"].as_u64().unwrap_or(0),
         "lateness_p50_us": t["lateness_p50_us"], "lateness_p99_us": t["lateness_p99_us"], "lateness_max_us": t["lateness_max_us"],
         "csv_bytes": size("samples.csv"), "mcap_bytes": size("run.mcap"), "scheduling": server.scheduling(),
@@ -129,27 +132,41 @@ fn main() {
         sizes.0 as f64 / n as f64,
         sizes.1 as f64 / n as f64
     );
-    println!("| recording | run | samples | dropped | deadline misses | lateness p50 | p99 | max | samples.csv | run.mcap |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    for round in 0..if bench { 2 } else { 1 } {
-        for mcap in [false, true] {
-            let p = loop_phase(seconds, mcap);
-            let us = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-            println!(
-                "| {} | {} | {} | {} | {} | {:.0} us | {:.0} us | {:.1} ms | {:.1} MB | {:.1} MB |",
-                if mcap { "CSV + MCAP" } else { "CSV only" },
-                round + 1,
-                p["samples"],
-                p["dropped"],
-                p["deadline_misses"],
-                us(&p["lateness_p50_us"]),
-                us(&p["lateness_p99_us"]),
-                us(&p["lateness_max_us"]) / 1e3,
-                p["csv_bytes"].as_f64().unwrap_or(0.0) / 1e6,
-                p["mcap_bytes"].as_f64().unwrap_or(0.0) / 1e6,
-            );
-            assert_eq!(p["status"], "completed", "{p}");
-            assert_eq!(p["dropped"], 0, "the recorder lost samples: {p}");
+    println!("| scheduling | recording | run | status | samples | dropped | deadline misses | lateness p50 | p99 | max | samples.csv | run.mcap |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    // real-time rows: the loop at priority 50 on CPU 1, where the server may raise it (root)
+    let schedules: &[Option<(i32, usize)>] = if bench { &[None, Some((50, 1))] } else { &[None] };
+    for &realtime in schedules {
+        for round in 0..if bench { 2 } else { 1 } {
+            for mcap in [false, true] {
+                let p = loop_phase(seconds, mcap, realtime);
+                let us = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+                // a trip (3 missed deadlines in a row on a busy machine) ends
+                // the run early: reported as such, not hidden
+                let status = match p["status"].as_str() {
+                    Some("completed") => "completed".to_string(),
+                    other => format!("{} ({})", other.unwrap_or("?"), p["stop_code"].as_str().unwrap_or("?")),
+                };
+                println!(
+                    "| {} | {} | {} | {} | {} | {} | {} | {:.0} us | {:.0} us | {:.1} ms | {:.1} MB | {:.1} MB |",
+                    p["scheduling"].as_str().unwrap_or("?"),
+                    if mcap { "CSV + MCAP" } else { "CSV only" },
+                    round + 1,
+                    status,
+                    p["samples"],
+                    p["dropped"],
+                    p["deadline_misses"],
+                    us(&p["lateness_p50_us"]),
+                    us(&p["lateness_p99_us"]),
+                    us(&p["lateness_max_us"]) / 1e3,
+                    p["csv_bytes"].as_f64().unwrap_or(0.0) / 1e6,
+                    p["mcap_bytes"].as_f64().unwrap_or(0.0) / 1e6,
+                );
+                if !bench {
+                    assert_eq!(p["status"], "completed", "{p}");
+                }
+                assert_eq!(p["dropped"], 0, "the recorder lost samples: {p}");
+            }
         }
     }
 }
