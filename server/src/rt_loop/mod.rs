@@ -221,6 +221,12 @@ pub fn run(parts: LoopParts) -> LoopParts {
     let mut k: u64 = 0; // deadline index
     let mut seq: u64 = 0; // step counter
     let mut overrun = 0u32;
+    // a step's events wait until its sample is queued, so that a run's stop
+    // reaches the handler (and from it the recorder) only after the run's
+    // last sample, which the same step produced (telemetry.rs). Allocated
+    // here, once: a step never has more events than this holds (if it did,
+    // the rest would be sent at once rather than allocate).
+    let mut pending: Vec<LoopEvent> = Vec::with_capacity(64);
     shared.running.store(true, Ordering::Release);
     loop {
         // wait for the deadline: sleep, then spin the last stretch
@@ -237,13 +243,22 @@ pub fn run(parts: LoopParts) -> LoopParts {
         k += 1;
 
         // one step: the commands that came, then measure, decide, act
-        let out = state.step(seq, missed, std::iter::from_fn(|| commands.try_recv().ok()), &mut |ev| send_event(&outputs.events, &shared, ev));
+        let out = state.step(seq, missed, std::iter::from_fn(|| commands.try_recv().ok()), &mut |ev| {
+            if pending.len() < pending.capacity() {
+                pending.push(ev);
+            } else {
+                send_event(&outputs.events, &shared, ev);
+            }
+        });
         if out.measurement_held {
             shared.measurements_held.fetch_add(1, Ordering::Relaxed);
         }
         shared.last_command_bits.store(out.telemetry.sample.command_pa.to_bits(), Ordering::Relaxed);
         // hand the sample on (never blocks; a full queue is counted by the hub)
         outputs.telemetry.publish(&out.telemetry);
+        for ev in pending.drain(..) {
+            send_event(&outputs.events, &shared, ev);
+        }
         shared.steps.fetch_add(1, Ordering::Relaxed);
         seq += 1;
         if out.shutdown {
