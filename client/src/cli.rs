@@ -71,9 +71,14 @@ pub enum Command {
     /// Emergency stop: command 0 kPa and the run stopped, now.
     #[command(after_help = "Example:\n  fingerlab estop twin")]
     Estop(RigArgs),
-    /// Acquire, renew, release or take over a rig's control lease (take: an admin, or anyone on a rig without tokens).
-    #[command(after_help = "Example:\n  fingerlab lease twin acquire\n  FINGERLAB_TOKEN=... fingerlab lease twin take")]
+    /// Acquire, renew, release or take over a rig's control lease (take: an admin, or anyone on a rig without tokens); wait in line for it; extend or end a turn (admins).
+    #[command(
+        after_help = "Example:\n  fingerlab lease twin acquire\n  fingerlab lease twin queue --wait\n  FINGERLAB_TOKEN=... fingerlab lease twin take\n  FINGERLAB_TOKEN=... fingerlab lease twin extend --seconds 300"
+    )]
     Lease(LeaseArgs),
+    /// Read a rig's audit log: every command, accepted or refused, with who, how, from where and the result (admins).
+    #[command(after_help = "Example:\n  FINGERLAB_TOKEN=... fingerlab audit twin --since 1h\n  fingerlab audit twin --since 30m --json")]
+    Audit(AuditArgs),
     /// List a rig's recorded runs.
     #[command(after_help = "Example:\n  fingerlab runs twin --json")]
     Runs(RigArgs),
@@ -444,9 +449,42 @@ pub struct RunArgs {
 pub struct LeaseArgs {
     /// Rig id.
     pub rig: String,
-    /// What to do.
-    #[arg(value_parser = ["acquire", "renew", "release", "take"])]
+    /// What to do: take, keep or give up the lease; `queue` waits in line
+    /// (`leave` leaves it); `extend` and `end` change the current turn (admins).
+    #[arg(value_parser = ["acquire", "renew", "release", "take", "queue", "leave", "extend", "end"])]
     pub action: String,
+    /// With `queue`: stay in line (asking again every `--every` s, which keeps the place) until the lease is yours.
+    #[arg(long)]
+    pub wait: bool,
+    /// With `queue --wait`: how often to ask (s); well below the rig's lease timeout.
+    #[arg(long, default_value_t = 2.0, value_name = "S")]
+    pub every: f64,
+    /// With `queue --wait`: give up after this long (s).
+    #[arg(long, value_name = "S")]
+    pub max_wait: Option<f64>,
+    /// With `extend`: how much longer the turn lasts (whole seconds).
+    #[arg(long, value_name = "S")]
+    pub seconds: Option<u32>,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab audit`.
+#[derive(Debug, Clone, Args)]
+pub struct AuditArgs {
+    /// Rig id.
+    #[arg(default_value = "twin")]
+    pub rig: String,
+    /// Only the lines of this last span (`90s`, `30m`, `1h`, `2days`); default: the whole log.
+    #[arg(long, value_name = "SPAN")]
+    pub since: Option<String>,
+    /// At most this many lines, the newest.
+    #[arg(long, default_value_t = 10_000)]
+    pub limit: usize,
+    /// Print the lines as JSON (one array).
+    #[arg(long)]
+    pub json: bool,
     /// Connection.
     #[command(flatten, next_help_heading = "Connection")]
     pub remote: crate::remote::RemoteArgs,

@@ -367,6 +367,7 @@ fn route(key: &str) -> Option<(bool, String)> {
     Some(match parts.as_slice() {
         ["cmd", name] => (true, Command::from_name(name)?.route()),
         ["status"] => (false, "/api/v1/status".into()),
+        ["audit"] => (false, "/api/v1/audit".into()),
         ["runs"] => (false, "/api/v1/runs".into()),
         ["runs", id] => (false, format!("/api/v1/runs/{id}")),
         ["runs", id, "samples"] => (false, format!("/api/v1/runs/{id}/samples.csv")),
@@ -398,7 +399,18 @@ impl HttpRemote {
             }
             req.send(&body[..])
         } else {
-            self.agent.get(&url).call()
+            let mut req = self.agent.get(&url);
+            if key.ends_with("/audit") {
+                // an admin's read: the token as for a write, the query's fields as parameters
+                let fields = payload.as_deref().and_then(|p| serde_json::from_slice::<serde_json::Map<String, Value>>(p).ok()).unwrap_or_default();
+                for (name, value) in fields.iter().filter(|(name, _)| *name != "schema") {
+                    req = req.query(name, value.to_string());
+                }
+                if let Some(a) = &auth {
+                    req = req.header("authorization", a);
+                }
+            }
+            req.call()
         };
         let mut resp = result.map_err(unreachable)?;
         resp.body_mut().with_config().limit(1 << 31).read_to_vec().map_err(unreachable)

@@ -142,6 +142,10 @@ codes! {
     LeaseHeld = "lease.held" => 409,
     /// A renewal by a caller who does not hold the lease.
     LeaseNotHeld = "lease.not_held" => 409,
+    /// The lease is free but others wait in line before the caller.
+    LeaseQueued = "lease.queued" => 409,
+    /// `extend` on a rig without turns.
+    LeaseNoTurns = "lease.no_turns" => 409,
     /// A fault the server does not know.
     FaultUnknown = "fault.unknown" => 400,
     /// Fault injection is switched off.
@@ -180,6 +184,10 @@ codes! {
     RunsNotFound = "runs.not_found" => 404,
     /// A recording that cannot be read back.
     RunsCorrupt = "runs.corrupt" => 500,
+    /// An audit query of an unknown shape (`since_s`, `limit`).
+    AuditBadQuery = "audit.bad_query" => 400,
+    /// The audit log could not be read.
+    AuditIo = "audit.io" => 500,
     /// The loop or the query queue is full: try again.
     ServerBusy = "server.busy" => 503,
     /// The server is shutting down.

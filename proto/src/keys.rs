@@ -88,6 +88,10 @@ impl Keys {
     pub fn session(&self) -> String {
         self.key("session")
     }
+    /// Query (proven like a command, admins only): the audit log, `{"schema":1,"since_s":S,"limit":N}`.
+    pub fn audit(&self) -> String {
+        self.key("audit")
+    }
     /// Query: `runs` lists runs; `runs/<id>` is a manifest; `runs/<id>/samples` the samples.
     pub fn runs(&self) -> String {
         self.key("runs")

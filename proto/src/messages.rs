@@ -180,6 +180,28 @@ pub struct LeaseState {
     pub role: String,
     /// Seconds until the lease expires without news from the holder.
     pub expires_in_s: f64,
+    /// Seconds left of the holder's turn, when the rig has turns (`[lease] turn_s`).
+    #[serde(default)]
+    pub turn_left_s: Option<f64>,
+}
+
+/// One person waiting in line for the control lease (`state.queue`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct QueueEntry {
+    /// 1 for the next to get the lease.
+    pub position: usize,
+    /// Their name: the token's configured name, or the name the caller gave.
+    pub name: String,
+    /// Whether a token proved that name.
+    pub authenticated: bool,
+    /// As a person reads it: `ada (lab-pc) via http from 10.0.0.7`.
+    pub description: String,
+    /// Seconds in line so far.
+    pub waiting_s: f64,
+    /// Seconds until their turn is expected to begin, when the rig has turns
+    /// (the holder's turn left plus a whole turn for each one ahead).
+    pub expected_wait_s: Option<f64>,
 }
 
 /// Loop timing figures.
@@ -227,6 +249,9 @@ pub struct StateMsg {
     pub safety: SafetyState,
     /// Control lease, if held.
     pub lease: Option<LeaseState>,
+    /// Who waits for the lease, in order (`cmd/lease` with action `queue`).
+    #[serde(default)]
+    pub queue: Vec<QueueEntry>,
     /// Loop timing.
     pub timing: LoopStats,
 }
@@ -403,4 +428,42 @@ impl LiveStep {
         };
         (angle, pressure)
     }
+}
+
+/// One line of the rig's audit log (`data/audit.jsonl`; `fingerlab/<rig>/audit`,
+/// `GET /api/v1/audit`): a command, accepted or refused. It never holds a
+/// payload or a token.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct AuditEntry {
+    /// Always 1.
+    pub schema: u32,
+    /// When the rig decided (RFC 3339, UTC, ms).
+    pub time: String,
+    /// The same instant (ms since the Unix epoch).
+    pub unix_ms: u64,
+    /// The rig.
+    pub rig: String,
+    /// The command (`gains`, `lease`, ...; `audit` for a read of this log).
+    pub command: String,
+    /// Who: the token's configured name when a token proved it, else the name the caller gave.
+    pub caller: String,
+    /// The program or machine the caller named beside a token (`lab-pc`).
+    pub client: Option<String>,
+    /// Whether a token proved the caller.
+    pub authenticated: bool,
+    /// The caller's role, if it had one.
+    pub role: Option<String>,
+    /// Through which interface.
+    pub interface: crate::Interface,
+    /// From where, when known (an HTTP peer's address, the host a zenoh caller named).
+    pub host: Option<String>,
+    /// Whether the command was accepted.
+    pub ok: bool,
+    /// `ok`, or the refusal's code.
+    pub code: String,
+    /// The refusal's sentence.
+    pub message: Option<String>,
+    /// The payload's size in bytes (its content is not kept).
+    pub payload_bytes: usize,
 }

@@ -278,20 +278,63 @@ pub enum LeaseCmd {
     Release,
     /// Take the lease from its holder (admin).
     Take,
+    /// Wait in line for the lease (or take it, when it is free and nobody is ahead); sent again to stay in line.
+    Queue,
+    /// Leave the line.
+    Leave,
+    /// Lengthen the current turn by `seconds` (admin; a rig with turns).
+    Extend {
+        /// Whole seconds, 1 to [`MAX_EXTEND_S`].
+        seconds: u32,
+    },
+    /// End the current turn now (admin): the rig is reset and the next in line gets the lease.
+    End,
 }
 
-/// `cmd/lease`: `{"schema":1,"action":"acquire"|"renew"|"release"|"take"}`.
+/// The most a turn is extended by at once (s): a day.
+pub const MAX_EXTEND_S: u32 = 86_400;
+
+/// `cmd/lease`: `{"schema":1,"action":"acquire"|"renew"|"release"|"take"|"queue"|"leave"|"end"}`,
+/// or `{"schema":1,"action":"extend","seconds":N}`.
 pub fn lease(payload: &[u8]) -> Result<LeaseCmd, ProtoError> {
     let map = object(Command::Lease, payload, false)?;
-    only_fields(Command::Lease, &map, &["action"])?;
-    match string(Command::Lease, &map, "action")? {
-        Some("acquire") => Ok(LeaseCmd::Acquire),
-        Some("renew") => Ok(LeaseCmd::Renew),
-        Some("release") => Ok(LeaseCmd::Release),
-        Some("take") => Ok(LeaseCmd::Take),
-        Some(other) => Err(ProtoError::new(ErrorCode::LeaseUnknownAction, format!("action '{other}' is not acquire, renew, release or take")).field("action")),
-        None => Err(ProtoError::new(ErrorCode::LeaseMissingAction, "give \"action\"").field("action")),
+    only_fields(Command::Lease, &map, &["action", "seconds"])?;
+    let seconds = number(Command::Lease, &map, "seconds")?;
+    let action = match string(Command::Lease, &map, "action")? {
+        Some("acquire") => LeaseCmd::Acquire,
+        Some("renew") => LeaseCmd::Renew,
+        Some("release") => LeaseCmd::Release,
+        Some("take") => LeaseCmd::Take,
+        Some("queue") => LeaseCmd::Queue,
+        Some("leave") => LeaseCmd::Leave,
+        Some("end") => LeaseCmd::End,
+        Some("extend") => {
+            let Some(s) = seconds else {
+                return Err(ProtoError::new(ErrorCode::Invalid("lease.seconds_out_of_range"), "extend needs \"seconds\": how much longer the turn lasts")
+                    .field("seconds"));
+            };
+            if !(s >= 1.0 && s <= f64::from(MAX_EXTEND_S) && s.fract() == 0.0) {
+                return Err(ProtoError::new(
+                    ErrorCode::Invalid("lease.seconds_out_of_range"),
+                    format!("seconds must be a whole number from 1 to {MAX_EXTEND_S}, not {s}"),
+                )
+                .field("seconds"));
+            }
+            return Ok(LeaseCmd::Extend { seconds: s as u32 });
+        }
+        Some(other) => {
+            return Err(ProtoError::new(
+                ErrorCode::LeaseUnknownAction,
+                format!("action '{other}' is not acquire, renew, release, take, queue, leave, extend or end"),
+            )
+            .field("action"));
+        }
+        None => return Err(ProtoError::new(ErrorCode::LeaseMissingAction, "give \"action\"").field("action")),
+    };
+    if seconds.is_some() {
+        return Err(ProtoError::new(ErrorCode::Payload(Command::Lease, PayloadFault::UnknownField), "\"seconds\" is for action extend only").field("seconds"));
     }
+    Ok(action)
 }
 
 /// A validated `cmd/fault` (tests only).

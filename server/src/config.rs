@@ -48,6 +48,8 @@ pub struct ServerConfig {
     pub realtime: RealtimeConfig,
     /// Recorder.
     pub recorder: RecorderConfig,
+    /// The audit log of commands (`data/audit.jsonl`).
+    pub audit: AuditConfig,
     /// Access tokens (hashes only). Without any, the server binds loopback only.
     pub tokens: Vec<TokenConfig>,
     /// Accept `cmd/fault` (fault injection, for tests only).
@@ -137,6 +139,7 @@ impl Default for ServerConfig {
             lease: LeaseConfig::default(),
             realtime: RealtimeConfig::default(),
             recorder: RecorderConfig::default(),
+            audit: AuditConfig::default(),
             tokens: Vec::new(),
             fault_injection: false,
         }
@@ -502,13 +505,23 @@ impl Default for SafetyConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LeaseConfig {
-    /// A lease expires after this long without a command from its holder (s).
+    /// A lease expires after this long without a command from its holder
+    /// (s); so does a place in line without news from its holder.
     pub timeout_s: f64,
+    /// Turns (s): with `turn_s > 0` each holding of the lease is a turn of
+    /// at most this long, and every turn's end (released, gone silent, run
+    /// out, ended or taken over by an admin) resets the rig — the run
+    /// stopped and recorded, 0 kPa, the configured reference, method and
+    /// gains — before the next in line gets the lease. 0: no turns, no reset
+    /// (the lease as before; the line still works).
+    pub turn_s: f64,
+    /// Warnings before a turn ends (s left): events, and the dashboard's countdown.
+    pub warn_s: [f64; 2],
 }
 
 impl Default for LeaseConfig {
     fn default() -> Self {
-        Self { timeout_s: 30.0 }
+        Self { timeout_s: 30.0, turn_s: 0.0, warn_s: [300.0, 60.0] }
     }
 }
 
@@ -547,6 +560,22 @@ pub struct RecorderConfig {
 impl Default for RecorderConfig {
     fn default() -> Self {
         Self { flush_interval_s: 0.5, mcap: true, camera_frames_hz: 0.0, trip_snapshot_s: 10.0 }
+    }
+}
+
+/// The audit log: every command, accepted or refused (docs/ARCHITECTURE.md, Audit log).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AuditConfig {
+    /// `audit.jsonl` is rotated (to `audit.1.jsonl`, ...) before it grows past this many bytes.
+    pub max_bytes: u64,
+    /// Rotated files kept besides the current one (the oldest beyond are removed).
+    pub keep: u32,
+}
+
+impl Default for AuditConfig {
+    fn default() -> Self {
+        Self { max_bytes: 10_000_000, keep: 4 }
     }
 }
 
@@ -641,6 +670,12 @@ impl ServerConfig {
         }
         if !(0.0..=5.0).contains(&self.recorder.camera_frames_hz) {
             return Err(ConfigError::Invalid("recorder.camera_frames_hz must be in [0, 5] (0: no frames in the MCAP)".into()));
+        }
+        if !(self.lease.turn_s.is_finite() && self.lease.turn_s >= 0.0) || self.lease.warn_s.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+            return Err(ConfigError::Invalid("lease.turn_s must be >= 0 (0: no turns) and lease.warn_s two numbers of seconds > 0".into()));
+        }
+        if self.audit.max_bytes < 4096 || self.audit.keep > 100 {
+            return Err(ConfigError::Invalid("audit.max_bytes must be at least 4096 and audit.keep at most 100".into()));
         }
         if !(0.0..=60.0).contains(&self.recorder.trip_snapshot_s) {
             return Err(ConfigError::Invalid("recorder.trip_snapshot_s must be in [0, 60] (0: no trip snapshots)".into()));

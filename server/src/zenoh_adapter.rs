@@ -1,6 +1,6 @@
 //! The zenoh adapter (docs/ARCHITECTURE.md, zenoh interface): publishers for `angle`,
-//! `pressure`, `state`, `events`; queryables for the commands, `status` and
-//! `runs/**`, `snapshots/**`; the liveliness token. A thin shell around [`Handler`].
+//! `pressure`, `state`, `events`; queryables for the commands, `status`,
+//! `limits`, `session`, `runs/**`, `snapshots/**` and `audit`; the liveliness token. A thin shell around [`Handler`].
 //!
 //! Queries are handed from zenoh's callback to a worker thread, so a slow
 //! command (a million-point reference) never holds up zenoh's own threads.
@@ -107,6 +107,8 @@ enum Read {
     Session,
     Runs,
     Snapshots,
+    /// The audit log: proven like a command, admins only.
+    Audit,
 }
 
 fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<'static>> {
@@ -147,6 +149,7 @@ impl ZenohAdapter {
             (keys.session(), Read::Session),
             (keys.runs_all(), Read::Runs),
             (keys.snapshots_all(), Read::Snapshots),
+            (keys.audit(), Read::Audit),
         ] {
             let tx = job_tx.clone();
             let q = session
@@ -192,6 +195,17 @@ impl ZenohAdapter {
                         let proven = caller.proven.clone();
                         let reply = Reply::accepted(serde_json::to_value(h.session_info(caller)).ok()).to_json();
                         reply_proven(&query, &key, reply, proven.as_ref());
+                    }
+                    Job::Read(Read::Audit, query) => {
+                        let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                        let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
+                        let key = rig_keys.audit();
+                        let caller = h.caller(&zenoh_credentials(attachment.as_deref()), Interface::Zenoh, Some((&key, &payload)));
+                        let reply = match h.audit_query(&caller, crate::audit::AuditQuery::parse(&payload), payload.len()) {
+                            Ok(lines) => Reply::accepted(serde_json::to_value(lines).ok()),
+                            Err(e) => Reply::rejected(&e),
+                        };
+                        reply_proven(&query, &key, reply.to_json(), caller.proven.as_ref());
                     }
                     Job::Read(read @ (Read::Runs | Read::Snapshots), query) => {
                         let key = query.key_expr().as_str().to_string();

@@ -14,7 +14,7 @@ use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
 /// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 26] = [
+const ROUTES: [(&str, &str); 27] = [
     ("post", "/api/v1/reference"),
     ("post", "/api/v1/gains"),
     ("post", "/api/v1/method"),
@@ -37,6 +37,7 @@ const ROUTES: [(&str, &str); 26] = [
     ("get", "/api/v1/snapshots"),
     ("get", "/api/v1/snapshots/{id}"),
     ("get", "/api/v1/snapshots/{id}/files/{name}"),
+    ("get", "/api/v1/audit"),
     ("get", "/api/v1/stream"),
     ("get", "/api/v1/camera.jpg"),
     ("get", "/metrics"),

@@ -1,23 +1,98 @@
 //! `fingerlab lease`: acquire, renew, release or take over a rig's control
-//! lease (`cmd/lease`), and say who holds it afterwards.
+//! lease (`cmd/lease`); wait in line for it (`queue`, `--wait`), leave the
+//! line; extend or end the current turn (admins); and say who holds it
+//! afterwards and who waits.
+
+use std::time::{Duration, Instant};
 
 use fingerlab_proto::Command;
-use serde_json::json;
+use serde_json::{Value, json};
 
 use crate::cli::LeaseArgs;
-use crate::failure::Failure;
+use crate::failure::{Exit, Failure};
 use crate::remote::{Remote, rig};
+
+/// A wait as a person reads it.
+fn span(s: f64) -> String {
+    if s >= 90.0 { format!("{:.0} min", s / 60.0) } else { format!("{s:.0} s") }
+}
+
+/// What a `queue` reply says.
+fn place(rig: &str, reply: &Value) -> String {
+    match reply["position"].as_u64() {
+        Some(0) => format!("{rig}: the lease is yours"),
+        Some(p) => {
+            let wait = reply["expected_wait_s"].as_f64().map(|w| format!(", expected wait {}", span(w))).unwrap_or_default();
+            format!("{rig}: number {p} in line ({} waiting){wait}", reply["waiting"])
+        }
+        None => format!("{rig}: not in line"),
+    }
+}
 
 /// `fingerlab lease RIG ACTION`.
 pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
-    let remote = Remote::connect(&args.remote)?;
     let keys = rig(&args.rig)?;
-    remote.command(&keys, Command::Lease, json!({"schema": 1, "action": args.action}).to_string().into_bytes())?;
+    if args.seconds.is_some() != (args.action == "extend") {
+        return Err(Failure::refused("lease.seconds_out_of_range", "--seconds goes with extend, and extend needs --seconds"));
+    }
+    if (args.wait || args.max_wait.is_some()) && args.action != "queue" {
+        return Err(Failure::refused("lease.wait_needs_queue", "--wait and --max-wait go with queue"));
+    }
+    if !(args.every.is_finite() && args.every >= 0.1) {
+        return Err(Failure::refused("lease.bad_every", "--every must be at least 0.1 s"));
+    }
+    let remote = Remote::connect(&args.remote)?;
+    let mut payload = json!({"schema": 1, "action": args.action});
+    if let Some(s) = args.seconds {
+        payload["seconds"] = json!(s);
+    }
+    let send = || remote.command(&keys, Command::Lease, payload.to_string().into_bytes());
+    let reply = send()?;
+    if args.action == "queue" {
+        let mut said = place(&args.rig, &reply);
+        println!("{said}");
+        if args.wait {
+            let started = Instant::now();
+            let mut reply = reply;
+            while reply["position"].as_u64() != Some(0) {
+                if args.max_wait.is_some_and(|m| started.elapsed().as_secs_f64() >= m) {
+                    return Err(Failure::new(
+                        Exit::Refused,
+                        "lease.wait_timed_out",
+                        format!("{}: still in line after {} s (--max-wait)", args.rig, span(started.elapsed().as_secs_f64())),
+                    ));
+                }
+                std::thread::sleep(Duration::from_secs_f64(args.every));
+                reply = send()?;
+                let now = place(&args.rig, &reply);
+                if now != said {
+                    println!("{now}");
+                    said = now;
+                }
+            }
+        }
+        return Ok(());
+    }
     let status = remote.status(&keys)?;
+    let queue = status["queue"].as_array().map(|q| q.iter().filter_map(|e| e["name"].as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default();
+    let waiting = if queue.is_empty() { String::new() } else { format!("; waiting: {queue}") };
+    let turn = status["lease"]["turn_left_s"].as_f64().map(|t| format!(", {} left of the turn", span(t))).unwrap_or_default();
     match status["lease"]["description"].as_str() {
-        Some(holder) if args.action != "release" => println!("{}: lease {}: held by {holder}", args.rig, args.action),
-        Some(holder) => println!("{}: released; the lease is held by {holder}", args.rig),
-        None => println!("{}: lease {}: nobody holds control now", args.rig, args.action),
+        Some(holder) if args.action != "release" => println!("{}: lease {}: held by {holder}{turn}{waiting}", args.rig, args.action),
+        Some(holder) => println!("{}: released; the lease is held by {holder}{turn}{waiting}", args.rig),
+        None => println!("{}: lease {}: nobody holds control now{waiting}", args.rig, args.action),
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_place_in_line_reads_as_a_sentence() {
+        assert_eq!(place("twin", &json!({"position": 2, "waiting": 3, "expected_wait_s": 1200.0})), "twin: number 2 in line (3 waiting), expected wait 20 min");
+        assert_eq!(place("twin", &json!({"position": 1, "waiting": 1, "expected_wait_s": null})), "twin: number 1 in line (1 waiting)");
+        assert_eq!(place("twin", &json!({"position": 0})), "twin: the lease is yours");
+    }
 }

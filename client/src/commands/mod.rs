@@ -1,6 +1,7 @@
 //! One module per command; each is a plain function from parsed arguments to
 //! files and printed output, so tests can call it directly.
 
+pub mod audit;
 pub mod compare;
 pub mod estop;
 pub mod experiment;

@@ -1,39 +1,88 @@
-//! The control lease as plain decisions (docs/ARCHITECTURE.md, Control lease): who may
-//! write now, given the caller, the lease as it stands and the time. No
-//! locks, threads or clocks here: the handler passes `now` in.
+//! The control lease, its line and its turns as plain decisions
+//! (docs/ARCHITECTURE.md, Control lease): who may write now, given the
+//! caller, the lease as it stands, who waits, and the time. No locks,
+//! threads or clocks here: the handler passes `now` in.
 //!
 //! - A live lease (news from its holder within `lease.timeout_s`) held by
 //!   someone else refuses every write with `lease.held`, except an
-//!   emergency stop (always honoured) and a take-over by one who may take it.
+//!   emergency stop (always honoured), a take-over by one who may take it,
+//!   and joining or leaving the line.
 //! - Who may take over: an admin; without tokens, anyone (every caller is a
 //!   local operator of equal standing).
 //! - The same holder ([`Caller::same_holder`]: one token from any interface,
 //!   or without a token the same name, interface and host) renews by writing.
-//! - Every accepted write but an emergency stop (and a release) leaves the
-//!   caller holding the lease.
+//! - Every accepted write but an emergency stop (and the lease's own
+//!   release, line and turn actions) leaves the caller holding the lease.
+//! - **The line**: `queue` puts the caller in line (or gives the lease at
+//!   once when it is free and nobody is ahead); a place is kept while its
+//!   holder sends `queue` again within `lease.timeout_s`. While people
+//!   wait, a free lease goes to the first of them only ([`LeasePolicy::tick`]
+//!   hands it over); anyone else's write is refused with `lease.queued`.
+//! - **Turns** (`lease.turn_s > 0`): a holding lasts at most `turn_s`;
+//!   warnings at `warn_s` left; an admin extends or ends a turn. Each turn's
+//!   end is reported ([`Happening::TurnEnded`]) so that the handler resets
+//!   the rig before the next holder gets it.
 
-use std::time::Instant;
+use std::time::{Instant, SystemTime};
 
 use fingerlab_proto::validate::LeaseCmd;
-use fingerlab_proto::{Command, ErrorCode, LeaseState, ProtoError, Role};
+use fingerlab_proto::{Command, ErrorCode, Interface, LeaseState, ProtoError, QueueEntry, Role};
+use serde::{Deserialize, Serialize};
 
 use crate::auth::Caller;
 
-/// Who holds the lease and when they were last heard of.
+/// Who holds the lease, when they were last heard of, and their turn.
 #[derive(Debug, Clone)]
 pub(super) struct Lease {
     holder: Caller,
     role: Role,
     last_seen: Instant,
+    /// When this turn ends (a rig with turns).
+    turn_ends: Option<Instant>,
+    /// How many of the policy's warnings were given in this turn.
+    warned: usize,
+}
+
+/// One person in line.
+#[derive(Debug, Clone)]
+pub(super) struct Waiting {
+    who: Caller,
+    role: Role,
+    joined: SystemTime,
+    last_seen: Instant,
+}
+
+/// Who waits for the lease, first first.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Line {
+    waiting: Vec<Waiting>,
+}
+
+/// A place in line as it is kept on disk (`<data_dir>/lease-queue.json`), so
+/// that the line survives a restart. Never a token: the name the token is
+/// configured with, and whether one proved it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(super) struct SavedPlace {
+    name: String,
+    authenticated: bool,
+    client: Option<String>,
+    interface: Interface,
+    host: Option<String>,
+    role: Role,
+    joined_unix_ms: u64,
 }
 
 /// The rules the lease is decided by.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct LeasePolicy {
-    /// Without news for this long (s), a lease is free again.
+    /// Without news for this long (s), a lease (or a place in line) is free again.
     pub(super) timeout_s: f64,
     /// Whether writes need tokens (without, any caller may take over).
     pub(super) tokens_required: bool,
+    /// The length of a turn (s); 0: no turns.
+    pub(super) turn_s: f64,
+    /// Warnings at these many seconds left of a turn, in any order.
+    pub(super) warn_s: [f64; 2],
 }
 
 /// A write the lease lets through.
@@ -55,6 +104,49 @@ pub(super) enum LeaseAction {
     Held,
     /// The caller took over someone else's live lease.
     TookOver,
+    /// The caller waits in line at this position (1: next).
+    Queued(usize),
+    /// The caller left the line (or was not in it).
+    Left,
+    /// The turn was lengthened by an admin.
+    Extended,
+    /// The turn was ended by an admin.
+    Ended,
+}
+
+impl LeaseAction {
+    /// Whether the caller holds the lease after it (so the handler grants or renews it).
+    pub(super) fn holds(self) -> bool {
+        matches!(self, Self::Held | Self::TookOver)
+    }
+}
+
+/// Why a turn ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(super) enum TurnEnd {
+    /// Its holder gave the lease up.
+    Released,
+    /// No news from its holder within the timeout.
+    Silent,
+    /// Its time ran out.
+    TimeUp,
+    /// An admin ended it (described).
+    EndedBy(String),
+    /// Someone took the lease over (described).
+    TakenOverBy(String),
+}
+
+/// What the lease's time did, for the handler to announce and act on.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum Happening {
+    /// `holder`'s turn ended.
+    TurnEnded { holder: String, why: TurnEnd },
+    /// `holder` got the lease from the line.
+    Granted { holder: String, name: String },
+    /// `holder`'s turn ends in `left_s`.
+    Warning { holder: String, left_s: f64 },
+    /// `who` lost their place in line (no news within the timeout).
+    LeftLine { who: String },
 }
 
 fn refuse(code: ErrorCode, message: impl Into<String>) -> ProtoError {
@@ -66,6 +158,72 @@ impl Lease {
     fn age_s(&self, now: Instant) -> f64 {
         now.saturating_duration_since(self.last_seen).as_secs_f64()
     }
+
+    /// Seconds left of the turn, if turns are on.
+    fn turn_left_s(&self, now: Instant) -> Option<f64> {
+        self.turn_ends.map(|e| e.saturating_duration_since(now).as_secs_f64())
+    }
+}
+
+impl Line {
+    fn position(&self, caller: &Caller) -> Option<usize> {
+        self.waiting.iter().position(|w| w.who.same_holder(caller))
+    }
+
+    /// Whether `caller` waits in line.
+    pub(super) fn contains(&self, caller: &Caller) -> bool {
+        self.position(caller).is_some()
+    }
+
+    /// Whether nobody waits.
+    #[cfg(test)]
+    pub(super) fn is_empty(&self) -> bool {
+        self.waiting.is_empty()
+    }
+
+    /// The first in line, unless it is `caller`.
+    fn ahead_of(&self, caller: &Caller) -> Option<&Waiting> {
+        self.waiting.first().filter(|w| !w.who.same_holder(caller))
+    }
+
+    /// The places as they are kept on disk.
+    pub(super) fn saved(&self) -> Vec<SavedPlace> {
+        self.waiting
+            .iter()
+            .map(|w| SavedPlace {
+                name: w.who.name.clone(),
+                authenticated: w.who.token,
+                client: w.who.client.clone(),
+                interface: w.who.interface,
+                host: w.who.host.clone(),
+                role: w.role,
+                joined_unix_ms: w.joined.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64),
+            })
+            .collect()
+    }
+
+    /// A line read back from disk: each place is kept for a timeout from `now`.
+    pub(super) fn restored(places: Vec<SavedPlace>, now: Instant) -> Self {
+        let waiting = places
+            .into_iter()
+            .map(|p| Waiting {
+                who: Caller {
+                    name: p.name,
+                    token: p.authenticated,
+                    client: p.client,
+                    interface: p.interface,
+                    host: p.host,
+                    role: Some(p.role),
+                    refusal: None,
+                    proven: None,
+                },
+                role: p.role,
+                joined: SystemTime::UNIX_EPOCH + std::time::Duration::from_millis(p.joined_unix_ms),
+                last_seen: now,
+            })
+            .collect();
+        Self { waiting }
+    }
 }
 
 impl LeasePolicy {
@@ -73,11 +231,17 @@ impl LeasePolicy {
         lease.filter(|l| l.age_s(now) < self.timeout_s)
     }
 
+    fn turns(&self) -> bool {
+        self.turn_s > 0.0
+    }
+
     /// Whether `caller` (with `role`) may send `cmd` now, before the command
     /// is validated; `action` is the parsed action of a `cmd/lease`.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn admit(
         &self,
         lease: Option<&Lease>,
+        line: &Line,
         caller: &Caller,
         role: Role,
         cmd: Command,
@@ -87,52 +251,219 @@ impl LeasePolicy {
         let held_by_other = self.live(lease, now).filter(|l| !l.holder.same_holder(caller)).map(|l| (l.holder.describe(), self.timeout_s - l.age_s(now)));
         let may_take = role == Role::Admin || !self.tokens_required;
         let take = action == Some(LeaseCmd::Take) && may_take;
+        match action {
+            // the line is open to everyone who may write; a turn's length is an admin's
+            Some(LeaseCmd::Queue | LeaseCmd::Leave) => return Ok(Admission { overrides: None, may_take }),
+            Some(LeaseCmd::Extend { .. } | LeaseCmd::End) => {
+                if role != Role::Admin && self.tokens_required {
+                    return Err(refuse(ErrorCode::AuthForbidden, "extending or ending a turn needs an admin token"));
+                }
+                return Ok(Admission { overrides: None, may_take });
+            }
+            _ => {}
+        }
         if let Some((holder, left)) = &held_by_other {
             if cmd != Command::Estop && !take {
                 if action == Some(LeaseCmd::Take) {
                     return Err(refuse(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
                 }
                 let how = if self.tokens_required {
-                    "or ask an admin to take it over (cmd/lease with action \"take\")"
+                    "join the line (cmd/lease with action \"queue\", `fingerlab lease <rig> queue --wait`), or ask an admin to take it over"
                 } else {
-                    "or take it over yourself: cmd/lease with action \"take\" (`fingerlab lease <rig> take`)"
+                    "join the line (cmd/lease with action \"queue\"), or take it over yourself: cmd/lease with action \"take\" (`fingerlab lease <rig> take`)"
                 };
                 return Err(refuse(
                     ErrorCode::LeaseHeld,
                     format!("the control lease is held by {holder}; it expires in {left:.0} s without news from them: wait, {how}"),
                 ));
             }
+        } else if let Some(first) = line.ahead_of(caller)
+            && self.live(lease, now).is_none()
+            && cmd != Command::Estop
+            && !take
+            && action != Some(LeaseCmd::Release)
+        {
+            let n = line.waiting.len();
+            let mine =
+                line.position(caller).map(|p| format!("you are number {} in line", p + 1)).unwrap_or_else(|| "join the line with action \"queue\"".into());
+            return Err(refuse(
+                ErrorCode::LeaseQueued,
+                format!("the control lease is free, but {} is next in line ({n} waiting): {mine}", first.who.describe()),
+            ));
         }
         Ok(Admission { overrides: held_by_other.map(|(holder, _)| holder), may_take })
     }
 
-    /// `cmd/lease` with `action`, once admitted. A release takes effect here;
-    /// the other actions leave the caller holding the lease through [`LeasePolicy::grant`].
-    pub(super) fn act(&self, lease: &mut Option<Lease>, caller: &Caller, action: LeaseCmd, admission: &Admission) -> Result<LeaseAction, ProtoError> {
+    /// `cmd/lease` with `action`, once admitted. A release, the line's and
+    /// the turn's actions take effect here (`happenings` get what the
+    /// handler announces and acts on); taking or keeping the lease happens
+    /// through [`LeasePolicy::grant`] when [`LeaseAction::holds`].
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn act(
+        &self,
+        lease: &mut Option<Lease>,
+        line: &mut Line,
+        caller: &Caller,
+        role: Role,
+        action: LeaseCmd,
+        admission: &Admission,
+        now: Instant,
+        wall: SystemTime,
+        happenings: &mut Vec<Happening>,
+    ) -> Result<LeaseAction, ProtoError> {
         match action {
             LeaseCmd::Release => {
-                if lease.as_ref().is_some_and(|l| l.holder.same_holder(caller)) {
+                if let Some(l) = lease.as_ref().filter(|l| l.holder.same_holder(caller)) {
+                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Released });
                     *lease = None;
+                    self.next(lease, line, now, happenings);
                 }
                 return Ok(LeaseAction::Released);
             }
             LeaseCmd::Take if !admission.may_take => {
                 return Err(refuse(ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
             }
+            LeaseCmd::Take => {
+                if let Some(l) = self.live(lease.as_ref(), now).filter(|l| !l.holder.same_holder(caller)) {
+                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::TakenOverBy(caller.describe()) });
+                    *lease = None;
+                }
+                line.waiting.retain(|w| !w.who.same_holder(caller));
+            }
             // an own lease that lapsed may still be renewed: nobody took it meanwhile
             LeaseCmd::Renew if lease.as_ref().is_none_or(|l| !l.holder.same_holder(caller)) => {
                 return Err(refuse(ErrorCode::LeaseNotHeld, "you do not hold the lease; acquire it first"));
             }
-            _ => {}
+            LeaseCmd::Queue => {
+                if self.live(lease.as_ref(), now).is_some_and(|l| l.holder.same_holder(caller)) {
+                    return Ok(LeaseAction::Held);
+                }
+                let free = self.live(lease.as_ref(), now).is_none();
+                if free && line.ahead_of(caller).is_none() {
+                    line.waiting.retain(|w| !w.who.same_holder(caller));
+                    return Ok(LeaseAction::Held);
+                }
+                return Ok(LeaseAction::Queued(match line.position(caller) {
+                    Some(p) => {
+                        line.waiting[p].last_seen = now;
+                        p + 1
+                    }
+                    None => {
+                        line.waiting.push(Waiting { who: caller.clone(), role, joined: wall, last_seen: now });
+                        line.waiting.len()
+                    }
+                }));
+            }
+            LeaseCmd::Leave => {
+                line.waiting.retain(|w| !w.who.same_holder(caller));
+                return Ok(LeaseAction::Left);
+            }
+            LeaseCmd::Extend { seconds } => {
+                let Some(l) = lease.as_mut().filter(|l| l.turn_ends.is_some()) else {
+                    return Err(refuse(
+                        ErrorCode::LeaseNoTurns,
+                        if self.turns() {
+                            "nobody holds a turn now: nothing to extend"
+                        } else {
+                            "this rig has no turns ([lease] turn_s = 0): nothing to extend"
+                        },
+                    ));
+                };
+                let ends = l.turn_ends.map(|e| e.max(now) + std::time::Duration::from_secs(u64::from(seconds)));
+                l.turn_ends = ends;
+                let left = l.turn_left_s(now).unwrap_or(0.0);
+                // the warnings still ahead are given again
+                l.warned = self.warn_s.iter().filter(|w| left <= **w).count();
+                return Ok(LeaseAction::Extended);
+            }
+            LeaseCmd::End => {
+                if let Some(l) = lease.take() {
+                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::EndedBy(caller.describe()) });
+                }
+                self.next(lease, line, now, happenings);
+                return Ok(LeaseAction::Ended);
+            }
+            LeaseCmd::Acquire | LeaseCmd::Renew => {}
         }
         Ok(if admission.overrides.is_some() { LeaseAction::TookOver } else { LeaseAction::Held })
     }
 
-    /// After an accepted `cmd`: the caller holds (or renews) the lease, unless it was an emergency stop.
-    pub(super) fn grant(&self, lease: &mut Option<Lease>, cmd: Command, caller: &Caller, role: Role, now: Instant) {
-        if cmd != Command::Estop {
-            *lease = Some(Lease { holder: caller.clone(), role, last_seen: now });
+    /// After an accepted `cmd`: the caller holds (or renews) the lease,
+    /// unless it was an emergency stop. A new holder begins a turn and
+    /// leaves the line.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn grant(
+        &self,
+        lease: &mut Option<Lease>,
+        line: &mut Line,
+        cmd: Command,
+        caller: &Caller,
+        role: Role,
+        now: Instant,
+        happenings: &mut Vec<Happening>,
+    ) {
+        if cmd == Command::Estop {
+            return;
         }
+        if let Some(l) = lease.as_mut().filter(|l| l.holder.same_holder(caller)) {
+            l.last_seen = now;
+            l.holder = caller.clone();
+            return;
+        }
+        // a lapsed turn someone else takes before the tick ended it: it ends now
+        if let Some(l) = lease.as_ref().filter(|_| self.turns()) {
+            happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
+        }
+        line.waiting.retain(|w| !w.who.same_holder(caller));
+        *lease = Some(self.turn_for(caller.clone(), role, now));
+    }
+
+    fn turn_for(&self, holder: Caller, role: Role, now: Instant) -> Lease {
+        let turn_ends = self.turns().then(|| now + std::time::Duration::from_secs_f64(self.turn_s));
+        // warnings already inside a turn shorter than them are not given
+        let warned = self.warn_s.iter().filter(|w| self.turns() && **w >= self.turn_s).count();
+        Lease { holder, role, last_seen: now, turn_ends, warned }
+    }
+
+    /// A free lease to the first in line, if anyone waits.
+    fn next(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant, happenings: &mut Vec<Happening>) {
+        if lease.is_some() || line.waiting.is_empty() {
+            return;
+        }
+        let w = line.waiting.remove(0);
+        happenings.push(Happening::Granted { holder: w.who.describe(), name: w.who.name.clone() });
+        *lease = Some(self.turn_for(w.who, w.role, now));
+    }
+
+    /// What time did (the handler calls it at 1 Hz): turns that ran out or
+    /// went silent end, warnings fall due, silent places in line are freed,
+    /// and a free lease goes to the first in line. Without turns and with
+    /// nobody waiting, a lapsed lease stays its holder's to renew.
+    pub(super) fn tick(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant) -> Vec<Happening> {
+        let mut out = vec![];
+        let gone: Vec<String> =
+            line.waiting.iter().filter(|w| now.saturating_duration_since(w.last_seen).as_secs_f64() >= self.timeout_s).map(|w| w.who.describe()).collect();
+        line.waiting.retain(|w| now.saturating_duration_since(w.last_seen).as_secs_f64() < self.timeout_s);
+        out.extend(gone.into_iter().map(|who| Happening::LeftLine { who }));
+        if let Some(l) = lease.as_mut() {
+            let left = l.turn_left_s(now);
+            if left.is_some_and(|t| t <= 0.0) {
+                out.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::TimeUp });
+                *lease = None;
+            } else if l.age_s(now) >= self.timeout_s && (self.turns() || !line.waiting.is_empty()) {
+                out.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
+                *lease = None;
+            } else if let Some(left) = left {
+                let mut due: Vec<f64> = self.warn_s.to_vec();
+                due.sort_by(|a, b| b.total_cmp(a));
+                while l.warned < due.len() && left <= due[l.warned] {
+                    out.push(Happening::Warning { holder: l.holder.describe(), left_s: due[l.warned] });
+                    l.warned += 1;
+                }
+            }
+        }
+        self.next(lease, line, now, &mut out);
+        out
     }
 
     /// The live lease as the `state` stream shows it.
@@ -145,7 +476,26 @@ impl LeasePolicy {
             description: l.holder.describe(),
             role: l.role.as_str().into(),
             expires_in_s: (self.timeout_s - l.age_s(now)).max(0.0),
+            turn_left_s: l.turn_left_s(now),
         })
+    }
+
+    /// The line as the `state` stream shows it, with each one's expected
+    /// wait when the rig has turns.
+    pub(super) fn queue(&self, lease: Option<&Lease>, line: &Line, now: Instant, wall: SystemTime) -> Vec<QueueEntry> {
+        let holder_left = self.live(lease, now).and_then(|l| l.turn_left_s(now)).unwrap_or(0.0);
+        line.waiting
+            .iter()
+            .enumerate()
+            .map(|(k, w)| QueueEntry {
+                position: k + 1,
+                name: w.who.name.clone(),
+                authenticated: w.who.token,
+                description: w.who.describe(),
+                waiting_s: wall.duration_since(w.joined).map_or(0.0, |d| d.as_secs_f64()),
+                expected_wait_s: self.turns().then_some(holder_left + k as f64 * self.turn_s),
+            })
+            .collect()
     }
 }
 
@@ -155,8 +505,10 @@ mod tests {
     use fingerlab_proto::Interface;
     use std::time::Duration;
 
-    const TOKENS: LeasePolicy = LeasePolicy { timeout_s: 10.0, tokens_required: true };
-    const OPEN: LeasePolicy = LeasePolicy { timeout_s: 10.0, tokens_required: false };
+    const TOKENS: LeasePolicy = LeasePolicy { timeout_s: 10.0, tokens_required: true, turn_s: 0.0, warn_s: [300.0, 60.0] };
+    const OPEN: LeasePolicy = LeasePolicy { timeout_s: 10.0, tokens_required: false, turn_s: 0.0, warn_s: [300.0, 60.0] };
+    /// Turns of 100 s, warnings at 30 and 10 s left.
+    const TURNS: LeasePolicy = LeasePolicy { timeout_s: 10.0, tokens_required: true, turn_s: 100.0, warn_s: [10.0, 30.0] };
 
     fn person(name: &str, role: Role) -> Caller {
         Caller { token: true, role: Some(role), ..Caller::internal(name) }
@@ -166,55 +518,56 @@ mod tests {
         Caller { interface, host: Some(host.into()), ..Caller::internal(name) }
     }
 
-    /// `caller` sends `cmd` (with `action` for cmd/lease) at `now`, and the lease changes as the handler would change it.
-    fn send(
-        p: &LeasePolicy,
-        lease: &mut Option<Lease>,
-        caller: &Caller,
-        cmd: Command,
-        action: Option<LeaseCmd>,
-        now: Instant,
-    ) -> Result<Option<LeaseAction>, ProtoError> {
+    /// The lease and its line, changed as the handler changes them.
+    #[derive(Default)]
+    struct Rig {
+        lease: Option<Lease>,
+        line: Line,
+        said: Vec<Happening>,
+    }
+
+    /// `caller` sends `cmd` (with `action` for cmd/lease) at `now`, and the rig changes as the handler would change it.
+    fn send(p: &LeasePolicy, rig: &mut Rig, caller: &Caller, cmd: Command, action: Option<LeaseCmd>, now: Instant) -> Result<Option<LeaseAction>, ProtoError> {
         let role = caller.role.unwrap_or(Role::Viewer);
-        let admission = p.admit(lease.as_ref(), caller, role, cmd, action, now)?;
+        let admission = p.admit(rig.lease.as_ref(), &rig.line, caller, role, cmd, action, now)?;
         let done = match action {
-            Some(a) => Some(p.act(lease, caller, a, &admission)?),
+            Some(a) => Some(p.act(&mut rig.lease, &mut rig.line, caller, role, a, &admission, now, SystemTime::now(), &mut rig.said)?),
             None => None,
         };
-        if done != Some(LeaseAction::Released) {
-            p.grant(lease, cmd, caller, role, now);
+        if done.is_none_or(LeaseAction::holds) {
+            p.grant(&mut rig.lease, &mut rig.line, cmd, caller, role, now, &mut rig.said);
         }
         Ok(done)
     }
 
-    fn holder(p: &LeasePolicy, lease: &Option<Lease>, now: Instant) -> Option<String> {
-        p.state(lease.as_ref(), now).map(|s| s.holder)
+    fn holder(p: &LeasePolicy, rig: &Rig, now: Instant) -> Option<String> {
+        p.state(rig.lease.as_ref(), now).map(|s| s.holder)
     }
 
     #[test]
     fn a_lease_held_by_one_refuses_another() {
         let t0 = Instant::now();
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
-        let e = send(&TOKENS, &mut lease, &bob, Command::Gains, None, t0 + Duration::from_secs(1)).unwrap_err();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        let e = send(&TOKENS, &mut rig, &bob, Command::Gains, None, t0 + Duration::from_secs(1)).unwrap_err();
         assert_eq!(e.code, ErrorCode::LeaseHeld);
         assert!(e.message.contains("held by ada via zenoh; it expires in 9 s"), "{}", e.message);
         assert!(e.message.contains("ask an admin"), "{}", e.message);
-        assert_eq!(holder(&TOKENS, &lease, t0), Some("ada".into()));
+        assert_eq!(holder(&TOKENS, &rig, t0), Some("ada".into()));
     }
 
     #[test]
     fn the_same_holder_renews_by_writing() {
         let t0 = Instant::now();
         let ada = person("ada", Role::Operator);
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
         // the same token from another interface is the same holder
         let ada_http = Caller { interface: Interface::Http, ..ada.clone() };
-        send(&TOKENS, &mut lease, &ada_http, Command::Method, None, t0 + Duration::from_secs(8)).unwrap();
-        assert_eq!(send(&TOKENS, &mut lease, &ada, Command::Lease, Some(LeaseCmd::Renew), t0 + Duration::from_secs(16)).unwrap(), Some(LeaseAction::Held));
-        let s = TOKENS.state(lease.as_ref(), t0 + Duration::from_secs(17)).unwrap();
+        send(&TOKENS, &mut rig, &ada_http, Command::Method, None, t0 + Duration::from_secs(8)).unwrap();
+        assert_eq!(send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), t0 + Duration::from_secs(16)).unwrap(), Some(LeaseAction::Held));
+        let s = TOKENS.state(rig.lease.as_ref(), t0 + Duration::from_secs(17)).unwrap();
         assert_eq!((s.holder.as_str(), s.expires_in_s.round()), ("ada", 9.0));
     }
 
@@ -222,102 +575,274 @@ mod tests {
     fn without_a_token_the_holder_is_a_name_from_one_interface_and_host() {
         let t0 = Instant::now();
         let me = anonymous("root@vm", Interface::Zenoh, "vm");
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &me, Command::Gains, None, t0).unwrap();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &me, Command::Gains, None, t0).unwrap();
         for other in [anonymous("root@vm", Interface::Http, "vm"), anonymous("root@vm", Interface::Zenoh, "pc"), person("root@vm", Role::Operator)] {
-            let e = TOKENS.admit(lease.as_ref(), &other, Role::Operator, Command::Gains, None, t0).unwrap_err();
+            let e = TOKENS.admit(rig.lease.as_ref(), &rig.line, &other, Role::Operator, Command::Gains, None, t0).unwrap_err();
             assert_eq!(e.code, ErrorCode::LeaseHeld, "{other:?}");
         }
-        assert!(TOKENS.admit(lease.as_ref(), &me, Role::Operator, Command::Gains, None, t0).is_ok());
+        assert!(TOKENS.admit(rig.lease.as_ref(), &rig.line, &me, Role::Operator, Command::Gains, None, t0).is_ok());
     }
 
     #[test]
     fn expiry_frees_the_lease() {
         let t0 = Instant::now();
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
         let later = t0 + Duration::from_secs(10);
-        assert_eq!(holder(&TOKENS, &lease, later), None);
-        assert_eq!(send(&TOKENS, &mut lease, &bob, Command::Lease, Some(LeaseCmd::Acquire), later).unwrap(), Some(LeaseAction::Held));
-        assert_eq!(holder(&TOKENS, &lease, later), Some("bob".into()));
+        assert_eq!(holder(&TOKENS, &rig, later), None);
+        assert_eq!(send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Acquire), later).unwrap(), Some(LeaseAction::Held));
+        assert_eq!(holder(&TOKENS, &rig, later), Some("bob".into()));
     }
 
     #[test]
     fn an_emergency_stop_passes_a_held_lease_and_takes_nothing() {
         let t0 = Instant::now();
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
-        let a = TOKENS.admit(lease.as_ref(), &bob, Role::Operator, Command::Estop, None, t0).unwrap();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        let a = TOKENS.admit(rig.lease.as_ref(), &rig.line, &bob, Role::Operator, Command::Estop, None, t0).unwrap();
         assert_eq!(a.overrides.as_deref(), Some("ada via zenoh"));
-        send(&TOKENS, &mut lease, &bob, Command::Estop, None, t0).unwrap();
-        assert_eq!(holder(&TOKENS, &lease, t0), Some("ada".into()));
+        send(&TOKENS, &mut rig, &bob, Command::Estop, None, t0).unwrap();
+        assert_eq!(holder(&TOKENS, &rig, t0), Some("ada".into()));
         // nor does an emergency stop on a free lease take it
-        let mut free = None;
+        let mut free = Rig::default();
         send(&TOKENS, &mut free, &bob, Command::Estop, None, t0).unwrap();
-        assert!(free.is_none());
+        assert!(free.lease.is_none());
     }
 
     #[test]
     fn an_admin_takes_over_and_an_operator_may_not() {
         let t0 = Instant::now();
         let (ada, bob, root) = (person("ada", Role::Operator), person("bob", Role::Operator), person("root", Role::Admin));
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
-        let e = send(&TOKENS, &mut lease, &bob, Command::Lease, Some(LeaseCmd::Take), t0).unwrap_err();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        let e = send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Take), t0).unwrap_err();
         assert_eq!((e.code, e.message.as_str()), (ErrorCode::AuthForbidden, "taking over the lease needs an admin token"));
-        assert_eq!(send(&TOKENS, &mut lease, &root, Command::Lease, Some(LeaseCmd::Take), t0).unwrap(), Some(LeaseAction::TookOver));
-        assert_eq!(holder(&TOKENS, &lease, t0), Some("root".into()));
+        assert_eq!(send(&TOKENS, &mut rig, &root, Command::Lease, Some(LeaseCmd::Take), t0).unwrap(), Some(LeaseAction::TookOver));
+        assert_eq!(holder(&TOKENS, &rig, t0), Some("root".into()));
         // an operator may not take even a free lease
-        let mut free = None;
+        let mut free = Rig::default();
         let e = send(&TOKENS, &mut free, &bob, Command::Lease, Some(LeaseCmd::Take), t0).unwrap_err();
         assert_eq!(e.code, ErrorCode::AuthForbidden);
-        assert!(free.is_none());
+        assert!(free.lease.is_none());
     }
 
     #[test]
     fn without_tokens_anyone_takes_over() {
         let t0 = Instant::now();
         let (me, you) = (anonymous("me", Interface::Zenoh, "a"), anonymous("you", Interface::Http, "b"));
-        let mut lease = None;
-        send(&OPEN, &mut lease, &me, Command::Gains, None, t0).unwrap();
-        let e = send(&OPEN, &mut lease, &you, Command::Gains, None, t0).unwrap_err();
+        let mut rig = Rig::default();
+        send(&OPEN, &mut rig, &me, Command::Gains, None, t0).unwrap();
+        let e = send(&OPEN, &mut rig, &you, Command::Gains, None, t0).unwrap_err();
         assert_eq!(e.code, ErrorCode::LeaseHeld);
         assert!(e.message.contains("take it over yourself"), "{}", e.message);
-        assert_eq!(send(&OPEN, &mut lease, &you, Command::Lease, Some(LeaseCmd::Take), t0).unwrap(), Some(LeaseAction::TookOver));
-        assert_eq!(holder(&OPEN, &lease, t0), Some("you".into()));
+        assert_eq!(send(&OPEN, &mut rig, &you, Command::Lease, Some(LeaseCmd::Take), t0).unwrap(), Some(LeaseAction::TookOver));
+        assert_eq!(holder(&OPEN, &rig, t0), Some("you".into()));
     }
 
     #[test]
     fn only_the_holder_releases() {
         let t0 = Instant::now();
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
-        let mut lease = None;
-        send(&TOKENS, &mut lease, &ada, Command::Gains, None, t0).unwrap();
-        let e = send(&TOKENS, &mut lease, &bob, Command::Lease, Some(LeaseCmd::Release), t0).unwrap_err();
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        let e = send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Release), t0).unwrap_err();
         assert_eq!(e.code, ErrorCode::LeaseHeld);
-        assert_eq!(holder(&TOKENS, &lease, t0), Some("ada".into()));
-        assert_eq!(send(&TOKENS, &mut lease, &ada, Command::Lease, Some(LeaseCmd::Release), t0).unwrap(), Some(LeaseAction::Released));
-        assert!(lease.is_none());
+        assert_eq!(holder(&TOKENS, &rig, t0), Some("ada".into()));
+        assert_eq!(send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Release), t0).unwrap(), Some(LeaseAction::Released));
+        assert!(rig.lease.is_none());
         // a release of a free lease is accepted and changes nothing
-        assert_eq!(send(&TOKENS, &mut lease, &bob, Command::Lease, Some(LeaseCmd::Release), t0).unwrap(), Some(LeaseAction::Released));
-        assert!(lease.is_none());
+        assert_eq!(send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Release), t0).unwrap(), Some(LeaseAction::Released));
+        assert!(rig.lease.is_none());
     }
 
     #[test]
     fn renewing_needs_the_lease() {
         let t0 = Instant::now();
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
-        let mut lease = None;
-        let e = send(&TOKENS, &mut lease, &ada, Command::Lease, Some(LeaseCmd::Renew), t0).unwrap_err();
+        let mut rig = Rig::default();
+        let e = send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), t0).unwrap_err();
         assert_eq!(e.code, ErrorCode::LeaseNotHeld);
-        send(&TOKENS, &mut lease, &ada, Command::Lease, Some(LeaseCmd::Acquire), t0).unwrap();
+        send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Acquire), t0).unwrap();
         // after expiry bob may act, but not renew what he never held
         let later = t0 + Duration::from_secs(11);
-        let e = send(&TOKENS, &mut lease, &bob, Command::Lease, Some(LeaseCmd::Renew), later).unwrap_err();
+        let e = send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Renew), later).unwrap_err();
         assert_eq!(e.code, ErrorCode::LeaseNotHeld);
         // ada's lapsed lease is still hers to renew while nobody took it
-        assert_eq!(send(&TOKENS, &mut lease, &ada, Command::Lease, Some(LeaseCmd::Renew), later).unwrap(), Some(LeaseAction::Held));
+        assert_eq!(send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), later).unwrap(), Some(LeaseAction::Held));
+    }
+
+    fn names(p: &LeasePolicy, rig: &Rig, now: Instant) -> Vec<String> {
+        p.queue(rig.lease.as_ref(), &rig.line, now, SystemTime::now()).into_iter().map(|q| q.name).collect()
+    }
+
+    #[test]
+    fn a_busy_rig_puts_callers_in_line_and_a_release_hands_the_lease_to_the_first() {
+        let t0 = Instant::now();
+        let (ada, bob, cyd) = (person("ada", Role::Operator), person("bob", Role::Operator), person("cyd", Role::Operator));
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        assert_eq!(send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap(), Some(LeaseAction::Queued(1)));
+        assert_eq!(send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap(), Some(LeaseAction::Queued(2)));
+        // asking again keeps the place
+        assert_eq!(send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap(), Some(LeaseAction::Queued(1)));
+        assert_eq!(names(&TOKENS, &rig, t0), ["bob", "cyd"]);
+        // in line is not holding: writes are still refused
+        assert_eq!(send(&TOKENS, &mut rig, &bob, Command::Gains, None, t0).unwrap_err().code, ErrorCode::LeaseHeld);
+        send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Release), t0).unwrap();
+        assert_eq!(holder(&TOKENS, &rig, t0), Some("bob".into()));
+        assert_eq!(names(&TOKENS, &rig, t0), ["cyd"]);
+        assert!(rig.said.contains(&Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Released }), "{:?}", rig.said);
+        assert!(rig.said.contains(&Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{:?}", rig.said);
+        // cyd leaves; the line is empty
+        assert_eq!(send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Leave), t0).unwrap(), Some(LeaseAction::Left));
+        assert!(rig.line.is_empty());
+    }
+
+    #[test]
+    fn a_free_lease_waits_for_the_first_in_line_and_a_silent_place_is_freed() {
+        let t0 = Instant::now();
+        let (ada, bob, cyd) = (person("ada", Role::Operator), person("bob", Role::Operator), person("cyd", Role::Operator));
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
+        let t1 = t0 + Duration::from_secs(5);
+        send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Queue), t1).unwrap();
+        // ada goes silent: at the tick after her timeout bob is given the lease, cyd stays in line
+        let t2 = t0 + Duration::from_secs(10);
+        let said = TOKENS.tick(&mut rig.lease, &mut rig.line, t2);
+        assert_eq!(
+            said,
+            [
+                Happening::LeftLine { who: "bob via zenoh".into() },
+                Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Silent },
+                Happening::Granted { holder: "cyd via zenoh".into(), name: "cyd".into() }
+            ],
+            "bob sent nothing for 10 s either: his place is freed, so cyd is next"
+        );
+        assert_eq!(holder(&TOKENS, &rig, t2), Some("cyd".into()));
+        // while someone waits, a free lease is theirs: another's write is refused with lease.queued
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        send(&TOKENS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0 + Duration::from_secs(9)).unwrap();
+        let t3 = t0 + Duration::from_secs(10);
+        let e = send(&TOKENS, &mut rig, &cyd, Command::Gains, None, t3).unwrap_err();
+        assert_eq!(e.code, ErrorCode::LeaseQueued);
+        assert!(e.message.contains("bob via zenoh is next in line (1 waiting)"), "{}", e.message);
+        // bob writes before the tick: he holds it and leaves the line
+        send(&TOKENS, &mut rig, &bob, Command::Gains, None, t3).unwrap();
+        assert_eq!(holder(&TOKENS, &rig, t3), Some("bob".into()));
+        assert!(rig.line.is_empty());
+        // an emergency stop passes a line too
+        send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Queue), t3).unwrap();
+        assert!(send(&TOKENS, &mut rig, &ada, Command::Estop, None, t3 + Duration::from_secs(20)).is_ok());
+    }
+
+    #[test]
+    fn without_turns_and_nobody_waiting_a_lapsed_lease_stays_renewable() {
+        let t0 = Instant::now();
+        let ada = person("ada", Role::Operator);
+        let mut rig = Rig::default();
+        send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        assert!(TOKENS.tick(&mut rig.lease, &mut rig.line, t0 + Duration::from_secs(30)).is_empty());
+        assert_eq!(send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), t0 + Duration::from_secs(31)).unwrap(), Some(LeaseAction::Held));
+    }
+
+    #[test]
+    fn a_turn_warns_twice_then_ends_and_the_next_begins_a_whole_turn() {
+        let t0 = Instant::now();
+        let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
+        let mut rig = Rig::default();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        send(&TURNS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
+        assert_eq!(TURNS.state(rig.lease.as_ref(), t0).unwrap().turn_left_s, Some(100.0));
+        let q = TURNS.queue(rig.lease.as_ref(), &rig.line, at(5), SystemTime::now());
+        assert_eq!(q[0].expected_wait_s, Some(95.0));
+        let mut said = vec![];
+        for s in (1..=100).step_by(1) {
+            // both keep in touch
+            send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at(s)).unwrap();
+            send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at(s)).ok();
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at(s)));
+        }
+        assert_eq!(
+            said,
+            [
+                Happening::Warning { holder: "ada via zenoh".into(), left_s: 30.0 },
+                Happening::Warning { holder: "ada via zenoh".into(), left_s: 10.0 },
+                Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::TimeUp },
+                Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() },
+            ]
+        );
+        assert_eq!(TURNS.state(rig.lease.as_ref(), at(100)).unwrap().turn_left_s, Some(100.0));
+        // ada's writes are now refused: the turn is bob's
+        assert_eq!(send(&TURNS, &mut rig, &ada, Command::Gains, None, at(101)).unwrap_err().code, ErrorCode::LeaseHeld);
+    }
+
+    #[test]
+    fn an_admin_extends_and_ends_a_turn_and_an_operator_may_not() {
+        let t0 = Instant::now();
+        let (ada, bob, root) = (person("ada", Role::Operator), person("bob", Role::Operator), person("root", Role::Admin));
+        let mut rig = Rig::default();
+        send(&TURNS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
+        send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
+        let e = send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Extend { seconds: 60 }), t0).unwrap_err();
+        assert_eq!(e.code, ErrorCode::AuthForbidden);
+        let t1 = t0 + Duration::from_secs(95);
+        let mut said = vec![];
+        for s in 1..=95 {
+            let at = t0 + Duration::from_secs(s);
+            send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at).unwrap();
+            send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at).unwrap();
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at));
+        }
+        assert_eq!(said.len(), 2, "both warnings: {said:?}");
+        assert_eq!(send(&TURNS, &mut rig, &root, Command::Lease, Some(LeaseCmd::Extend { seconds: 60 }), t1).unwrap(), Some(LeaseAction::Extended));
+        // the admin did not take the lease by extending it
+        assert_eq!(holder(&TURNS, &rig, t1), Some("ada".into()));
+        assert_eq!(TURNS.state(rig.lease.as_ref(), t1).unwrap().turn_left_s, Some(65.0));
+        // 65 s left: the 30 s and 10 s warnings are due again
+        let mut said = vec![];
+        for s in 96..=130 {
+            let at = t0 + Duration::from_secs(s);
+            send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at).unwrap();
+            send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at).unwrap();
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at));
+        }
+        assert_eq!(said, [Happening::Warning { holder: "ada via zenoh".into(), left_s: 30.0 }]);
+        rig.said.clear();
+        assert_eq!(send(&TURNS, &mut rig, &root, Command::Lease, Some(LeaseCmd::End), t0 + Duration::from_secs(131)).unwrap(), Some(LeaseAction::Ended));
+        assert_eq!(
+            rig.said,
+            [
+                Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::EndedBy("root via zenoh".into()) },
+                Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }
+            ]
+        );
+        // without turns there is nothing to extend
+        let mut plain = Rig::default();
+        send(&TOKENS, &mut plain, &ada, Command::Gains, None, t0).unwrap();
+        assert_eq!(send(&TOKENS, &mut plain, &root, Command::Lease, Some(LeaseCmd::Extend { seconds: 5 }), t0).unwrap_err().code, ErrorCode::LeaseNoTurns);
+    }
+
+    #[test]
+    fn the_line_kept_on_disk_reads_back_as_the_same_people_in_the_same_order() {
+        let t0 = Instant::now();
+        let mut rig = Rig::default();
+        let ada = Caller { client: Some("lab-pc".into()), host: Some("10.0.0.7".into()), interface: Interface::Http, ..person("ada", Role::Operator) };
+        let anon = anonymous("me", Interface::Zenoh, "vm");
+        send(&TOKENS, &mut rig, &person("root", Role::Admin), Command::Gains, None, t0).unwrap();
+        send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
+        send(&TOKENS, &mut rig, &anon, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
+        let saved = rig.line.saved();
+        let text = serde_json::to_string(&saved).unwrap();
+        let back = Line::restored(serde_json::from_str(&text).unwrap(), t0);
+        assert_eq!(back.saved(), saved);
+        assert_eq!(back.position(&ada), Some(0));
+        assert_eq!(back.position(&anon), Some(1));
+        assert!(!text.contains("token\""), "{text}");
     }
 }

@@ -21,6 +21,7 @@ pub use fingerlab_proto::Command;
 use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
 use fingerlab_proto::{EventMsg, GainsMsg, Interface, LoopStats, ProtoError, ReferenceInfo, Reply, Role, SCHEMA, SafetyState, StateMsg, StatusMsg};
 
+use crate::audit::{AuditLog, AuditQuery};
 use crate::auth::{Auth, Caller, Credentials};
 use crate::config::ServerConfig;
 use crate::recorder::{RecorderMsg, RunManifest};
@@ -31,7 +32,7 @@ mod lease;
 mod run_book;
 pub mod views;
 
-use lease::{Lease, LeaseAction, LeasePolicy};
+use lease::{Happening, Lease, LeaseAction, LeasePolicy, Line, TurnEnd};
 use run_book::RunBook;
 
 /// Where the handler's events and state go (each adapter registers one).
@@ -51,8 +52,20 @@ struct State {
     book: RunBook,
     safety: SafetyState,
     lease: Option<Lease>,
+    /// Who waits for the lease (kept in `<data_dir>/lease-queue.json`).
+    line: Line,
     scheduling: Option<String>,
 }
+
+/// What the rig is reset to between turns: what it started with.
+struct Defaults {
+    gains: Gains,
+    method: Method,
+    reference: Trajectory,
+}
+
+/// Where the line is kept, so that it survives a restart.
+const LINE_FILE: &str = "lease-queue.json";
 
 /// The command handler.
 pub struct Handler {
@@ -65,6 +78,12 @@ pub struct Handler {
     shared: Arc<LoopShared>,
     runs: Runs,
     snapshots: Runs,
+    /// Every command, accepted or refused (`data/audit.jsonl`).
+    audit: AuditLog,
+    /// The rig as it started: what a turn's end resets it to.
+    defaults: Defaults,
+    /// Whether a failed audit write was reported (once, until one succeeds again).
+    audit_failing: std::sync::atomic::AtomicBool,
     /// The snapshot thread, when trip snapshots are on.
     snapshot_tx: std::sync::OnceLock<Sender<crate::snapshots::SnapshotMsg>>,
     outlets: Mutex<Vec<Arc<dyn Outlet>>>,
@@ -106,12 +125,16 @@ impl Handler {
             book: RunBook::default(),
             safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
             lease: None,
+            line: Line::restored(load_line(&config.data_dir), Instant::now()),
             scheduling: None,
         };
         Self {
             auth: Auth::new(&config.tokens),
             runs: Runs::new(&config.data_dir),
             snapshots: Runs::snapshots(&config.data_dir),
+            audit: AuditLog::new(&config.data_dir, config.audit.clone()),
+            defaults: Defaults { gains, method: config.method, reference: reference.clone() },
+            audit_failing: std::sync::atomic::AtomicBool::new(false),
             snapshot_tx: std::sync::OnceLock::new(),
             config,
             backend,
@@ -173,14 +196,103 @@ impl Handler {
         }
     }
 
-    /// Publishes the state now (the 1 Hz tick).
+    /// The 1 Hz tick: the lease's time (turns that end, warnings, places
+    /// in line freed, the lease handed to the next), then the state.
     pub fn tick(&self) {
-        let state = self.lock();
+        let mut state = self.lock();
+        let before = state.line.saved();
+        let st = &mut *state;
+        let happenings = self.lease_policy().tick(&mut st.lease, &mut st.line, Instant::now());
+        self.on_happenings(happenings, &mut state);
+        self.save_line_if_changed(&before, &state);
         self.publish_state(&state);
     }
 
     fn lease_policy(&self) -> LeasePolicy {
-        LeasePolicy { timeout_s: self.config.lease.timeout_s, tokens_required: self.auth.enabled() }
+        let l = &self.config.lease;
+        LeasePolicy { timeout_s: l.timeout_s, tokens_required: self.auth.enabled(), turn_s: l.turn_s, warn_s: l.warn_s }
+    }
+
+    /// Announces what the lease's time and commands did; with turns, each
+    /// turn's end resets the rig before the next holder is announced.
+    fn on_happenings(&self, happenings: Vec<Happening>, state: &mut State) {
+        let turns = self.config.lease.turn_s > 0.0;
+        for h in happenings {
+            match h {
+                Happening::TurnEnded { holder, why } => {
+                    let how = match &why {
+                        TurnEnd::Released => "released the lease".to_string(),
+                        TurnEnd::Silent => format!("went silent for {} s", self.config.lease.timeout_s),
+                        TurnEnd::TimeUp => "used the whole turn".to_string(),
+                        TurnEnd::EndedBy(admin) => format!("had the turn ended by {admin}"),
+                        TurnEnd::TakenOverBy(who) => format!("had the lease taken over by {who}"),
+                    };
+                    if turns {
+                        self.emit("lease", Some("lease.turn_ended"), format!("the turn of {holder} ended: {holder} {how}"), None, state);
+                        self.reset(state, &holder);
+                    } else if !matches!(why, TurnEnd::Released | TurnEnd::TakenOverBy(_)) {
+                        self.emit("lease", Some("lease.expired"), format!("the lease of {holder} ended: {holder} {how}"), None, state);
+                    }
+                }
+                Happening::Granted { holder, name } => {
+                    let turn = if turns { format!(" for a turn of {} s", self.config.lease.turn_s) } else { String::new() };
+                    self.emit("lease", Some("lease.granted"), format!("the lease is granted to {name} ({holder}), next in line{turn}"), None, state);
+                }
+                Happening::Warning { holder, left_s } => {
+                    self.emit("lease", Some("lease.turn_warning"), format!("the turn of {holder} ends in {left_s} s"), None, state);
+                }
+                Happening::LeftLine { who } => {
+                    self.emit(
+                        "lease",
+                        Some("lease.left_line"),
+                        format!("{who} lost their place in line: no news for {} s", self.config.lease.timeout_s),
+                        None,
+                        state,
+                    );
+                }
+            }
+        }
+    }
+
+    /// Puts the rig back as it started (a turn ended): the run stopped (and
+    /// so recorded), the finger vented (the idle loop commands 0 kPa), the
+    /// configured reference, method and gains.
+    fn reset(&self, state: &mut State, after: &str) {
+        let mut done = vec![];
+        if state.book.check_stop().is_ok() && self.send(LoopCmd::Stop).is_ok() {
+            state.book.stop_sent();
+            done.push("the run stopped");
+        }
+        let d = &self.defaults;
+        let sent =
+            [self.send(LoopCmd::SetReference(Box::new(d.reference.clone()))), self.send(LoopCmd::SetGains(d.gains)), self.send(LoopCmd::SetMethod(d.method))];
+        if sent.iter().any(Result::is_err) {
+            self.emit("lease", Some("lease.reset_failed"), "the loop did not take the reset; the rig may not be in its starting state".into(), None, state);
+            return;
+        }
+        state.reference = info(&d.reference);
+        state.reference_max = d.reference.max_angle();
+        state.gains = d.gains;
+        state.method = d.method;
+        done.extend(["0 kPa", "the configured reference, method and gains"]);
+        let seq = Some(self.shared.steps.load(Ordering::Relaxed));
+        self.emit("lease", Some("lease.reset"), format!("the rig is reset after the turn of {after}: {}", done.join(", ")), seq, state);
+    }
+
+    fn save_line_if_changed(&self, before: &[lease::SavedPlace], state: &State) {
+        let now = state.line.saved();
+        if now.as_slice() == before {
+            return;
+        }
+        let path = self.config.data_dir.join(LINE_FILE);
+        let tmp = path.with_extension("json.tmp");
+        let body = serde_json::json!({"schema": SCHEMA, "queue": now});
+        let written = std::fs::create_dir_all(&self.config.data_dir)
+            .and_then(|()| std::fs::write(&tmp, serde_json::to_vec_pretty(&body).unwrap_or_default()))
+            .and_then(|()| std::fs::rename(&tmp, &path));
+        if let Err(e) = written {
+            self.emit("lease", Some("lease.io"), format!("the line could not be kept on disk ({e}): it is lost if the server restarts"), None, state);
+        }
     }
 
     fn state_msg(&self, s: &State) -> StateMsg {
@@ -195,6 +307,7 @@ impl Handler {
             reference: s.reference.clone(),
             safety: s.safety.clone(),
             lease: self.lease_policy().state(s.lease.as_ref(), Instant::now()),
+            queue: self.lease_policy().queue(s.lease.as_ref(), &s.line, Instant::now(), SystemTime::now()),
             timing: LoopStats {
                 rate_hz: self.config.rate_hz,
                 steps: self.shared.steps.load(Ordering::Relaxed),
@@ -306,7 +419,11 @@ impl Handler {
             validate::reference(payload, limit)
         });
         let mut state = self.lock();
-        match self.apply(cmd, payload, parsed, caller, &mut state) {
+        let line_before = state.line.saved();
+        let result = self.apply(cmd, payload, parsed, caller, &mut state);
+        self.save_line_if_changed(&line_before, &state);
+        self.audit_line(cmd.name(), caller, payload.len(), result.as_ref().err(), &state);
+        match result {
             Ok(data) => {
                 self.publish_state(&state);
                 Reply::accepted(data)
@@ -316,6 +433,70 @@ impl Handler {
                 Reply::rejected(&e)
             }
         }
+    }
+
+    /// Appends the audit line of `command` from `caller` (`refused`: why it
+    /// was refused). A failed write is reported once as an event; the
+    /// command is not held up by it.
+    fn audit_line(&self, command: &str, caller: &Caller, payload_bytes: usize, refused: Option<&ProtoError>, state: &State) {
+        let now = SystemTime::now();
+        let entry = fingerlab_proto::AuditEntry {
+            schema: SCHEMA,
+            time: humantime::format_rfc3339_millis(now).to_string(),
+            unix_ms: crate::audit::unix_ms(now),
+            rig: self.config.rig.clone(),
+            command: command.into(),
+            caller: caller.name.clone(),
+            client: caller.client.clone(),
+            authenticated: caller.token,
+            role: caller.role.map(|r| r.as_str().to_string()),
+            interface: caller.interface,
+            host: caller.host.clone(),
+            ok: refused.is_none(),
+            code: refused.map_or_else(|| "ok".to_string(), |e| e.code.to_string()),
+            message: refused.map(|e| e.message.clone()),
+            payload_bytes,
+        };
+        match self.audit.append(&entry) {
+            Ok(()) => self.audit_failing.store(false, Ordering::Relaxed),
+            Err(e) => {
+                if !self.audit_failing.swap(true, Ordering::Relaxed) {
+                    self.emit("audit", Some("audit.io"), format!("the audit log cannot be written ({e}); commands go on unlogged"), None, state);
+                }
+            }
+        }
+    }
+
+    /// A command refused before it reached [`Handler::command`] (an HTTP
+    /// body too large, a page of another site): its audit line.
+    pub fn audit_refusal(&self, cmd: Command, caller: &Caller, payload_bytes: usize, refusal: &ProtoError) {
+        let state = self.lock();
+        self.audit_line(cmd.name(), caller, payload_bytes, Some(refusal), &state);
+    }
+
+    /// The audit log, for an admin (`fingerlab/<rig>/audit`, `GET
+    /// /api/v1/audit`); the read itself is logged too.
+    pub fn audit_query(
+        &self,
+        caller: &Caller,
+        query: Result<AuditQuery, ProtoError>,
+        payload_bytes: usize,
+    ) -> Result<Vec<fingerlab_proto::AuditEntry>, ProtoError> {
+        let allowed = match (caller.role, caller.refusal) {
+            (Some(Role::Admin), _) => Ok(()),
+            // without tokens every caller is a local operator of equal
+            // standing (the server binds loopback only), as for taking the lease over
+            (Some(_), _) if !self.auth.enabled() => Ok(()),
+            (Some(role), _) => Err(reject(ErrorCode::AuthForbidden, format!("the audit log is for admins; a {role} token cannot read it"))),
+            (None, Some(refusal)) => Err(reject(refusal.code(), refusal.message())),
+            (None, None) => Err(reject(ErrorCode::AuthMissingToken, "the audit log needs an admin token")),
+        };
+        let result = allowed.and(query);
+        {
+            let state = self.lock();
+            self.audit_line("audit", caller, payload_bytes, result.as_ref().err(), &state);
+        }
+        self.audit.read(&result?, SystemTime::now())
     }
 
     fn send(&self, cmd: LoopCmd) -> Result<(), ProtoError> {
@@ -342,10 +523,17 @@ impl Handler {
         if cmd == Command::Fault && !self.config.fault_injection {
             return Err(reject(ErrorCode::FaultDisabled, "fault injection is off on this server (fault_injection = false)"));
         }
-        // 2. the lease (checked now, taken only once the command is valid)
+        // 2. the lease (checked now, taken only once the command is valid);
+        // first what time did since the last tick, so that a turn that ran
+        // out or went silent ends (and the rig is reset) before this command
         let policy = self.lease_policy();
+        let st = &mut *state;
+        let happened = policy.tick(&mut st.lease, &mut st.line, Instant::now());
+        self.on_happenings(happened, state);
+        let was_waiting = state.line.contains(caller);
         let lease_cmd = if cmd == Command::Lease { Some(validate::lease(payload)?) } else { None };
-        let admission = policy.admit(state.lease.as_ref(), caller, role, cmd, lease_cmd, Instant::now())?;
+        let admission = policy.admit(state.lease.as_ref(), &state.line, caller, role, cmd, lease_cmd, Instant::now())?;
+        let mut happenings = vec![];
         // 3. validate and apply
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
         let data = match cmd {
@@ -399,15 +587,46 @@ impl Handler {
                 None
             }
             Command::Lease => {
-                match policy.act(&mut state.lease, caller, lease_cmd.unwrap_or(LeaseCmd::Acquire), &admission)? {
+                let st = &mut *state;
+                let action = lease_cmd.unwrap_or(LeaseCmd::Acquire);
+                let done = policy.act(&mut st.lease, &mut st.line, caller, role, action, &admission, Instant::now(), SystemTime::now(), &mut happenings)?;
+                let who = caller.describe();
+                let data = match done {
                     LeaseAction::Released => {
-                        self.emit("lease", None, format!("{} released the lease", caller.describe()), seq, state);
-                        return Ok(None);
+                        self.emit("lease", None, format!("{who} released the lease"), seq, state);
+                        None
                     }
-                    LeaseAction::TookOver => self.emit("lease", None, format!("{} took the lease over", caller.describe()), seq, state),
-                    LeaseAction::Held => {}
+                    LeaseAction::TookOver => {
+                        self.emit("lease", None, format!("{who} took the lease over"), seq, state);
+                        None
+                    }
+                    LeaseAction::Held => None,
+                    LeaseAction::Queued(position) => {
+                        let entry = policy.queue(state.lease.as_ref(), &state.line, Instant::now(), SystemTime::now()).into_iter().nth(position - 1);
+                        if !was_waiting {
+                            self.emit("lease", Some("lease.queued"), format!("{who} waits in line, number {position}"), seq, state);
+                        }
+                        let expected = entry.and_then(|e| e.expected_wait_s);
+                        Some(serde_json::json!({"position": position, "waiting": state.line.saved().len(), "expected_wait_s": expected}))
+                    }
+                    LeaseAction::Left => Some(serde_json::json!({"position": null})),
+                    LeaseAction::Extended => {
+                        let left = policy.state(state.lease.as_ref(), Instant::now()).and_then(|l| l.turn_left_s);
+                        self.emit("lease", Some("lease.extended"), format!("{who} extended the turn: {:.0} s left", left.unwrap_or(0.0)), seq, state);
+                        Some(serde_json::json!({"turn_left_s": left}))
+                    }
+                    LeaseAction::Ended => None,
+                };
+                self.on_happenings(std::mem::take(&mut happenings), state);
+                if !done.holds() {
+                    return Ok(data);
                 }
-                None
+                if done == LeaseAction::Held && action == LeaseCmd::Queue {
+                    // nobody ahead: the lease is the caller's at once
+                    Some(serde_json::json!({"position": 0, "waiting": state.line.saved().len(), "expected_wait_s": 0.0}))
+                } else {
+                    data
+                }
             }
             Command::Calibrate => {
                 validate::calibrate(payload)?;
@@ -433,7 +652,9 @@ impl Handler {
             }
         };
         // 4. the caller now holds (or renews) the lease
-        policy.grant(&mut state.lease, cmd, caller, role, Instant::now());
+        let st = &mut *state;
+        policy.grant(&mut st.lease, &mut st.line, cmd, caller, role, Instant::now(), &mut happenings);
+        self.on_happenings(happenings, state);
         Ok(data)
     }
 
@@ -520,6 +741,15 @@ impl Handler {
     pub fn shutdown(&self) {
         let _ = self.loop_tx.send(LoopCmd::Shutdown);
     }
+}
+
+/// The line as the last server left it (`<data_dir>/lease-queue.json`); none if there is no file or it cannot be read.
+fn load_line(data_dir: &std::path::Path) -> Vec<lease::SavedPlace> {
+    #[derive(serde::Deserialize)]
+    struct Saved {
+        queue: Vec<lease::SavedPlace>,
+    }
+    std::fs::read(data_dir.join(LINE_FILE)).ok().and_then(|b| serde_json::from_slice::<Saved>(&b).ok()).map(|s| s.queue).unwrap_or_default()
 }
 
 /// The reads of an archive of recordings (`runs/**`, `snapshots/**`): `rest`

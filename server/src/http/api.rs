@@ -72,6 +72,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_snapshots))
         .routes(routes!(get_snapshot))
         .routes(routes!(get_snapshot_file))
+        .routes(routes!(get_audit))
         .routes(routes!(get_stream))
         .routes(routes!(get_camera))
         .routes(routes!(get_metrics))
@@ -99,11 +100,16 @@ pub(crate) async fn command_payload(headers: &HeaderMap, body: Body, cmd: Comman
 
 /// A write: [`command_payload`], then the handler.
 async fn command(app: AppState, peer: SocketAddr, headers: HeaderMap, body: Body, cmd: Command) -> Response {
+    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
     let payload = match command_payload(&headers, body, cmd, &app.config.http).await {
         Ok(p) => p,
-        Err(e) => return error(&e),
+        Err(e) => {
+            // refused before the handler: logged all the same (its size as the client declared it)
+            let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse().ok()).unwrap_or(0);
+            app.handler.audit_refusal(cmd, &caller, declared, &e);
+            return error(&e);
+        }
     };
-    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
     let handler = app.handler.clone();
     // a million-point reference is parsed off the async threads
     let r = tokio::task::spawn_blocking(move || handler.command(cmd, &payload, &caller)).await;
@@ -318,6 +324,42 @@ async fn get_snapshot_file(State(app): State<AppState>, Path((id, name)): Path<(
     match app.snapshots.file(&id, &name) {
         Ok((bytes, content_type)) => download(content_type, format!("{id}-{name}"), bytes),
         Err(e) => error(&e),
+    }
+}
+
+/// Query parameters of `/api/v1/audit` (read as text so that a bad one gets a code).
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct AuditParams {
+    /// Only lines of the last `since_s` seconds (default: the whole log).
+    #[param(value_type = Option<f64>)]
+    since_s: Option<String>,
+    /// At most this many lines, the newest (1 to 100 000; default 10 000).
+    #[param(value_type = Option<u64>)]
+    limit: Option<String>,
+}
+
+impl AuditParams {
+    fn check(&self) -> Result<crate::audit::AuditQuery, ProtoError> {
+        let bad = |name: &str, v: &str| ProtoError::new(ErrorCode::AuditBadQuery, format!("{name} '{v}' is not a number")).field(name);
+        let since_s = self.since_s.as_deref().map(|v| v.trim().parse::<f64>().map_err(|_| bad("since_s", v))).transpose()?;
+        let limit = self.limit.as_deref().map(|v| v.trim().parse::<usize>().map_err(|_| bad("limit", v))).transpose()?;
+        crate::audit::AuditQuery::new(since_s, limit)
+    }
+}
+
+/// The audit log, admins only (zenoh `audit`): every command, accepted or
+/// refused, with caller, interface, host, time and result code, oldest first;
+/// never a payload or a token. This read is logged too.
+#[utoipa::path(get, path = "/api/v1/audit", tag = "queries", params(AuditParams), security(("bearer" = [])),
+    responses((status = 200, body = Vec<fingerlab_proto::AuditEntry>), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply)))]
+async fn get_audit(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, Query(params): Query<AuditParams>) -> Response {
+    let caller = app.handler.caller(&credentials(&headers, peer), Interface::Http, None);
+    let handler = app.handler.clone();
+    match tokio::task::spawn_blocking(move || handler.audit_query(&caller, params.check(), 0)).await {
+        Ok(Ok(lines)) => ok_json(&lines),
+        Ok(Err(e)) => error(&e),
+        Err(_) => error(&ProtoError::new(ErrorCode::ServerBusy, "the audit log could not be read; try again")),
     }
 }
 

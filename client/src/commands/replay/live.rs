@@ -113,6 +113,7 @@ pub fn state_of(m: &RunManifest, rig: &str, speed: f64) -> StateMsg {
         reference: m.reference.clone(),
         safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
         lease: None,
+        queue: vec![],
         timing: LoopStats {
             // the rate the samples go out at
             rate_hz: speed / m.dt_s,
