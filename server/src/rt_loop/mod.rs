@@ -211,6 +211,9 @@ fn send_event(events: &Sender<LoopEvent>, shared: &LoopShared, ev: LoopEvent) {
     }
 }
 
+/// The events one step may hold back until its sample is queued.
+const PENDING_EVENTS: usize = 16;
+
 /// The loop itself, on the calling thread, until [`LoopCmd::Shutdown`]. It
 /// hands its parts back, so that even their teardown happens outside it.
 pub fn run(parts: LoopParts) -> LoopParts {
@@ -223,10 +226,11 @@ pub fn run(parts: LoopParts) -> LoopParts {
     let mut overrun = 0u32;
     // a step's events wait until its sample is queued, so that a run's stop
     // reaches the handler (and from it the recorder) only after the run's
-    // last sample, which the same step produced (telemetry.rs). Allocated
-    // here, once: a step never has more events than this holds (if it did,
-    // the rest would be sent at once rather than allocate).
-    let mut pending: Vec<LoopEvent> = Vec::with_capacity(64);
+    // last sample, which the same step produced (telemetry.rs). On the
+    // stack, never allocated: a step has far fewer events than this holds
+    // (were there more, the rest would be sent at once).
+    let mut pending: [Option<LoopEvent>; PENDING_EVENTS] = [const { None }; PENDING_EVENTS];
+    let mut held = 0usize;
     shared.running.store(true, Ordering::Release);
     loop {
         // wait for the deadline: sleep, then spin the last stretch
@@ -244,8 +248,9 @@ pub fn run(parts: LoopParts) -> LoopParts {
 
         // one step: the commands that came, then measure, decide, act
         let out = state.step(seq, missed, std::iter::from_fn(|| commands.try_recv().ok()), &mut |ev| {
-            if pending.len() < pending.capacity() {
-                pending.push(ev);
+            if held < PENDING_EVENTS {
+                pending[held] = Some(ev);
+                held += 1;
             } else {
                 send_event(&outputs.events, &shared, ev);
             }
@@ -256,9 +261,10 @@ pub fn run(parts: LoopParts) -> LoopParts {
         shared.last_command_bits.store(out.telemetry.sample.command_pa.to_bits(), Ordering::Relaxed);
         // hand the sample on (never blocks; a full queue is counted by the hub)
         outputs.telemetry.publish(&out.telemetry);
-        for ev in pending.drain(..) {
+        for ev in pending[..held].iter_mut().filter_map(Option::take) {
             send_event(&outputs.events, &shared, ev);
         }
+        held = 0;
         shared.steps.fetch_add(1, Ordering::Relaxed);
         seq += 1;
         if out.shutdown {
