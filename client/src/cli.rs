@@ -76,6 +76,11 @@ pub enum Command {
         after_help = "Example:\n  fingerlab lease twin acquire\n  fingerlab lease twin queue --wait\n  FINGERLAB_TOKEN=... fingerlab lease twin take\n  FINGERLAB_TOKEN=... fingerlab lease twin extend --seconds 300"
     )]
     Lease(LeaseArgs),
+    /// Book a rig for one person and a time window, or cancel a booking (admins).
+    #[command(
+        after_help = "Example:\n  FINGERLAB_TOKEN=... fingerlab book twin --for ada --from 2026-12-18T15:00:00Z --to 2026-12-18T15:30:00Z\n  FINGERLAB_TOKEN=... fingerlab book twin --for ada --from now --to 30m\n  FINGERLAB_TOKEN=... fingerlab book twin --cancel 3"
+    )]
+    Book(BookArgs),
     /// Read a rig's audit log: every command, accepted or refused, with who, how, from where and the result (admins).
     #[command(after_help = "Example:\n  FINGERLAB_TOKEN=... fingerlab audit twin --since 1h\n  fingerlab audit twin --since 30m --json")]
     Audit(AuditArgs),
@@ -465,6 +470,28 @@ pub struct LeaseArgs {
     /// With `extend`: how much longer the turn lasts (whole seconds).
     #[arg(long, value_name = "S")]
     pub seconds: Option<u32>,
+    /// Connection.
+    #[command(flatten, next_help_heading = "Connection")]
+    pub remote: crate::remote::RemoteArgs,
+}
+
+/// `fingerlab book`.
+#[derive(Debug, Clone, Args)]
+pub struct BookArgs {
+    /// Rig id.
+    pub rig: String,
+    /// Whom the rig is booked for: a token's configured name.
+    #[arg(long = "for", value_name = "NAME", required_unless_present = "cancel")]
+    pub for_name: Option<String>,
+    /// From: an RFC 3339 time (2026-12-18T15:00:00Z), `now`, or a span from now (`10m`).
+    #[arg(long, value_name = "TIME", requires = "for_name")]
+    pub from: Option<String>,
+    /// Until: an RFC 3339 time, or a span after `--from` (`30m`, `1h`).
+    #[arg(long, value_name = "TIME", requires = "for_name")]
+    pub to: Option<String>,
+    /// Cancel this booking (its number, from `fingerlab status` or the booking's reply).
+    #[arg(long, value_name = "ID", conflicts_with_all = ["for_name", "from", "to"])]
+    pub cancel: Option<u64>,
     /// Connection.
     #[command(flatten, next_help_heading = "Connection")]
     pub remote: crate::remote::RemoteArgs,

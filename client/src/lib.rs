@@ -45,6 +45,7 @@ pub fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Estop(a) => commands::estop::estop(a),
         Command::Lease(a) => commands::lease::run(a),
         Command::Audit(a) => commands::audit::run(a),
+        Command::Book(a) => commands::book::run(a),
         Command::Runs(a) => commands::runs::runs(a),
         Command::Fetch(a) => commands::runs::fetch(a),
         Command::Experiment(a) => commands::experiment::run(a),

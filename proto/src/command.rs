@@ -87,12 +87,14 @@ pub enum Command {
     Fault,
     /// Calibrate the camera's base direction on the newest frame at 0 kPa.
     Calibrate,
+    /// Book the rig for one person and a time window, or cancel a booking (admin).
+    Book,
 }
 
 impl Command {
     /// Every command.
-    pub const ALL: [Command; 8] =
-        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault, Command::Calibrate];
+    pub const ALL: [Command; 9] =
+        [Command::Reference, Command::Gains, Command::Method, Command::Run, Command::Estop, Command::Lease, Command::Fault, Command::Calibrate, Command::Book];
 
     /// The name: the last chunk of its key and of its route.
     pub fn name(self) -> &'static str {
@@ -105,6 +107,7 @@ impl Command {
             Self::Lease => "lease",
             Self::Fault => "fault",
             Self::Calibrate => "calibrate",
+            Self::Book => "book",
         }
     }
 
@@ -134,7 +137,10 @@ impl Command {
     /// The role it needs. (Taking the lease from another holder needs admin:
     /// the lease policy decides that, not the command.)
     pub fn required_role(self) -> Role {
-        Role::Operator
+        match self {
+            Self::Book => Role::Admin,
+            _ => Role::Operator,
+        }
     }
 }
 

@@ -146,6 +146,12 @@ codes! {
     LeaseQueued = "lease.queued" => 409,
     /// `extend` on a rig without turns.
     LeaseNoTurns = "lease.no_turns" => 409,
+    /// The rig is booked for someone else now.
+    LeaseReserved = "lease.reserved" => 409,
+    /// A booking whose window overlaps another's.
+    BookOverlap = "book.overlap" => 409,
+    /// A booking that does not exist.
+    BookNotFound = "book.not_found" => 404,
     /// A fault the server does not know.
     FaultUnknown = "fault.unknown" => 400,
     /// Fault injection is switched off.

@@ -185,6 +185,25 @@ pub struct LeaseState {
     pub turn_left_s: Option<f64>,
 }
 
+/// A booking of the rig for one person and a time window (`state.bookings`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct Booking {
+    /// Its number, for `cancel`.
+    pub id: u64,
+    /// Who the rig is booked for: a token's configured name.
+    #[serde(rename = "for")]
+    pub for_name: String,
+    /// From (RFC 3339, UTC).
+    pub from: String,
+    /// Until (RFC 3339, UTC).
+    pub to: String,
+    /// Whether it is on now.
+    pub active: bool,
+    /// The admin who booked it.
+    pub by: String,
+}
+
 /// One person waiting in line for the control lease (`state.queue`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
@@ -252,6 +271,9 @@ pub struct StateMsg {
     /// Who waits for the lease, in order (`cmd/lease` with action `queue`).
     #[serde(default)]
     pub queue: Vec<QueueEntry>,
+    /// The rig's bookings (`cmd/book`), soonest first; during one only its person (and admins) may take the lease.
+    #[serde(default)]
+    pub bookings: Vec<Booking>,
     /// Loop timing.
     pub timing: LoopStats,
 }

@@ -337,6 +337,77 @@ pub fn lease(payload: &[u8]) -> Result<LeaseCmd, ProtoError> {
     Ok(action)
 }
 
+/// A validated `cmd/book`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BookCmd {
+    /// Book the rig for `for_name` from `from` to `to`.
+    Add {
+        /// A token's configured name.
+        for_name: String,
+        /// Start.
+        from: std::time::SystemTime,
+        /// End (after the start).
+        to: std::time::SystemTime,
+    },
+    /// Cancel booking `id`.
+    Cancel {
+        /// The booking's number.
+        id: u64,
+    },
+}
+
+/// The longest booking (s): a week.
+pub const MAX_BOOKING_S: u64 = 7 * 86_400;
+
+/// `cmd/book`: `{"schema":1,"action":"add","for":"ada","from":"2026-12-18T15:00:00Z","to":"2026-12-18T15:30:00Z"}`
+/// or `{"schema":1,"action":"cancel","id":N}`.
+pub fn book(payload: &[u8]) -> Result<BookCmd, ProtoError> {
+    let map = object(Command::Book, payload, false)?;
+    only_fields(Command::Book, &map, &["action", "for", "from", "to", "id"])?;
+    let time = |name: &str| -> Result<std::time::SystemTime, ProtoError> {
+        let text = string(Command::Book, &map, name)?
+            .ok_or_else(|| ProtoError::new(ErrorCode::Invalid("book.missing_field"), format!("give \"{name}\"")).field(name))?;
+        humantime::parse_rfc3339_weak(text).map_err(|e| {
+            ProtoError::new(ErrorCode::Invalid("book.bad_time"), format!("{name} '{text}' is not an RFC 3339 time such as 2026-12-18T15:00:00Z: {e}"))
+                .field(name)
+        })
+    };
+    match string(Command::Book, &map, "action")? {
+        Some("add") => {
+            let who = string(Command::Book, &map, "for")?
+                .ok_or_else(|| ProtoError::new(ErrorCode::Invalid("book.missing_field"), "give \"for\": whom the rig is booked for").field("for"))?;
+            let for_name = client_name(who).map_err(|e| ProtoError::new(ErrorCode::Invalid("book.bad_name"), e.message).field("for"))?;
+            let (from, to) = (time("from")?, time("to")?);
+            let span = to.duration_since(from).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+            if !(span > 0.0 && span <= MAX_BOOKING_S as f64) {
+                return Err(ProtoError::new(
+                    ErrorCode::Invalid("book.bad_window"),
+                    format!("a booking ends after it begins and lasts at most {} days", MAX_BOOKING_S / 86_400),
+                )
+                .field("to"));
+            }
+            if map.contains_key("id") {
+                return Err(ProtoError::new(ErrorCode::Payload(Command::Book, PayloadFault::UnknownField), "\"id\" is for action cancel").field("id"));
+            }
+            Ok(BookCmd::Add { for_name, from, to })
+        }
+        Some("cancel") => {
+            let id = match map.get("id") {
+                Some(Value::Number(n)) if n.as_u64().is_some() => n.as_u64().unwrap_or(0),
+                _ => return Err(ProtoError::new(ErrorCode::Invalid("book.missing_field"), "cancel needs \"id\": the booking's number").field("id")),
+            };
+            if let Some(extra) = ["for", "from", "to"].into_iter().find(|k| map.contains_key(*k)) {
+                return Err(
+                    ProtoError::new(ErrorCode::Payload(Command::Book, PayloadFault::UnknownField), format!("\"{extra}\" is for action add")).field(extra)
+                );
+            }
+            Ok(BookCmd::Cancel { id })
+        }
+        Some(other) => Err(ProtoError::new(ErrorCode::Invalid("book.unknown_action"), format!("action '{other}' is not add or cancel")).field("action")),
+        None => Err(ProtoError::new(ErrorCode::Invalid("book.missing_field"), "give \"action\": add or cancel").field("action")),
+    }
+}
+
 /// A validated `cmd/fault` (tests only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FaultCmd {

@@ -14,7 +14,7 @@ use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
 /// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 27] = [
+const ROUTES: [(&str, &str); 28] = [
     ("post", "/api/v1/reference"),
     ("post", "/api/v1/gains"),
     ("post", "/api/v1/method"),
@@ -23,6 +23,7 @@ const ROUTES: [(&str, &str); 27] = [
     ("post", "/api/v1/lease"),
     ("post", "/api/v1/fault"),
     ("post", "/api/v1/calibrate"),
+    ("post", "/api/v1/book"),
     ("get", "/api/v1/status"),
     ("get", "/api/v1/rigs"),
     ("get", "/api/v1/session"),

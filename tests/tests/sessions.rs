@@ -8,8 +8,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use fingerlab_tests::http::Http;
 use fingerlab_tests::lab::tokens_toml;
-use fingerlab_tests::{Collected, ServerProc, closed_manifest, collect, free_port, proof, query, session, status, wait_for};
+use fingerlab_tests::{Collected, ServerProc, binary, closed_manifest, collect, free_port, proof, query, session, status, wait_for};
 use serde_json::Value;
 
 const TOKENS: [(&str, &str, &str); 5] = [
@@ -243,4 +244,69 @@ fn without_turns_the_lease_is_as_before_and_the_line_still_hands_it_over() {
         assert_eq!(send(&s, "root", "lease", payload)["code"], code, "{payload}");
     }
     assert!(status(&s)["lease"].is_null() && status(&s)["queue"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_booking_is_honoured_and_the_line_resumes_after_it() {
+    let server = ServerProc::start(20.0, &format!("{}[lease]\ntimeout_s = 3.0\nturn_s = 60.0\nwarn_s = [5.0, 2.0]\n", tokens_toml(&TOKENS)));
+    let s = session(&server.endpoint());
+    let h = Http::new(&server.http_url());
+    let (events, _ev) = collect(&s, "fingerlab/twin/events");
+    let defaults = status(&s)["gains"].clone();
+    assert_eq!(send(&s, "ada", "gains", r#"{"schema":1,"kp":-0.55}"#)["ok"], true);
+    assert_eq!(lease(&s, "bob", "queue")["data"]["position"], 1);
+    let on = Arc::new(AtomicBool::new(true));
+    let keepers = [keep_in_touch(&s, "ada", on.clone()), keep_in_touch(&s, "bob", on.clone()), keep_in_touch(&s, "cyd", on.clone())];
+
+    // an admin books the rig for cyd, 3 s from now, for 6 s, with the CLI; an operator may not book
+    let fl = |args: &[&str], who: &str| {
+        std::process::Command::new(binary("fingerlab")).args(args).args(["--connect", &server.endpoint()]).env("FINGERLAB_TOKEN", token(who)).output().unwrap()
+    };
+    let out = fl(&["book", "twin", "--for", "cyd", "--from", "3s", "--to", "6s"], "root");
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success() && said.contains("booked for cyd from"), "{said}{}", String::from_utf8_lossy(&out.stderr));
+    let booked_at = Instant::now();
+    let out = fl(&["book", "twin", "--for", "ada", "--from", "now", "--to", "1h"], "ada");
+    assert_eq!(out.status.code(), Some(5), "{}", String::from_utf8_lossy(&out.stderr));
+    // over HTTP too: an overlapping window is refused
+    let overlap = serde_json::json!({"schema":1,"action":"add","for":"ada","from":humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),"to":humantime::format_rfc3339_seconds(std::time::SystemTime::now() + Duration::from_secs(3600)).to_string()});
+    let r = h.cmd("book", overlap.to_string().as_bytes(), Some(token("root")));
+    assert_eq!((r.status, r.json()["code"].as_str()), (409, Some("book.overlap")), "{}", r.text());
+    let b = &status(&s)["bookings"][0];
+    assert_eq!((b["for"].as_str(), b["active"].as_bool(), b["by"].as_str().map(|s| s.starts_with("root"))), (Some("cyd"), Some(false), Some(true)), "{b}");
+
+    // the booking begins: ada gives way (and the rig is reset), bob stays in line and may not write
+    wait_event(&events, "lease.booking_began", "cyd", Duration::from_secs(8));
+    let began = booked_at.elapsed().as_secs_f64();
+    assert!((2.0..=5.0).contains(&began), "the booking began {began:.1} s after it was made, for 3 s");
+    wait_event(&events, "lease.turn_ended", "gave way to the booking for cyd", Duration::from_secs(3));
+    assert!(wait_for(Duration::from_secs(3), || status(&s)["gains"] == defaults), "reset after ada's turn");
+    assert!(status(&s)["bookings"][0]["active"] == true);
+    let r = send(&s, "bob", "gains", r#"{"schema":1,"kp":-0.6}"#);
+    assert_eq!(r["code"], "lease.reserved", "{r}");
+    assert!(r["message"].as_str().unwrap().contains("booked for cyd until"), "{r}");
+    assert!(status(&s)["lease"].is_null(), "nobody holds the lease until cyd takes it: {}", status(&s)["lease"]);
+    // cyd takes it; their holding lasts to the booking's end
+    assert_eq!(send(&s, "cyd", "gains", r#"{"schema":1,"kp":-0.6}"#)["ok"], true);
+    let left = status(&s)["lease"]["turn_left_s"].as_f64().unwrap();
+    assert!(left <= 6.0, "cyd's holding ends with the booking, not after a turn of 60 s: {left}");
+    // the booking ends: so does cyd's holding, and the line resumes with bob
+    wait_event(&events, "lease.booking_ended", "cyd", Duration::from_secs(10));
+    wait_event(&events, "lease.granted", "bob", Duration::from_secs(3));
+    let st = status(&s);
+    assert_eq!((st["lease"]["holder"].as_str(), st["bookings"].as_array().map(Vec::len)), (Some("bob"), Some(0)));
+    assert!(wait_for(Duration::from_secs(3), || status(&s)["gains"] == defaults), "reset after cyd's turn");
+    on.store(false, Ordering::Relaxed);
+    for k in keepers {
+        k.join().unwrap();
+    }
+    // a cancelled booking is gone; a second cancel is refused
+    let out = fl(&["book", "twin", "--for", "ada", "--from", "1h", "--to", "1h"], "root");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let id = status(&s)["bookings"][0]["id"].as_u64().unwrap();
+    assert!(id >= 2, "booking numbers never repeat: {id}");
+    assert!(fl(&["book", "twin", "--cancel", &id.to_string()], "root").status.success());
+    let again = fl(&["book", "twin", "--cancel", &id.to_string()], "root");
+    assert!(String::from_utf8_lossy(&again.stderr).contains("error[book.not_found]"), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(status(&s)["bookings"].as_array().unwrap().is_empty());
 }

@@ -2,6 +2,7 @@
 //! files and printed output, so tests can call it directly.
 
 pub mod audit;
+pub mod book;
 pub mod compare;
 pub mod estop;
 pub mod experiment;

@@ -22,11 +22,16 @@
 //!   warnings at `warn_s` left; an admin extends or ends a turn. Each turn's
 //!   end is reported ([`Happening::TurnEnded`]) so that the handler resets
 //!   the rig before the next holder gets it.
+//! - **Bookings** (`cmd/book`, admins): during a booking only its person
+//!   (and admins) may hold the lease; whoever else holds it when the
+//!   booking begins has their turn ended, the line waits (the booked person
+//!   is let through from any place in it), and resumes when the booking ends
+//!   (which also ends the booked person's holding).
 
 use std::time::{Instant, SystemTime};
 
 use fingerlab_proto::validate::LeaseCmd;
-use fingerlab_proto::{Command, ErrorCode, Interface, LeaseState, ProtoError, QueueEntry, Role};
+use fingerlab_proto::{Booking, Command, ErrorCode, Interface, LeaseState, ProtoError, QueueEntry, Role};
 use serde::{Deserialize, Serialize};
 
 use crate::auth::Caller;
@@ -52,10 +57,35 @@ pub(super) struct Waiting {
     last_seen: Instant,
 }
 
-/// Who waits for the lease, first first.
+/// Who waits for the lease, first first, and the rig's bookings.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Line {
     waiting: Vec<Waiting>,
+    booked: Vec<Slot>,
+    /// The last booking number given (numbers never repeat, so a stale cancel cannot hit another).
+    last_booking: u64,
+}
+
+/// A booking as it is kept (`<data_dir>/lease-queue.json`, beside the line).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(super) struct Slot {
+    id: u64,
+    name: String,
+    from_unix_ms: u64,
+    to_unix_ms: u64,
+    by: String,
+    /// Whether its beginning was announced.
+    #[serde(default)]
+    began: bool,
+}
+
+/// Milliseconds since the Unix epoch.
+fn ms(t: SystemTime) -> u64 {
+    t.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
+
+fn rfc3339(unix_ms: u64) -> String {
+    humantime::format_rfc3339_seconds(SystemTime::UNIX_EPOCH + std::time::Duration::from_millis(unix_ms)).to_string()
 }
 
 /// A place in line as it is kept on disk (`<data_dir>/lease-queue.json`), so
@@ -134,6 +164,10 @@ pub(super) enum TurnEnd {
     EndedBy(String),
     /// Someone took the lease over (described).
     TakenOverBy(String),
+    /// A booking for someone else began (their name).
+    Booked(String),
+    /// The holder's booking ended.
+    BookingOver,
 }
 
 /// What the lease's time did, for the handler to announce and act on.
@@ -147,6 +181,10 @@ pub(super) enum Happening {
     Warning { holder: String, left_s: f64 },
     /// `who` lost their place in line (no news within the timeout).
     LeftLine { who: String },
+    /// The booking for `name` began.
+    BookingBegan { name: String, until: String },
+    /// The booking for `name` ended.
+    BookingEnded { name: String },
 }
 
 fn refuse(code: ErrorCode, message: impl Into<String>) -> ProtoError {
@@ -186,6 +224,70 @@ impl Line {
         self.waiting.first().filter(|w| !w.who.same_holder(caller))
     }
 
+    /// The booking on at `wall`.
+    fn booking_at(&self, wall: SystemTime) -> Option<&Slot> {
+        let t = ms(wall);
+        self.booked.iter().find(|b| b.from_unix_ms <= t && t < b.to_unix_ms)
+    }
+
+    /// Books the rig for `name` from `from` to `to` (checked by
+    /// `validate::book`): refused if it is over already or overlaps another.
+    pub(super) fn book(&mut self, name: &str, from: SystemTime, to: SystemTime, by: &str, wall: SystemTime) -> Result<u64, ProtoError> {
+        let (from, to) = (ms(from), ms(to));
+        if to <= ms(wall) {
+            return Err(refuse(ErrorCode::Invalid("book.in_the_past"), format!("the window ends at {}, which is past", rfc3339(to))).field("to"));
+        }
+        if let Some(b) = self.booked.iter().find(|b| b.from_unix_ms < to && from < b.to_unix_ms) {
+            return Err(refuse(
+                ErrorCode::BookOverlap,
+                format!(
+                    "the rig is booked for {} from {} to {} (booking {}): cancel it or choose another window",
+                    b.name,
+                    rfc3339(b.from_unix_ms),
+                    rfc3339(b.to_unix_ms),
+                    b.id
+                ),
+            ));
+        }
+        let id = self.last_booking.max(self.booked.iter().map(|b| b.id).max().unwrap_or(0)) + 1;
+        self.last_booking = id;
+        self.booked.push(Slot { id, name: name.into(), from_unix_ms: from, to_unix_ms: to, by: by.into(), began: false });
+        self.booked.sort_by_key(|b| b.from_unix_ms);
+        Ok(id)
+    }
+
+    /// Cancels booking `id`; its name.
+    pub(super) fn cancel(&mut self, id: u64) -> Result<String, ProtoError> {
+        let k = self.booked.iter().position(|b| b.id == id).ok_or_else(|| refuse(ErrorCode::BookNotFound, format!("there is no booking {id}")))?;
+        Ok(self.booked.remove(k).name)
+    }
+
+    /// The bookings as the `state` stream shows them.
+    pub(super) fn bookings(&self, wall: SystemTime) -> Vec<Booking> {
+        let now = ms(wall);
+        self.booked
+            .iter()
+            .map(|b| Booking {
+                id: b.id,
+                for_name: b.name.clone(),
+                from: rfc3339(b.from_unix_ms),
+                to: rfc3339(b.to_unix_ms),
+                active: b.from_unix_ms <= now && now < b.to_unix_ms,
+                by: b.by.clone(),
+            })
+            .collect()
+    }
+
+    /// The bookings as they are kept on disk.
+    pub(super) fn saved_bookings(&self) -> Vec<Slot> {
+        self.booked.clone()
+    }
+
+    /// The last booking number given (kept on disk beside the bookings).
+    pub(super) fn last_booking(&self) -> u64 {
+        self.last_booking
+    }
+
     /// The places as they are kept on disk.
     pub(super) fn saved(&self) -> Vec<SavedPlace> {
         self.waiting
@@ -203,7 +305,7 @@ impl Line {
     }
 
     /// A line read back from disk: each place is kept for a timeout from `now`.
-    pub(super) fn restored(places: Vec<SavedPlace>, now: Instant) -> Self {
+    pub(super) fn restored(places: Vec<SavedPlace>, booked: Vec<Slot>, last_booking: u64, now: Instant) -> Self {
         let waiting = places
             .into_iter()
             .map(|p| Waiting {
@@ -222,7 +324,7 @@ impl Line {
                 last_seen: now,
             })
             .collect();
-        Self { waiting }
+        Self { waiting, booked, last_booking }
     }
 }
 
@@ -247,6 +349,7 @@ impl LeasePolicy {
         cmd: Command,
         action: Option<LeaseCmd>,
         now: Instant,
+        wall: SystemTime,
     ) -> Result<Admission, ProtoError> {
         let held_by_other = self.live(lease, now).filter(|l| !l.holder.same_holder(caller)).map(|l| (l.holder.describe(), self.timeout_s - l.age_s(now)));
         let may_take = role == Role::Admin || !self.tokens_required;
@@ -261,6 +364,17 @@ impl LeasePolicy {
                 return Ok(Admission { overrides: None, may_take });
             }
             _ => {}
+        }
+        if let Some(b) = line.booking_at(wall)
+            && cmd != Command::Estop
+            && role != Role::Admin
+            && caller.name != b.name
+            && action != Some(LeaseCmd::Release)
+        {
+            return Err(refuse(
+                ErrorCode::LeaseReserved,
+                format!("the rig is booked for {} until {}: join the line (action \"queue\") for after the booking", b.name, rfc3339(b.to_unix_ms)),
+            ));
         }
         if let Some((holder, left)) = &held_by_other {
             if cmd != Command::Estop && !take {
@@ -278,6 +392,8 @@ impl LeasePolicy {
                 ));
             }
         } else if let Some(first) = line.ahead_of(caller)
+            // during a booking the line waits: its person goes first
+            && line.booking_at(wall).is_none()
             && self.live(lease, now).is_none()
             && cmd != Command::Estop
             && !take
@@ -316,7 +432,7 @@ impl LeasePolicy {
                 if let Some(l) = lease.as_ref().filter(|l| l.holder.same_holder(caller)) {
                     happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Released });
                     *lease = None;
-                    self.next(lease, line, now, happenings);
+                    self.next(lease, line, now, wall, happenings);
                 }
                 return Ok(LeaseAction::Released);
             }
@@ -339,7 +455,13 @@ impl LeasePolicy {
                     return Ok(LeaseAction::Held);
                 }
                 let free = self.live(lease.as_ref(), now).is_none();
-                if free && line.ahead_of(caller).is_none() {
+                // during a booking only its person (or an admin) is given a free lease
+                let booking = line.booking_at(wall).map(|b| b.name == caller.name || role == Role::Admin);
+                let first = match booking {
+                    Some(mine) => mine,
+                    None => line.ahead_of(caller).is_none(),
+                };
+                if free && first {
                     line.waiting.retain(|w| !w.who.same_holder(caller));
                     return Ok(LeaseAction::Held);
                 }
@@ -380,7 +502,7 @@ impl LeasePolicy {
                 if let Some(l) = lease.take() {
                     happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::EndedBy(caller.describe()) });
                 }
-                self.next(lease, line, now, happenings);
+                self.next(lease, line, now, wall, happenings);
                 return Ok(LeaseAction::Ended);
             }
             LeaseCmd::Acquire | LeaseCmd::Renew => {}
@@ -400,6 +522,7 @@ impl LeasePolicy {
         caller: &Caller,
         role: Role,
         now: Instant,
+        wall: SystemTime,
         happenings: &mut Vec<Happening>,
     ) {
         if cmd == Command::Estop {
@@ -415,36 +538,75 @@ impl LeasePolicy {
             happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
         }
         line.waiting.retain(|w| !w.who.same_holder(caller));
-        *lease = Some(self.turn_for(caller.clone(), role, now));
+        *lease = Some(self.turn_for(caller.clone(), role, now, line, wall));
     }
 
-    fn turn_for(&self, holder: Caller, role: Role, now: Instant) -> Lease {
-        let turn_ends = self.turns().then(|| now + std::time::Duration::from_secs_f64(self.turn_s));
+    /// A new holding: a turn of `turn_s` (turns on), at most to the end of
+    /// the booking it is held in.
+    fn turn_for(&self, holder: Caller, role: Role, now: Instant, line: &Line, wall: SystemTime) -> Lease {
+        let booking_left = line.booking_at(wall).map(|b| std::time::Duration::from_millis(b.to_unix_ms.saturating_sub(ms(wall))));
+        let turn = self.turns().then(|| std::time::Duration::from_secs_f64(self.turn_s));
+        let length = match (turn, booking_left) {
+            (Some(t), Some(b)) => Some(t.min(b)),
+            (t, b) => t.or(b),
+        };
+        let turn_ends = length.map(|d| now + d);
         // warnings already inside a turn shorter than them are not given
-        let warned = self.warn_s.iter().filter(|w| self.turns() && **w >= self.turn_s).count();
+        let length_s = length.map_or(f64::INFINITY, |d| d.as_secs_f64());
+        let warned = self.warn_s.iter().filter(|w| length.is_some() && **w >= length_s).count();
         Lease { holder, role, last_seen: now, turn_ends, warned }
     }
 
-    /// A free lease to the first in line, if anyone waits.
-    fn next(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant, happenings: &mut Vec<Happening>) {
+    /// A free lease to the first in line, if anyone waits; during a booking,
+    /// only to its person, from wherever they are in line.
+    fn next(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant, wall: SystemTime, happenings: &mut Vec<Happening>) {
         if lease.is_some() || line.waiting.is_empty() {
             return;
         }
-        let w = line.waiting.remove(0);
+        let k = match line.booking_at(wall) {
+            Some(b) => match line.waiting.iter().position(|w| w.who.name == b.name) {
+                Some(k) => k,
+                None => return,
+            },
+            None => 0,
+        };
+        let w = line.waiting.remove(k);
         happenings.push(Happening::Granted { holder: w.who.describe(), name: w.who.name.clone() });
-        *lease = Some(self.turn_for(w.who, w.role, now));
+        *lease = Some(self.turn_for(w.who, w.role, now, line, wall));
     }
 
-    /// What time did (the handler calls it at 1 Hz): turns that ran out or
-    /// went silent end, warnings fall due, silent places in line are freed,
-    /// and a free lease goes to the first in line. Without turns and with
-    /// nobody waiting, a lapsed lease stays its holder's to renew.
-    pub(super) fn tick(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant) -> Vec<Happening> {
+    /// What time did (the handler calls it at 1 Hz, and before each
+    /// command): bookings that ended or began, turns that ran out or went
+    /// silent end, warnings fall due, silent places in line are freed, and a
+    /// free lease goes to the next in line. Without turns and with nobody
+    /// waiting, a lapsed lease stays its holder's to renew.
+    pub(super) fn tick(&self, lease: &mut Option<Lease>, line: &mut Line, now: Instant, wall: SystemTime) -> Vec<Happening> {
         let mut out = vec![];
         let gone: Vec<String> =
             line.waiting.iter().filter(|w| now.saturating_duration_since(w.last_seen).as_secs_f64() >= self.timeout_s).map(|w| w.who.describe()).collect();
         line.waiting.retain(|w| now.saturating_duration_since(w.last_seen).as_secs_f64() < self.timeout_s);
         out.extend(gone.into_iter().map(|who| Happening::LeftLine { who }));
+        // bookings over: the booked holding ends with them
+        let t = ms(wall);
+        for b in line.booked.iter().filter(|b| b.to_unix_ms <= t) {
+            out.push(Happening::BookingEnded { name: b.name.clone() });
+            if let Some(l) = lease.as_ref().filter(|l| l.holder.name == b.name && l.role != Role::Admin) {
+                out.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::BookingOver });
+                *lease = None;
+            }
+        }
+        line.booked.retain(|b| b.to_unix_ms > t);
+        // a booking on: announced once; whoever else holds the lease gives it up
+        if let Some(b) = line.booked.iter_mut().find(|b| b.from_unix_ms <= t && t < b.to_unix_ms && !b.began) {
+            b.began = true;
+            out.push(Happening::BookingBegan { name: b.name.clone(), until: rfc3339(b.to_unix_ms) });
+        }
+        if let Some(b) = line.booking_at(wall) {
+            if let Some(l) = lease.as_ref().filter(|l| l.holder.name != b.name && l.role != Role::Admin) {
+                out.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Booked(b.name.clone()) });
+                *lease = None;
+            }
+        }
         if let Some(l) = lease.as_mut() {
             let left = l.turn_left_s(now);
             if left.is_some_and(|t| t <= 0.0) {
@@ -462,7 +624,7 @@ impl LeasePolicy {
                 }
             }
         }
-        self.next(lease, line, now, &mut out);
+        self.next(lease, line, now, wall, &mut out);
         out
     }
 
@@ -529,13 +691,13 @@ mod tests {
     /// `caller` sends `cmd` (with `action` for cmd/lease) at `now`, and the rig changes as the handler would change it.
     fn send(p: &LeasePolicy, rig: &mut Rig, caller: &Caller, cmd: Command, action: Option<LeaseCmd>, now: Instant) -> Result<Option<LeaseAction>, ProtoError> {
         let role = caller.role.unwrap_or(Role::Viewer);
-        let admission = p.admit(rig.lease.as_ref(), &rig.line, caller, role, cmd, action, now)?;
+        let admission = p.admit(rig.lease.as_ref(), &rig.line, caller, role, cmd, action, now, SystemTime::now())?;
         let done = match action {
             Some(a) => Some(p.act(&mut rig.lease, &mut rig.line, caller, role, a, &admission, now, SystemTime::now(), &mut rig.said)?),
             None => None,
         };
         if done.is_none_or(LeaseAction::holds) {
-            p.grant(&mut rig.lease, &mut rig.line, cmd, caller, role, now, &mut rig.said);
+            p.grant(&mut rig.lease, &mut rig.line, cmd, caller, role, now, SystemTime::now(), &mut rig.said);
         }
         Ok(done)
     }
@@ -578,10 +740,10 @@ mod tests {
         let mut rig = Rig::default();
         send(&TOKENS, &mut rig, &me, Command::Gains, None, t0).unwrap();
         for other in [anonymous("root@vm", Interface::Http, "vm"), anonymous("root@vm", Interface::Zenoh, "pc"), person("root@vm", Role::Operator)] {
-            let e = TOKENS.admit(rig.lease.as_ref(), &rig.line, &other, Role::Operator, Command::Gains, None, t0).unwrap_err();
+            let e = TOKENS.admit(rig.lease.as_ref(), &rig.line, &other, Role::Operator, Command::Gains, None, t0, SystemTime::now()).unwrap_err();
             assert_eq!(e.code, ErrorCode::LeaseHeld, "{other:?}");
         }
-        assert!(TOKENS.admit(rig.lease.as_ref(), &rig.line, &me, Role::Operator, Command::Gains, None, t0).is_ok());
+        assert!(TOKENS.admit(rig.lease.as_ref(), &rig.line, &me, Role::Operator, Command::Gains, None, t0, SystemTime::now()).is_ok());
     }
 
     #[test]
@@ -602,7 +764,7 @@ mod tests {
         let (ada, bob) = (person("ada", Role::Operator), person("bob", Role::Operator));
         let mut rig = Rig::default();
         send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
-        let a = TOKENS.admit(rig.lease.as_ref(), &rig.line, &bob, Role::Operator, Command::Estop, None, t0).unwrap();
+        let a = TOKENS.admit(rig.lease.as_ref(), &rig.line, &bob, Role::Operator, Command::Estop, None, t0, SystemTime::now()).unwrap();
         assert_eq!(a.overrides.as_deref(), Some("ada via zenoh"));
         send(&TOKENS, &mut rig, &bob, Command::Estop, None, t0).unwrap();
         assert_eq!(holder(&TOKENS, &rig, t0), Some("ada".into()));
@@ -712,7 +874,7 @@ mod tests {
         send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Queue), t1).unwrap();
         // ada goes silent: at the tick after her timeout bob is given the lease, cyd stays in line
         let t2 = t0 + Duration::from_secs(10);
-        let said = TOKENS.tick(&mut rig.lease, &mut rig.line, t2);
+        let said = TOKENS.tick(&mut rig.lease, &mut rig.line, t2, SystemTime::now());
         assert_eq!(
             said,
             [
@@ -746,7 +908,7 @@ mod tests {
         let ada = person("ada", Role::Operator);
         let mut rig = Rig::default();
         send(&TOKENS, &mut rig, &ada, Command::Gains, None, t0).unwrap();
-        assert!(TOKENS.tick(&mut rig.lease, &mut rig.line, t0 + Duration::from_secs(30)).is_empty());
+        assert!(TOKENS.tick(&mut rig.lease, &mut rig.line, t0 + Duration::from_secs(30), SystemTime::now()).is_empty());
         assert_eq!(send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), t0 + Duration::from_secs(31)).unwrap(), Some(LeaseAction::Held));
     }
 
@@ -766,7 +928,7 @@ mod tests {
             // both keep in touch
             send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at(s)).unwrap();
             send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at(s)).ok();
-            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at(s)));
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at(s), SystemTime::now()));
         }
         assert_eq!(
             said,
@@ -797,7 +959,7 @@ mod tests {
             let at = t0 + Duration::from_secs(s);
             send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at).unwrap();
             send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at).unwrap();
-            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at));
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at, SystemTime::now()));
         }
         assert_eq!(said.len(), 2, "both warnings: {said:?}");
         assert_eq!(send(&TURNS, &mut rig, &root, Command::Lease, Some(LeaseCmd::Extend { seconds: 60 }), t1).unwrap(), Some(LeaseAction::Extended));
@@ -810,7 +972,7 @@ mod tests {
             let at = t0 + Duration::from_secs(s);
             send(&TURNS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), at).unwrap();
             send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at).unwrap();
-            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at));
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at, SystemTime::now()));
         }
         assert_eq!(said, [Happening::Warning { holder: "ada via zenoh".into(), left_s: 30.0 }]);
         rig.said.clear();
@@ -839,10 +1001,84 @@ mod tests {
         send(&TOKENS, &mut rig, &anon, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
         let saved = rig.line.saved();
         let text = serde_json::to_string(&saved).unwrap();
-        let back = Line::restored(serde_json::from_str(&text).unwrap(), t0);
+        let back = Line::restored(serde_json::from_str(&text).unwrap(), vec![], 0, t0);
         assert_eq!(back.saved(), saved);
         assert_eq!(back.position(&ada), Some(0));
         assert_eq!(back.position(&anon), Some(1));
         assert!(!text.contains("token\""), "{text}");
+    }
+
+    #[test]
+    fn a_booking_keeps_the_lease_for_its_person_and_the_line_resumes_after_it() {
+        let (t0, w0) = (Instant::now(), SystemTime::now());
+        let at = |k: u64| (t0 + Duration::from_secs(k), w0 + Duration::from_secs(k));
+        let (ada, bob, cyd, root) = (person("ada", Role::Operator), person("bob", Role::Operator), person("cyd", Role::Operator), person("root", Role::Admin));
+        let mut rig = Rig::default();
+        let id = rig.line.book("cyd", w0 + Duration::from_secs(10), w0 + Duration::from_secs(20), "root via zenoh", w0).unwrap();
+        // overlapping, or over already: refused
+        assert_eq!(rig.line.book("ada", w0 + Duration::from_secs(15), w0 + Duration::from_secs(30), "root", w0).unwrap_err().code, ErrorCode::BookOverlap);
+        assert_eq!(
+            rig.line.book("ada", w0 - Duration::from_secs(30), w0 - Duration::from_secs(20), "root", w0).unwrap_err().code,
+            ErrorCode::Invalid("book.in_the_past")
+        );
+        let mut said = vec![];
+        // ada holds before the booking, bob waits
+        let (n, w) = at(0);
+        let act = |rig: &mut Rig, who: &Caller, cmd: Command, action: Option<LeaseCmd>, (n, w): (Instant, SystemTime)| {
+            let role = who.role.unwrap();
+            let a = TURNS.admit(rig.lease.as_ref(), &rig.line, who, role, cmd, action, n, w)?;
+            let done = match action {
+                Some(x) => Some(TURNS.act(&mut rig.lease, &mut rig.line, who, role, x, &a, n, w, &mut rig.said)?),
+                None => None,
+            };
+            if done.is_none_or(LeaseAction::holds) {
+                TURNS.grant(&mut rig.lease, &mut rig.line, cmd, who, role, n, w, &mut rig.said);
+            }
+            Ok::<_, ProtoError>(done)
+        };
+        act(&mut rig, &ada, Command::Gains, None, (n, w)).unwrap();
+        act(&mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), (n, w)).unwrap();
+        for k in 1..=10 {
+            let (n, w) = at(k);
+            act(&mut rig, &ada, Command::Lease, Some(LeaseCmd::Renew), (n, w)).ok();
+            act(&mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), (n, w)).unwrap();
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, n, w));
+        }
+        // at 10 s the booking begins: ada's turn ends, bob is not given the lease
+        assert_eq!(
+            said,
+            [
+                Happening::BookingBegan { name: "cyd".into(), until: rfc3339(ms(w0 + Duration::from_secs(20))) },
+                Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Booked("cyd".into()) },
+            ]
+        );
+        assert!(rig.lease.is_none());
+        let e = act(&mut rig, &bob, Command::Gains, None, at(11)).unwrap_err();
+        assert_eq!(e.code, ErrorCode::LeaseReserved);
+        assert!(e.message.contains("booked for cyd until"), "{}", e.message);
+        // an admin may; an emergency stop passes
+        assert!(act(&mut rig, &ada, Command::Estop, None, at(11)).is_ok());
+        // cyd takes it: a holding to the end of the booking (shorter than a turn)
+        act(&mut rig, &cyd, Command::Gains, None, at(11)).unwrap();
+        assert_eq!(TURNS.state(rig.lease.as_ref(), at(11).0).unwrap().turn_left_s, Some(9.0));
+        said.clear();
+        for k in 12..=20 {
+            let (n, w) = at(k);
+            act(&mut rig, &cyd, Command::Lease, Some(LeaseCmd::Renew), (n, w)).ok();
+            act(&mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), (n, w)).unwrap();
+            said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, n, w));
+        }
+        // the booking ends: cyd's holding with it, and bob (first in line) is next
+        assert!(said.contains(&Happening::BookingEnded { name: "cyd".into() }), "{said:?}");
+        assert!(said.contains(&Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{said:?}");
+        assert_eq!(holder(&TURNS, &rig, at(20).0), Some("bob".into()));
+        assert!(rig.line.bookings(at(20).1).is_empty());
+        // cancelling
+        let id2 = rig.line.book("ada", w0 + Duration::from_secs(100), w0 + Duration::from_secs(200), "root", w0).unwrap();
+        assert!(id2 > id);
+        assert_eq!(rig.line.bookings(w0)[0].for_name, "ada");
+        assert_eq!(rig.line.cancel(id2).unwrap(), "ada");
+        assert_eq!(rig.line.cancel(id2).unwrap_err().code, ErrorCode::BookNotFound);
+        let _ = root;
     }
 }

@@ -18,7 +18,7 @@ use std::time::{Instant, SystemTime};
 use crossbeam_channel::Sender;
 use fingerlab_control::{Gains, Method, Trajectory};
 pub use fingerlab_proto::Command;
-use fingerlab_proto::validate::{self, LeaseCmd, RunCmd};
+use fingerlab_proto::validate::{self, BookCmd, LeaseCmd, RunCmd};
 use fingerlab_proto::{EventMsg, GainsMsg, Interface, LoopStats, ProtoError, ReferenceInfo, Reply, Role, SCHEMA, SafetyState, StateMsg, StatusMsg};
 
 use crate::audit::{AuditLog, AuditQuery};
@@ -125,7 +125,10 @@ impl Handler {
             book: RunBook::default(),
             safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
             lease: None,
-            line: Line::restored(load_line(&config.data_dir), Instant::now()),
+            line: {
+                let (places, bookings, last_booking) = load_line(&config.data_dir);
+                Line::restored(places, bookings, last_booking, Instant::now())
+            },
             scheduling: None,
         };
         Self {
@@ -200,9 +203,9 @@ impl Handler {
     /// in line freed, the lease handed to the next), then the state.
     pub fn tick(&self) {
         let mut state = self.lock();
-        let before = state.line.saved();
+        let before = (state.line.saved(), state.line.saved_bookings());
         let st = &mut *state;
-        let happenings = self.lease_policy().tick(&mut st.lease, &mut st.line, Instant::now());
+        let happenings = self.lease_policy().tick(&mut st.lease, &mut st.line, Instant::now(), SystemTime::now());
         self.on_happenings(happenings, &mut state);
         self.save_line_if_changed(&before, &state);
         self.publish_state(&state);
@@ -226,6 +229,8 @@ impl Handler {
                         TurnEnd::TimeUp => "used the whole turn".to_string(),
                         TurnEnd::EndedBy(admin) => format!("had the turn ended by {admin}"),
                         TurnEnd::TakenOverBy(who) => format!("had the lease taken over by {who}"),
+                        TurnEnd::Booked(name) => format!("gave way to the booking for {name}"),
+                        TurnEnd::BookingOver => "reached the end of the booking".to_string(),
                     };
                     if turns {
                         self.emit("lease", Some("lease.turn_ended"), format!("the turn of {holder} ended: {holder} {how}"), None, state);
@@ -240,6 +245,18 @@ impl Handler {
                 }
                 Happening::Warning { holder, left_s } => {
                     self.emit("lease", Some("lease.turn_warning"), format!("the turn of {holder} ends in {left_s} s"), None, state);
+                }
+                Happening::BookingBegan { name, until } => {
+                    self.emit(
+                        "lease",
+                        Some("lease.booking_began"),
+                        format!("the rig is booked for {name} until {until}: only they (and admins) may take the lease"),
+                        None,
+                        state,
+                    );
+                }
+                Happening::BookingEnded { name } => {
+                    self.emit("lease", Some("lease.booking_ended"), format!("the booking for {name} ended; the line resumes"), None, state);
                 }
                 Happening::LeftLine { who } => {
                     self.emit(
@@ -279,14 +296,14 @@ impl Handler {
         self.emit("lease", Some("lease.reset"), format!("the rig is reset after the turn of {after}: {}", done.join(", ")), seq, state);
     }
 
-    fn save_line_if_changed(&self, before: &[lease::SavedPlace], state: &State) {
-        let now = state.line.saved();
-        if now.as_slice() == before {
+    fn save_line_if_changed(&self, before: &(Vec<lease::SavedPlace>, Vec<lease::Slot>), state: &State) {
+        let now = (state.line.saved(), state.line.saved_bookings());
+        if &now == before {
             return;
         }
         let path = self.config.data_dir.join(LINE_FILE);
         let tmp = path.with_extension("json.tmp");
-        let body = serde_json::json!({"schema": SCHEMA, "queue": now});
+        let body = serde_json::json!({"schema": SCHEMA, "queue": now.0, "bookings": now.1, "last_booking": state.line.last_booking()});
         let written = std::fs::create_dir_all(&self.config.data_dir)
             .and_then(|()| std::fs::write(&tmp, serde_json::to_vec_pretty(&body).unwrap_or_default()))
             .and_then(|()| std::fs::rename(&tmp, &path));
@@ -308,6 +325,7 @@ impl Handler {
             safety: s.safety.clone(),
             lease: self.lease_policy().state(s.lease.as_ref(), Instant::now()),
             queue: self.lease_policy().queue(s.lease.as_ref(), &s.line, Instant::now(), SystemTime::now()),
+            bookings: s.line.bookings(SystemTime::now()),
             timing: LoopStats {
                 rate_hz: self.config.rate_hz,
                 steps: self.shared.steps.load(Ordering::Relaxed),
@@ -419,7 +437,7 @@ impl Handler {
             validate::reference(payload, limit)
         });
         let mut state = self.lock();
-        let line_before = state.line.saved();
+        let line_before = (state.line.saved(), state.line.saved_bookings());
         let result = self.apply(cmd, payload, parsed, caller, &mut state);
         self.save_line_if_changed(&line_before, &state);
         self.audit_line(cmd.name(), caller, payload.len(), result.as_ref().err(), &state);
@@ -528,11 +546,15 @@ impl Handler {
         // out or went silent ends (and the rig is reset) before this command
         let policy = self.lease_policy();
         let st = &mut *state;
-        let happened = policy.tick(&mut st.lease, &mut st.line, Instant::now());
+        let happened = policy.tick(&mut st.lease, &mut st.line, Instant::now(), SystemTime::now());
         self.on_happenings(happened, state);
+        if cmd == Command::Book {
+            // a booking is an admin's, and takes no lease
+            return self.book(validate::book(payload)?, caller, state).map(Some);
+        }
         let was_waiting = state.line.contains(caller);
         let lease_cmd = if cmd == Command::Lease { Some(validate::lease(payload)?) } else { None };
-        let admission = policy.admit(state.lease.as_ref(), &state.line, caller, role, cmd, lease_cmd, Instant::now())?;
+        let admission = policy.admit(state.lease.as_ref(), &state.line, caller, role, cmd, lease_cmd, Instant::now(), SystemTime::now())?;
         let mut happenings = vec![];
         // 3. validate and apply
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
@@ -586,6 +608,7 @@ impl Handler {
                 self.emit("estop", Some("safety.estop"), format!("emergency stop from {}", caller.describe()), seq, state);
                 None
             }
+            Command::Book => None, // answered above: it takes no lease
             Command::Lease => {
                 let st = &mut *state;
                 let action = lease_cmd.unwrap_or(LeaseCmd::Acquire);
@@ -653,8 +676,35 @@ impl Handler {
         };
         // 4. the caller now holds (or renews) the lease
         let st = &mut *state;
-        policy.grant(&mut st.lease, &mut st.line, cmd, caller, role, Instant::now(), &mut happenings);
+        policy.grant(&mut st.lease, &mut st.line, cmd, caller, role, Instant::now(), SystemTime::now(), &mut happenings);
         self.on_happenings(happenings, state);
+        Ok(data)
+    }
+
+    /// `cmd/book`: a booking added or cancelled; one that is on already takes effect at once.
+    fn book(&self, b: BookCmd, caller: &Caller, state: &mut State) -> Result<serde_json::Value, ProtoError> {
+        let data = match b {
+            BookCmd::Add { for_name, from, to } => {
+                let id = state.line.book(&for_name, from, to, &caller.describe(), SystemTime::now())?;
+                let (f, t) = (humantime::format_rfc3339_seconds(from), humantime::format_rfc3339_seconds(to));
+                self.emit(
+                    "lease",
+                    Some("lease.booked"),
+                    format!("{} booked the rig for {for_name} from {f} to {t} (booking {id})", caller.describe()),
+                    None,
+                    state,
+                );
+                serde_json::json!({"id": id})
+            }
+            BookCmd::Cancel { id } => {
+                let name = state.line.cancel(id)?;
+                self.emit("lease", Some("lease.booking_cancelled"), format!("{} cancelled booking {id} for {name}", caller.describe()), None, state);
+                serde_json::json!({"id": id})
+            }
+        };
+        let st = &mut *state;
+        let happened = self.lease_policy().tick(&mut st.lease, &mut st.line, Instant::now(), SystemTime::now());
+        self.on_happenings(happened, state);
         Ok(data)
     }
 
@@ -744,12 +794,20 @@ impl Handler {
 }
 
 /// The line as the last server left it (`<data_dir>/lease-queue.json`); none if there is no file or it cannot be read.
-fn load_line(data_dir: &std::path::Path) -> Vec<lease::SavedPlace> {
+fn load_line(data_dir: &std::path::Path) -> (Vec<lease::SavedPlace>, Vec<lease::Slot>, u64) {
     #[derive(serde::Deserialize)]
     struct Saved {
         queue: Vec<lease::SavedPlace>,
+        #[serde(default)]
+        bookings: Vec<lease::Slot>,
+        #[serde(default)]
+        last_booking: u64,
     }
-    std::fs::read(data_dir.join(LINE_FILE)).ok().and_then(|b| serde_json::from_slice::<Saved>(&b).ok()).map(|s| s.queue).unwrap_or_default()
+    std::fs::read(data_dir.join(LINE_FILE))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Saved>(&b).ok())
+        .map(|s| (s.queue, s.bookings, s.last_booking))
+        .unwrap_or_default()
 }
 
 /// The reads of an archive of recordings (`runs/**`, `snapshots/**`): `rest`

@@ -58,6 +58,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(post_lease))
         .routes(routes!(post_fault))
         .routes(routes!(post_calibrate))
+        .routes(routes!(post_book))
         .routes(routes!(get_rigs))
         .routes(routes!(get_status))
         .routes(routes!(get_session))
@@ -184,6 +185,17 @@ async fn post_lease(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<
     responses((status = 200, body = Reply), (status = 400, body = Reply), (status = 403, body = Reply)))]
 async fn post_fault(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
     command(app, peer, headers, body, Command::Fault).await
+}
+
+/// Book the rig for one person and a time window, or cancel a booking (zenoh `cmd/book`; admins). During a
+/// booking only its person (and admins) may take the lease; the line resumes after it.
+#[utoipa::path(post, path = "/api/v1/book", tag = "commands",
+    request_body(content = Object, content_type = "application/json",
+        description = "`{\"schema\":1,\"action\":\"add\",\"for\":\"ada\",\"from\":\"2026-12-18T15:00:00Z\",\"to\":\"2026-12-18T15:30:00Z\"}` or `{\"schema\":1,\"action\":\"cancel\",\"id\":1}`"),
+    security(("bearer" = [])),
+    responses((status = 200, body = Reply, description = "booked (or cancelled): `{id}`"), (status = 400, body = Reply), (status = 401, body = Reply), (status = 403, body = Reply), (status = 404, body = Reply), (status = 409, body = Reply)))]
+async fn post_book(State(app): State<AppState>, ConnectInfo(peer): ConnectInfo<SocketAddr>, headers: HeaderMap, body: Body) -> Response {
+    command(app, peer, headers, body, Command::Book).await
 }
 
 /// Calibrate the camera's base direction from the newest frame, the finger at 0 kPa (zenoh `cmd/calibrate`).

@@ -114,6 +114,7 @@ pub fn state_of(m: &RunManifest, rig: &str, speed: f64) -> StateMsg {
         safety: SafetyState { state: "ok".into(), reason: None, code: None, trips: 0 },
         lease: None,
         queue: vec![],
+        bookings: vec![],
         timing: LoopStats {
             // the rate the samples go out at
             rate_hz: speed / m.dt_s,
