@@ -213,6 +213,11 @@ impl Line {
         self.position(caller).is_some()
     }
 
+    /// How many wait.
+    pub(super) fn len(&self) -> usize {
+        self.waiting.len()
+    }
+
     /// Whether nobody waits.
     #[cfg(test)]
     pub(super) fn is_empty(&self) -> bool {
@@ -552,8 +557,7 @@ impl LeasePolicy {
         };
         let turn_ends = length.map(|d| now + d);
         // warnings already inside a turn shorter than them are not given
-        let length_s = length.map_or(f64::INFINITY, |d| d.as_secs_f64());
-        let warned = self.warn_s.iter().filter(|w| length.is_some() && **w >= length_s).count();
+        let warned = length.map_or(0, |d| self.warn_s.iter().filter(|w| **w >= d.as_secs_f64()).count());
         Lease { holder, role, last_seen: now, turn_ends, warned }
     }
 
@@ -616,7 +620,7 @@ impl LeasePolicy {
                 out.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
                 *lease = None;
             } else if let Some(left) = left {
-                let mut due: Vec<f64> = self.warn_s.to_vec();
+                let mut due = self.warn_s;
                 due.sort_by(|a, b| b.total_cmp(a));
                 while l.warned < due.len() && left <= due[l.warned] {
                     out.push(Happening::Warning { holder: l.holder.describe(), left_s: due[l.warned] });
@@ -1057,6 +1061,8 @@ mod tests {
         assert_eq!(e.code, ErrorCode::LeaseReserved);
         assert!(e.message.contains("booked for cyd until"), "{}", e.message);
         // an admin may; an emergency stop passes
+        let (n, w) = at(11);
+        assert!(TURNS.admit(rig.lease.as_ref(), &rig.line, &root, Role::Admin, Command::Gains, None, n, w).is_ok());
         assert!(act(&mut rig, &ada, Command::Estop, None, at(11)).is_ok());
         // cyd takes it: a holding to the end of the booking (shorter than a turn)
         act(&mut rig, &cyd, Command::Gains, None, at(11)).unwrap();
@@ -1079,6 +1085,5 @@ mod tests {
         assert_eq!(rig.line.bookings(w0)[0].for_name, "ada");
         assert_eq!(rig.line.cancel(id2).unwrap(), "ada");
         assert_eq!(rig.line.cancel(id2).unwrap_err().code, ErrorCode::BookNotFound);
-        let _ = root;
     }
 }

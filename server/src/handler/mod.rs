@@ -625,12 +625,12 @@ impl Handler {
                     }
                     LeaseAction::Held => None,
                     LeaseAction::Queued(position) => {
-                        let entry = policy.queue(state.lease.as_ref(), &state.line, Instant::now(), SystemTime::now()).into_iter().nth(position - 1);
+                        let line = policy.queue(state.lease.as_ref(), &state.line, Instant::now(), SystemTime::now());
                         if !was_waiting {
                             self.emit("lease", Some("lease.queued"), format!("{who} waits in line, number {position}"), seq, state);
                         }
-                        let expected = entry.and_then(|e| e.expected_wait_s);
-                        Some(serde_json::json!({"position": position, "waiting": state.line.saved().len(), "expected_wait_s": expected}))
+                        let expected = line.get(position - 1).and_then(|e| e.expected_wait_s);
+                        Some(serde_json::json!({"position": position, "waiting": line.len(), "expected_wait_s": expected}))
                     }
                     LeaseAction::Left => Some(serde_json::json!({"position": null})),
                     LeaseAction::Extended => {
@@ -646,7 +646,7 @@ impl Handler {
                 }
                 if done == LeaseAction::Held && action == LeaseCmd::Queue {
                     // nobody ahead: the lease is the caller's at once
-                    Some(serde_json::json!({"position": 0, "waiting": state.line.saved().len(), "expected_wait_s": 0.0}))
+                    Some(serde_json::json!({"position": 0, "waiting": state.line.len(), "expected_wait_s": 0.0}))
                 } else {
                     data
                 }
