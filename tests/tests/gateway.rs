@@ -19,6 +19,8 @@ use serde_json::{Value, json};
 use zenoh::Wait;
 
 const OPERATOR: &str = "ada-gateway-token";
+const OPERATOR2: &str = "bob-gateway-token";
+const ADMIN: &str = "root-gateway-token";
 
 /// A child killed when dropped.
 struct Proc(Child);
@@ -62,10 +64,14 @@ fn rig(dir: &Path, rig: &str, router_port: u16) -> ServerProc {
         format!(
             "rig = \"{rig}\"\nrate_hz = 200.0\nmeasurement = \"twin\"\ndata_dir = {:?}\n\
              [[tokens]]\nname = \"ada\"\nrole = \"operator\"\nsha256 = \"{}\"\n\
+             [[tokens]]\nname = \"bob\"\nrole = \"operator\"\nsha256 = \"{}\"\n\
+             [[tokens]]\nname = \"root\"\nrole = \"admin\"\nsha256 = \"{}\"\n\
              [zenoh]\nmode = \"client\"\nlisten = []\nconnect = [\"tcp/127.0.0.1:{router_port}\"]\n\
              [http]\nlisten = \"127.0.0.1:{http_port}\"\n",
             data.display().to_string(),
-            hash(OPERATOR)
+            hash(OPERATOR),
+            hash(OPERATOR2),
+            hash(ADMIN)
         ),
     )
     .unwrap();
@@ -168,6 +174,37 @@ fn a_lab_of_two_rigs_through_one_gateway() {
     let (code, r) = post(&gw, "/api/v1/rigs/finger2/gains", json!({"schema": 1, "kp": 5.0}), Some(OPERATOR));
     assert_eq!((code, r["code"].clone()), (400, json!("gain.kp_out_of_range")), "the rig's own refusal, with its status: {r}");
     assert_eq!(gw.get("/api/v1/rigs/finger2/status", None).json()["gains"]["kp"], -0.4, "refused writes changed nothing");
+
+    // the lease's line, its turns' admin actions and bookings through the gateway (cmd/lease, cmd/book),
+    // each caller proven to the rig as themselves
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/gains", json!({"schema": 1, "kp": -0.45}), Some(OPERATOR));
+    assert_eq!((code, r["ok"].clone()), (200, json!(true)), "{r}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/gains", json!({"schema": 1, "kp": -0.35}), Some(OPERATOR2));
+    assert_eq!((code, r["code"].clone()), (409, json!("lease.held")), "{r}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/lease", json!({"schema": 1, "action": "queue"}), Some(OPERATOR2));
+    assert_eq!((code, r["data"]["position"].clone()), (200, json!(1)), "{r}");
+    let s1 = gw.get("/api/v1/rigs/finger1/status", None).json();
+    assert_eq!((s1["lease"]["holder"].clone(), s1["queue"][0]["name"].clone()), (json!("ada"), json!("bob")), "{s1}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/lease", json!({"schema": 1, "action": "extend", "seconds": 60}), Some(OPERATOR2));
+    assert_eq!((code, r["code"].clone()), (403, json!("auth.forbidden")), "only an admin extends a turn: {r}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/lease", json!({"schema": 1, "action": "release"}), Some(OPERATOR));
+    assert_eq!(code, 200, "{r}");
+    let s1 = gw.get("/api/v1/rigs/finger1/status", None).json();
+    assert_eq!((s1["lease"]["holder"].clone(), s1["queue"].clone()), (json!("bob"), json!([])), "bob, next in line, holds finger1: {s1}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/gains", json!({"schema": 1, "kp": -0.35}), Some(OPERATOR2));
+    assert_eq!((code, r["ok"].clone()), (200, json!(true)), "{r}");
+    let at = |from_now_s: u64| humantime::format_rfc3339_seconds(std::time::SystemTime::now() + Duration::from_secs(from_now_s)).to_string();
+    let booking = json!({"schema": 1, "action": "add", "for": "ada", "from": at(3600), "to": at(7200)});
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/book", booking.clone(), Some(OPERATOR));
+    assert_eq!((code, r["code"].clone()), (403, json!("auth.forbidden")), "an operator may not book: {r}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/book", booking, Some(ADMIN));
+    assert_eq!(code, 200, "{r}");
+    let b = gw.get("/api/v1/rigs/finger1/status", None).json()["bookings"].clone();
+    assert_eq!((b[0]["for"].clone(), b[0]["active"].clone(), b.as_array().map(Vec::len)), (json!("ada"), json!(false), Some(1)), "{b}");
+    let (code, r) = post(&gw, "/api/v1/rigs/finger1/book", json!({"schema": 1, "action": "cancel", "id": b[0]["id"].clone()}), Some(ADMIN));
+    assert_eq!(code, 200, "{r}");
+    assert_eq!(gw.get("/api/v1/rigs/finger1/status", None).json()["bookings"], json!([]));
+    assert_eq!(gw.get("/api/v1/rigs/finger2/status", None).json()["queue"], json!([]), "finger2 is another rig");
 
     // a run on finger2 driven through the gateway; its stream gap-free
     let mut ws = stream_at(gport, "/api/v1/rigs/finger2/stream?rate_hz=1000&frame_hz=20");

@@ -3,6 +3,7 @@
 // and subscribe to its changes; nothing else in the page is shared between
 // views.
 
+import type { Gate } from "./lease";
 import type { Limits, SessionInfo, StateMsg } from "./types";
 
 type Listener<T> = (value: T) => void;
@@ -24,9 +25,12 @@ export class App {
     this.limits = limits;
   }
 
-  /** Whether this page may send writes. */
+  /** What this page may do now and why not (src/lease.ts), as the session view last decided it. */
+  gate: Gate | null = null;
+
+  /** Whether this page may send writes now: an operator's token, and the lease is or may be its. */
   get canWrite(): boolean {
-    return this.session?.can_write ?? false;
+    return this.gate?.writes ?? false;
   }
 
   onState(f: Listener<StateMsg>): void {

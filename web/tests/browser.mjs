@@ -1,4 +1,4 @@
-// Browser tests of the dashboard (issues 5, 11, 17): headless Debian
+// Browser tests of the dashboard (issues 5, 11, 16, 17): headless Debian
 // Chromium through playwright-core against the real fingerlab-server on the
 // twin. Screenshots of the main views go to web/test-output/.
 //
@@ -18,10 +18,11 @@ import { mkdirSync, rmSync } from "node:fs";
 import { join } from "node:path";
 import assert from "node:assert/strict";
 import { chromium } from "playwright-core";
-import { OPERATOR, VIEWER, api, runToCompletion, startServer, status, waitFor, web } from "./harness.mjs";
+import { OPERATOR, OPERATOR2, VIEWER, api, runToCompletion, startServer, status, waitFor, web } from "./harness.mjs";
 import { securityTests, watchCsp } from "./security.mjs";
 import { layoutTests } from "./layout.mjs";
 import { labTests } from "./lab.mjs";
+import { sessionTests } from "./sessions.mjs";
 
 const chromiumBin = process.env.CHROMIUM ?? "/usr/bin/chromium";
 const out = join(web, "test-output");
@@ -290,6 +291,7 @@ test("the camera view shows the frames with the markers, and the twin's true ang
 securityTests(test, { browser, server, out });
 layoutTests(test, { page, out });
 labTests(test, { chromiumBin, launchArgs, out });
+sessionTests(test, { browser, out });
 
 const results = [];
 try {
@@ -306,7 +308,7 @@ try {
     }
   }
   // no token in the server's output
-  for (const t of [OPERATOR, VIEWER]) assert.ok(!server.printed().includes(t), `token ${t} in the server output`);
+  for (const t of [OPERATOR, OPERATOR2, VIEWER]) assert.ok(!server.printed().includes(t), `token ${t} in the server output`);
 } finally {
   await context.close();
   await browser.close();

@@ -37,16 +37,18 @@ export async function waitFor(what, f, timeoutMs = 20000) {
 
 export const hash = (t) => execFileSync(serverBin, ["hash-token", t]).toString().trim();
 
-/** The operator and viewer tokens every test server knows. */
+/** The operator (ada, bob) and viewer (vic) tokens every test server knows. */
 export const OPERATOR = "ada-token";
+export const OPERATOR2 = "bob-token";
 export const VIEWER = "vic-token";
 
 /**
  * The server on the twin: measured by the twin's model at `rate` Hz, or
  * (`camera`) through the camera process at its 30 frames/s. `dir` reuses a
- * folder (and its data) of an earlier server.
+ * folder (and its data) of an earlier server. `lease` sets `[lease]`
+ * (e.g. `{ timeout_s: 4, turn_s: 14, warn_s: [9, 5] }`).
  */
-export async function startServer({ camera = false, rate = 100, dir = null } = {}) {
+export async function startServer({ camera = false, rate = 100, dir = null, lease = null } = {}) {
   dir ??= mkdtempSync(join(tmpdir(), "fingerlab-browser-"));
   const [zport, hport] = [await freePort(), await freePort()];
   const config = join(dir, "server.toml");
@@ -54,7 +56,9 @@ export async function startServer({ camera = false, rate = 100, dir = null } = {
     config,
     `rig = "twin"\n${camera ? "" : `rate_hz = ${rate.toFixed(1)}\nmeasurement = "twin"\n`}data_dir = ${JSON.stringify(join(dir, "data"))}\n` +
       `[[tokens]]\nname = "ada"\nrole = "operator"\nsha256 = "${hash(OPERATOR)}"\n` +
+      `[[tokens]]\nname = "bob"\nrole = "operator"\nsha256 = "${hash(OPERATOR2)}"\n` +
       `[[tokens]]\nname = "vic"\nrole = "viewer"\nsha256 = "${hash(VIEWER)}"\n` +
+      (lease ? `[lease]\n${Object.entries(lease).map(([k, v]) => `${k} = ${JSON.stringify(v)}\n`).join("")}` : "") +
       `[zenoh]\nlisten = ["tcp/127.0.0.1:${zport}"]\n[http]\nlisten = "127.0.0.1:${hport}"\nweb_dir = ${JSON.stringify(join(web, "dist"))}\n`,
   );
   const child = spawn(serverBin, ["--config", config], { stdio: ["ignore", "pipe", "pipe"] });

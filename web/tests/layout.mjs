@@ -9,7 +9,7 @@ import assert from "node:assert/strict";
 import { waitFor } from "./harness.mjs";
 
 /** The panels that must not overlap, and the plots that must not overlap each other. */
-const PANELS = ["#top", "#session", "#live", "#camera", "#controls", "#events", "#runs"];
+const PANELS = ["#top", "#session", "#live", "#camera", "#line", "#controls", "#events", "#runs"];
 const PLOTS = ["#plot-angle", "#plot-pressure", "#plot-error", "#plot-compare"];
 
 /** Boxes in page coordinates (independent of the scroll position). */

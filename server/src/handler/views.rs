@@ -65,6 +65,12 @@ pub struct Limits {
     pub max_label_chars: usize,
     /// Largest reference upload (bytes).
     pub max_reference_bytes: usize,
+    /// A lease, or a place in line, is free again after this long without news from its holder (s): the dashboard renews within it.
+    pub lease_timeout_s: f64,
+    /// The length of a turn (s); 0: the rig has no turns (`[lease] turn_s`).
+    pub turn_s: f64,
+    /// The warnings before a turn ends (s left, `[lease] warn_s`): the dashboard shows a countdown past the first.
+    pub turn_warn_s: [f64; 2],
 }
 
 /// The scores of docs/MODEL.md §8 of a recorded run, against the measured angle and (twin) the true angle.
@@ -134,6 +140,9 @@ impl Handler {
             rate_hz: self.config.rate_hz,
             max_label_chars: MAX_LABEL_CHARS,
             max_reference_bytes: self.config.http.body_limit_bytes,
+            lease_timeout_s: self.config.lease.timeout_s,
+            turn_s: self.config.lease.turn_s,
+            turn_warn_s: self.config.lease.warn_s,
         }
     }
 }

@@ -1,14 +1,32 @@
 // Who this page is and who holds control: logging in with a token (kept for
-// the tab only), read-only mode without an operator token, the lease
-// holder, and taking the control lease.
+// the tab only), read-only mode without an operator token, the lease holder
+// and their turn's countdown, the line (join, leave, this page's place and
+// expected wait), the bookings, and — for every control that is disabled —
+// the reason, in one sentence (src/lease.ts decides it from the server's
+// state with the server's rules).
+//
+// While this page waits in line it sends `queue` again well within the
+// lease's timeout (`limits.lease_timeout_s`), so that its place is kept for
+// as long as the page is open; on a rig with turns it renews the lease it
+// holds the same way, so that an open page keeps its turn to the end and a
+// closed one goes silent. Without turns a held lease is renewed by writing,
+// as before.
 
 import { api, command, getJson, setToken, token } from "../api";
 import type { App } from "../app";
-import { byId, setText } from "../dom";
-import { showReply } from "../replies";
+import { byId, h, setText } from "../dom";
+import { clock, gate } from "../lease";
+import { showError, showReply } from "../replies";
 import type { SessionInfo, StateMsg } from "../types";
 
+/** How often the countdowns are redrawn between two states (ms). */
+const REDRAW_MS = 250;
+
 export class SessionView {
+  /** The newest state and when it arrived (performance.now()), to count down between states. */
+  private state: StateMsg | null = null;
+  private stateAt = 0;
+
   constructor(private app: App) {
     byId("login").addEventListener("submit", async (ev) => {
       ev.preventDefault();
@@ -25,10 +43,20 @@ export class SessionView {
     byId("take").addEventListener("click", async () => {
       // an admin takes control over; so may anyone on a rig without tokens
       const mayTake = app.session?.role === "admin" || app.session?.tokens_required === false;
-      showReply("run", await command("lease", JSON.stringify({ schema: 1, action: mayTake ? "take" : "acquire" })));
+      showReply("lease", await command("lease", JSON.stringify({ schema: 1, action: mayTake ? "take" : "acquire" })));
     });
-    app.onSession((s) => this.show(s));
-    app.onState((s) => this.lease(s));
+    byId("queue").addEventListener("click", async () => showReply("lease", await this.lease("queue")));
+    byId("leave").addEventListener("click", async () => showReply("lease", await this.lease("leave")));
+    byId("release").addEventListener("click", async () => showReply("lease", await this.lease("release")));
+    app.onSession(() => this.render());
+    app.onState((s) => {
+      this.state = s;
+      this.stateAt = performance.now();
+      this.render();
+    });
+    window.setInterval(() => this.render(), REDRAW_MS);
+    const every = Math.min(10, Math.max(1, app.limits.lease_timeout_s / 3)) * 1000;
+    window.setInterval(() => void this.keepAlive(), every);
   }
 
   /** Asks the server who this page is. */
@@ -36,22 +64,90 @@ export class SessionView {
     this.app.setSession(await getJson<SessionInfo>(api("session")));
   }
 
-  private show(s: SessionInfo): void {
-    const writable = s.can_write;
-    document.body.classList.toggle("readonly", !writable);
-    document
-      .querySelectorAll<HTMLInputElement | HTMLButtonElement | HTMLSelectElement>(".writes input, .writes button, .writes select, #estop")
-      .forEach((e) => (e.disabled = !writable));
+  private lease(action: string) {
+    return command("lease", JSON.stringify({ schema: 1, action }));
+  }
+
+  /** Keeps this page's place in line, and (a rig with turns) the lease it holds. */
+  private async keepAlive(): Promise<void> {
+    const g = this.app.gate;
+    if (!g) return;
+    let action: string | null = null;
+    if (g.position !== null) action = "queue";
+    else if (g.standing === "holder" && this.app.limits.turn_s > 0) action = "renew";
+    if (!action) return;
+    const r = await this.lease(action);
+    if (!r.ok) showError("lease", r);
+  }
+
+  /** The state as it stands now: the countdowns of the last state less the time since it came. */
+  private aged(): StateMsg | null {
+    const s = this.state;
+    if (!s) return null;
+    const e = (performance.now() - this.stateAt) / 1000;
+    const less = (v: number | null | undefined) => (v === null || v === undefined ? v : Math.max(0, v - e));
+    return {
+      ...s,
+      lease: s.lease ? { ...s.lease, expires_in_s: less(s.lease.expires_in_s) ?? 0, turn_left_s: less(s.lease.turn_left_s) } : s.lease,
+      queue: (s.queue ?? []).map((q) => ({ ...q, expected_wait_s: less(q.expected_wait_s) })),
+    };
+  }
+
+  private render(): void {
+    const session = this.app.session;
+    const s = this.aged();
+    const g = gate(session, s, this.app.limits.turn_warn_s);
+    this.app.gate = g;
+    if (session) this.who(session);
+    document.body.classList.toggle("readonly", !g.writes);
+    document.body.dataset.standing = g.standing;
+    document.querySelectorAll<HTMLInputElement | HTMLButtonElement | HTMLSelectElement>(".writes input, .writes button, .writes select").forEach((e) => (e.disabled = !g.writes));
+    byId<HTMLButtonElement>("estop").disabled = !g.estop;
+    const buttons: [string, boolean][] = [["take", g.take], ["queue", g.queue], ["leave", g.leave], ["release", g.release]];
+    for (const [id, on] of buttons) byId<HTMLButtonElement>(id).disabled = !on;
+    byId("take").textContent = g.takeOver ? "Take control over" : "Take control";
+    setText("why", g.why);
+    byId("why").classList.toggle("warn", g.warning);
+    document.body.dataset.warning = g.warning ? "1" : "";
+    setText("controls-why", g.writes ? "" : g.why);
+    const l = s?.lease ?? null;
+    const left = l?.turn_left_s;
+    setText("turn-left", l && left != null ? clock(left) : "–");
+    setText("lease", l ? `control: ${l.description} (${l.role}${left != null ? `, ${clock(left)} left` : `, ${Math.round(l.expires_in_s)} s`})` : "control: free");
+    if (s) this.line(s, session?.client ?? null);
+  }
+
+  private who(s: SessionInfo): void {
     const who = s.role ? `${s.description} (${s.role})` : s.refusal === "auth.bad_token" ? "token refused" : "viewer";
-    setText("role", writable ? `operating as ${who}` : `read-only: ${who}`);
+    setText("role", s.can_write ? `operating as ${who}` : `read-only: ${who}`);
     const loggedIn = !!token();
     byId("logout-btn").hidden = !loggedIn;
     byId("token").hidden = loggedIn;
     byId("login-btn").hidden = loggedIn;
   }
 
-  private lease(s: StateMsg): void {
-    const l = s.lease;
-    setText("lease", l ? `control: ${l.description} (${l.role}, ${Math.round(l.expires_in_s)} s)` : "control: free");
+  /** The line and the bookings, as text nodes. */
+  private line(s: StateMsg, me: string | null): void {
+    const queue = s.queue ?? [];
+    const list = byId("queue-list");
+    list.replaceChildren(
+      ...queue.map((q) =>
+        h(
+          "li",
+          { data: { testid: "queue-entry", name: q.name }, className: q.name === me ? "me" : "" },
+          `${q.description}`,
+          q.expected_wait_s != null ? ` — expected in about ${clock(q.expected_wait_s)}` : "",
+          q.name === me ? " (you)" : "",
+        ),
+      ),
+    );
+    setText("queue-empty", queue.length ? "" : "nobody waits");
+    const bookings = s.bookings ?? [];
+    byId("bookings-list").replaceChildren(
+      ...bookings.map((b) =>
+        h("li", { data: { testid: "booking", id: String(b.id) }, className: b.active ? "now" : "" }, `#${b.id} ${b.for}: ${b.from} → ${b.to}`, b.active ? " (now)" : ""),
+      ),
+    );
+    setText("bookings-empty", bookings.length ? "" : "no bookings");
   }
 }

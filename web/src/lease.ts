@@ -1,0 +1,102 @@
+// What this page may do now, and why not, from who it is (`/api/v1/session`)
+// and the rig's state (`lease`, `queue`, `bookings`): the same rules the
+// server applies (server/src/handler/lease.rs), so that a control is only
+// enabled when the server would accept it, and a disabled one says why
+// (docs/ARCHITECTURE.md, Control lease). The server still decides: a write
+// sent anyway is refused there with its code.
+
+import type { SessionInfo, StateMsg } from "./types";
+
+/** Where this page stands. */
+export type Standing = "viewer" | "holder" | "free" | "queued" | "held" | "booked" | "waiting-line";
+
+export interface Gate {
+  standing: Standing;
+  /** Method, gains, reference and run controls. */
+  writes: boolean;
+  /** The emergency stop: always honoured for anyone who may write. */
+  estop: boolean;
+  /** "Take control": acquire a free lease, or (admins; anyone without tokens) take it over. */
+  take: boolean;
+  /** Whether "take" takes over from someone else (an admin's `take`) rather than acquiring. */
+  takeOver: boolean;
+  queue: boolean;
+  leave: boolean;
+  release: boolean;
+  /** One sentence: what this page can do, or why its controls are disabled. */
+  why: string;
+  /** This page's place in line (1 = next), or null. */
+  position: number | null;
+  /** This page holds a turn that is past its first warning (`limits.turn_warn_s`). */
+  warning: boolean;
+}
+
+/** Seconds as `m:ss` (or `h:mm:ss`). */
+export function clock(seconds: number): string {
+  const s = Math.max(0, Math.round(seconds));
+  const h = Math.floor(s / 3600);
+  const m = Math.floor((s % 3600) / 60);
+  const ss = String(s % 60).padStart(2, "0");
+  return h > 0 ? `${h}:${String(m).padStart(2, "0")}:${ss}` : `${m}:${ss}`;
+}
+
+const ordinalPlace = (p: number) => `number ${p} in line`;
+
+/**
+ * What this page may do, given who it is and the state (both as last
+ * heard); `warnS` are the rig's warnings before a turn ends (s left).
+ */
+export function gate(session: SessionInfo | null, state: StateMsg | null, warnS: number[] = []): Gate {
+  const none = { writes: false, estop: false, take: false, takeOver: false, queue: false, leave: false, release: false, position: null, warning: false };
+  if (!session || !session.can_write) {
+    const why = !session
+      ? "Connecting to the rig…"
+      : session.role === "viewer"
+        ? "You are a viewer: you see the rig, the line and who holds control, but cannot change anything. Log in with an operator token to take part."
+        : session.refusal === "auth.bad_token"
+          ? "Your token was refused: log in again with a valid operator token to control the rig."
+          : "You are not logged in: log in with an operator token to control the rig.";
+    return { ...none, standing: "viewer", why };
+  }
+  const me = session.client;
+  const admin = session.role === "admin";
+  const mayTake = admin || !session.tokens_required;
+  const lease = state?.lease ?? null;
+  const queue = state?.queue ?? [];
+  const booking = (state?.bookings ?? []).find((b) => b.active) ?? null;
+  const place = queue.find((q) => q.name === me) ?? null;
+  const position = place ? place.position : null;
+  const inLine = position !== null;
+  const line = { queue: !inLine, leave: inLine, position };
+  const mine = lease !== null && lease.holder === me;
+  const live = lease !== null && lease.expires_in_s > 0;
+  const turnLeft = (s: number | null | undefined) => (s === null || s === undefined ? "" : ` (${clock(s)} left of the turn)`);
+
+  if (mine && (live || queue.length === 0)) {
+    const left = lease.turn_left_s;
+    const warning = left != null && warnS.some((w) => left <= w);
+    const why = left != null ? `You hold control: ${clock(left)} left of your turn.${warning ? " Your turn ends soon: the rig is then reset for the next in line." : ""}` : "You hold control.";
+    return { ...none, standing: "holder", writes: true, estop: true, release: true, why, warning };
+  }
+  const wait = place?.expected_wait_s != null ? `, expected in about ${clock(place.expected_wait_s)}` : "";
+  const yourPlace = inLine ? ` You are ${ordinalPlace(position)}${wait}.` : " Join the line to be next.";
+  if (booking && booking.for !== me && !admin) {
+    const why = `The rig is booked for ${booking.for} until ${booking.to}: only they (and admins) may control it now.${inLine ? ` You are ${ordinalPlace(position)} for after the booking.` : " Join the line for after the booking."}`;
+    return { ...none, ...line, standing: "booked", estop: true, why };
+  }
+  if (live && !mine) {
+    const takeHint = mayTake ? (admin ? " As an admin you may take control over." : " You may take control over.") : "";
+    const why = `Not your turn: ${lease.description} holds control${turnLeft(lease.turn_left_s)}.${yourPlace}${takeHint}`;
+    return { ...none, ...line, standing: inLine ? "queued" : "held", estop: true, take: mayTake, takeOver: mayTake, why };
+  }
+  // the lease is free (or lapsed): while people wait, it goes to the first of them
+  const first = queue[0] ?? null;
+  if (first && first.name !== me) {
+    const why = `Control is free, but ${first.description} is next in line.${yourPlace}`;
+    return { ...none, ...line, standing: inLine ? "queued" : "waiting-line", estop: true, take: mayTake, takeOver: mayTake, why };
+  }
+  if (first) {
+    return { ...none, ...line, standing: "queued", estop: true, why: "You are first in line: control is yours in a moment." };
+  }
+  return { ...none, ...line, queue: false, standing: "free", writes: true, estop: true, take: true, why: "Control is free: take it, or your first command takes it." };
+}

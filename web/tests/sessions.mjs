@@ -1,0 +1,134 @@
+// Browser test of remote-lab sessions (issue 16, item 5 and its browser
+// test): two pages with different operator tokens (ada, bob) and a viewer
+// against a real server with short turns. Ada takes control; bob's controls
+// are disabled and say why (ada holds control), he joins the line, sees his
+// place, expected wait and the countdown of ada's turn; the viewer sees the
+// line and the holder too. Both pages keep themselves alive past the lease's
+// 4 s timeout (ada's page renews her turn, bob's page his place in line), so
+// ada's turn runs to its end with both warnings, the rig is reset, and bob's
+// controls are enabled when his turn comes; a command from his page is then
+// accepted.
+
+import { rmSync } from "node:fs";
+import { join } from "node:path";
+import assert from "node:assert/strict";
+import { OPERATOR, OPERATOR2, VIEWER, api, startServer, status, waitFor } from "./harness.mjs";
+import { watchCsp } from "./security.mjs";
+
+const LEASE = { timeout_s: 4.0, turn_s: 16.0, warn_s: [10.0, 5.0] };
+const WRITES = ["start", "stop", "gains-apply", "method-apply", "preset-apply", "file", "gain-kp", "method"];
+
+/** `m:ss` as seconds. */
+const seconds = (text) => {
+  const m = /^(\d+):(\d\d)$/.exec(text.trim());
+  assert.ok(m, `not a countdown: '${text}'`);
+  return Number(m[1]) * 60 + Number(m[2]);
+};
+
+async function open(browser, base, token, who) {
+  const context = await browser.newContext({ viewport: { width: 1400, height: 1100 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(e.message));
+  await watchCsp(page);
+  await page.goto(base + "/");
+  await page.waitForSelector("body[data-ready='1']", { timeout: 20000 });
+  await page.fill("[data-testid=token]", token);
+  await page.click("#login-btn");
+  await waitFor(`${who} logged in`, async () => (await page.textContent("[data-testid=role]")).includes(who));
+  return { context, page, errors };
+}
+
+const standing = (page) => page.evaluate(() => document.body.dataset.standing);
+const why = (page) => page.textContent("[data-testid=why]");
+const events = (page) => page.textContent("[data-testid=events]");
+const queueNames = (page) => page.$$eval("[data-testid=queue-entry]", (li) => li.map((e) => [e.dataset.name, e.textContent]));
+
+export function sessionTests(test, { browser, out }) {
+  test("two operators: the second waits in line with its place and countdown shown, and gets control when the first's turn ends", async () => {
+    const srv = await startServer({ lease: LEASE });
+    const pages = [];
+    try {
+      const ada = await open(browser, srv.base, OPERATOR, "ada");
+      const bob = await open(browser, srv.base, OPERATOR2, "bob");
+      const vic = await open(browser, srv.base, VIEWER, "vic");
+      pages.push(ada, bob, vic);
+      const [pa, pb, pv] = [ada.page, bob.page, vic.page];
+      assert.equal(await standing(pa), "free");
+      assert.equal(await standing(pv), "viewer");
+      assert.match(await why(pv), /viewer/);
+
+      // ada takes control: her page says so and counts her turn down
+      await pa.click("[data-testid=take]");
+      await waitFor("ada holds control", async () => (await standing(pa)) === "holder");
+      assert.match(await why(pa), /You hold control: \d+:\d\d left of your turn/);
+      assert.ok(seconds(await pa.textContent("[data-testid=turn-left]")) <= LEASE.turn_s);
+      for (const id of WRITES) assert.ok(!(await pa.isDisabled(`[data-testid=${id}]`)), `${id} disabled for the holder`);
+
+      // bob's controls are disabled, and say why: ada holds control
+      await waitFor("bob sees ada's lease", async () => (await standing(pb)) === "held");
+      for (const id of WRITES) assert.ok(await pb.isDisabled(`[data-testid=${id}]`), `${id} enabled for bob while ada holds control`);
+      assert.ok(!(await pb.isDisabled("[data-testid=estop]")), "the emergency stop is always there for an operator");
+      assert.ok(await pb.isDisabled("[data-testid=take]"), "an operator cannot take control over");
+      assert.match(await why(pb), /^Not your turn: ada .* holds control \(\d+:\d\d left of the turn\)\. Join the line to be next\.$/);
+      assert.equal(await pb.textContent("[data-testid=controls-why]"), await why(pb));
+
+      // bob joins the line: his place, the expected wait and the countdown
+      await pb.click("[data-testid=queue-join]");
+      await waitFor("bob in line", async () => (await standing(pb)) === "queued");
+      assert.match(await why(pb), /You are number 1 in line, expected in about \d+:\d\d\./);
+      await waitFor("bob's place in his own list", async () => {
+        const q = await queueNames(pb);
+        return q.length === 1 && q[0][0] === "bob" && q[0][1].endsWith("(you)");
+      });
+      assert.ok(await pb.isDisabled("[data-testid=queue-join]") && !(await pb.isDisabled("[data-testid=queue-leave]")));
+      // observers see the line and who holds control
+      for (const [p, who] of [[pa, "ada"], [pv, "vic"]]) {
+        await waitFor(`bob in ${who}'s list`, async () => (await queueNames(p)).map((e) => e[0]).join() === "bob");
+      }
+      assert.match(await pv.textContent("[data-testid=lease]"), /^control: ada .*\(operator, \d+:\d\d left\)$/);
+      const c1 = seconds(await pb.textContent("[data-testid=turn-left]"));
+      await waitFor("bob's countdown of ada's turn going down", async () => seconds(await pb.textContent("[data-testid=turn-left]")) <= c1 - 2, 6000);
+      await pb.screenshot({ path: join(out, "8-in-line.png"), fullPage: true });
+
+      // past the lease's timeout both pages kept themselves alive: ada is warned, bob still in line
+      await waitFor("ada's first warning", async () => (await events(pa)).includes("lease.turn_warning"), 15000);
+      await waitFor("ada's page counting down her last seconds", async () => (await pa.evaluate(() => document.body.dataset.warning)) === "1", 5000);
+      assert.match(await why(pa), /Your turn ends soon/);
+      const mid = await status(srv.base);
+      assert.deepEqual([mid.lease?.holder, (mid.queue ?? []).map((q) => q.name)], ["ada", ["bob"]], "after the 4 s timeout ada still holds and bob waits");
+
+      // ada's turn runs out: bob's controls are enabled, ada's disabled, saying bob holds control
+      await waitFor("bob's turn", async () => (await standing(pb)) === "holder", 25000);
+      for (const id of WRITES) assert.ok(!(await pb.isDisabled(`[data-testid=${id}]`)), `${id} still disabled for bob in his turn`);
+      assert.match(await why(pb), /You hold control: \d+:\d\d left of your turn/);
+      assert.equal(await pb.textContent("[data-testid=controls-why]"), "");
+      await waitFor("ada sees bob's lease", async () => (await standing(pa)) === "held");
+      assert.match(await why(pa), /^Not your turn: bob .* holds control/);
+      for (const id of WRITES) assert.ok(await pa.isDisabled(`[data-testid=${id}]`), `${id} enabled for ada in bob's turn`);
+      const ev = await events(pa);
+      assert.ok((ev.match(/lease\.turn_warning/g) ?? []).length === 2, `both warnings: ${ev}`);
+      assert.match(ev, /lease\.turn_ended\]: the turn of ada .* used the whole turn/);
+      assert.match(ev, /lease\.reset\]/);
+      assert.match(ev, /lease\.granted\]: the lease is granted to bob/);
+      assert.equal((await queueNames(pv)).length, 0);
+
+      // a command from bob's page is accepted
+      const before = (await status(srv.base)).method;
+      const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
+      await pb.selectOption("[data-testid=method]", other);
+      await pb.click("[data-testid=method-apply]");
+      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 5000);
+      assert.equal((await status(srv.base)).lease.holder, "bob");
+      await pb.screenshot({ path: join(out, "9-turn-granted.png"), fullPage: true });
+      for (const p of pages) {
+        assert.deepEqual(p.errors, []);
+        assert.deepEqual(await p.page.evaluate(() => window.__csp), []);
+      }
+    } finally {
+      for (const p of pages) await p.context.close();
+      await srv.stop();
+      rmSync(srv.dir, { recursive: true, force: true });
+    }
+  });
+}
