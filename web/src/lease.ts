@@ -29,6 +29,8 @@ export interface Gate {
   position: number | null;
   /** This page holds a turn that is past its first warning (`limits.turn_warn_s`). */
   warning: boolean;
+  /** An admin's (anyone's without tokens) extend and end of the turn someone holds. */
+  manage: boolean;
 }
 
 /** Seconds as `m:ss` (or `h:mm:ss`). */
@@ -47,7 +49,7 @@ const ordinalPlace = (p: number) => `number ${p} in line`;
  * heard); `warnS` are the rig's warnings before a turn ends (s left).
  */
 export function gate(session: SessionInfo | null, state: StateMsg | null, warnS: number[] = []): Gate {
-  const none = { writes: false, estop: false, take: false, takeOver: false, queue: false, leave: false, release: false, position: null, warning: false };
+  const none = { writes: false, estop: false, take: false, takeOver: false, queue: false, leave: false, release: false, position: null, warning: false, manage: false };
   if (!session || !session.can_write) {
     const why = !session
       ? "Connecting to the rig…"
@@ -70,13 +72,14 @@ export function gate(session: SessionInfo | null, state: StateMsg | null, warnS:
   const line = { queue: !inLine, leave: inLine, position };
   const mine = lease !== null && lease.holder === me;
   const live = lease !== null && lease.expires_in_s > 0;
+  const manage = mayTake && live && lease.turn_left_s != null;
   const turnLeft = (s: number | null | undefined) => (s === null || s === undefined ? "" : ` (${clock(s)} left of the turn)`);
 
   if (mine && (live || queue.length === 0)) {
     const left = lease.turn_left_s;
     const warning = left != null && warnS.some((w) => left <= w);
     const why = left != null ? `You hold control: ${clock(left)} left of your turn.${warning ? " Your turn ends soon: the rig is then reset for the next in line." : ""}` : "You hold control.";
-    return { ...none, standing: "holder", writes: true, estop: true, release: true, why, warning };
+    return { ...none, standing: "holder", writes: true, estop: true, release: true, why, warning, manage };
   }
   const wait = place?.expected_wait_s != null ? `, expected in about ${clock(place.expected_wait_s)}` : "";
   const yourPlace = inLine ? ` You are ${ordinalPlace(position)}${wait}.` : " Join the line to be next.";
@@ -87,7 +90,7 @@ export function gate(session: SessionInfo | null, state: StateMsg | null, warnS:
   if (live && !mine) {
     const takeHint = mayTake ? (admin ? " As an admin you may take control over." : " You may take control over.") : "";
     const why = `Not your turn: ${lease.description} holds control${turnLeft(lease.turn_left_s)}.${yourPlace}${takeHint}`;
-    return { ...none, ...line, standing: inLine ? "queued" : "held", estop: true, take: mayTake, takeOver: mayTake, why };
+    return { ...none, ...line, standing: inLine ? "queued" : "held", estop: true, take: mayTake, takeOver: mayTake, why, manage };
   }
   // the lease is free (or lapsed): while people wait, it goes to the first of them
   const first = queue[0] ?? null;

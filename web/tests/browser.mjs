@@ -18,7 +18,7 @@ import { mkdirSync, rmSync } from "node:fs";
 import { join } from "node:path";
 import assert from "node:assert/strict";
 import { chromium } from "playwright-core";
-import { OPERATOR, OPERATOR2, VIEWER, api, runToCompletion, startServer, status, waitFor, web } from "./harness.mjs";
+import { ADMIN, OPERATOR, OPERATOR2, VIEWER, api, runToCompletion, startServer, status, waitFor, web } from "./harness.mjs";
 import { securityTests, watchCsp } from "./security.mjs";
 import { layoutTests } from "./layout.mjs";
 import { labTests } from "./lab.mjs";
@@ -308,7 +308,7 @@ try {
     }
   }
   // no token in the server's output
-  for (const t of [OPERATOR, OPERATOR2, VIEWER]) assert.ok(!server.printed().includes(t), `token ${t} in the server output`);
+  for (const t of [OPERATOR, OPERATOR2, VIEWER, ADMIN]) assert.ok(!server.printed().includes(t), `token ${t} in the server output`);
 } finally {
   await context.close();
   await browser.close();

@@ -37,8 +37,9 @@ export async function waitFor(what, f, timeoutMs = 20000) {
 
 export const hash = (t) => execFileSync(serverBin, ["hash-token", t]).toString().trim();
 
-/** The operator (ada, bob) and viewer (vic) tokens every test server knows. */
+/** The operator (ada, bob), viewer (vic) and admin (root) tokens every test server knows. */
 export const OPERATOR = "ada-token";
+export const ADMIN = "root-token";
 export const OPERATOR2 = "bob-token";
 export const VIEWER = "vic-token";
 
@@ -58,6 +59,7 @@ export async function startServer({ camera = false, rate = 100, dir = null, leas
       `[[tokens]]\nname = "ada"\nrole = "operator"\nsha256 = "${hash(OPERATOR)}"\n` +
       `[[tokens]]\nname = "bob"\nrole = "operator"\nsha256 = "${hash(OPERATOR2)}"\n` +
       `[[tokens]]\nname = "vic"\nrole = "viewer"\nsha256 = "${hash(VIEWER)}"\n` +
+      `[[tokens]]\nname = "root"\nrole = "admin"\nsha256 = "${hash(ADMIN)}"\n` +
       (lease ? `[lease]\n${Object.entries(lease).map(([k, v]) => `${k} = ${JSON.stringify(v)}\n`).join("")}` : "") +
       `[zenoh]\nlisten = ["tcp/127.0.0.1:${zport}"]\n[http]\nlisten = "127.0.0.1:${hport}"\nweb_dir = ${JSON.stringify(join(web, "dist"))}\n`,
   );

@@ -7,12 +7,12 @@
 // 4 s timeout (ada's page renews her turn, bob's page his place in line), so
 // ada's turn runs to its end with both warnings, the rig is reset, and bob's
 // controls are enabled when his turn comes; a command from his page is then
-// accepted.
+// accepted; an admin's page extends his turn and ends it.
 
 import { rmSync } from "node:fs";
 import { join } from "node:path";
 import assert from "node:assert/strict";
-import { OPERATOR, OPERATOR2, VIEWER, api, startServer, status, waitFor } from "./harness.mjs";
+import { ADMIN, OPERATOR, OPERATOR2, VIEWER, api, startServer, status, waitFor } from "./harness.mjs";
 import { watchCsp } from "./security.mjs";
 
 const LEASE = { timeout_s: 4.0, turn_s: 16.0, warn_s: [10.0, 5.0] };
@@ -52,8 +52,9 @@ export function sessionTests(test, { browser, out }) {
       const ada = await open(browser, srv.base, OPERATOR, "ada");
       const bob = await open(browser, srv.base, OPERATOR2, "bob");
       const vic = await open(browser, srv.base, VIEWER, "vic");
-      pages.push(ada, bob, vic);
-      const [pa, pb, pv] = [ada.page, bob.page, vic.page];
+      const root = await open(browser, srv.base, ADMIN, "root");
+      pages.push(ada, bob, vic, root);
+      const [pa, pb, pv, pr] = [ada.page, bob.page, vic.page, root.page];
       assert.equal(await standing(pa), "free");
       assert.equal(await standing(pv), "viewer");
       assert.match(await why(pv), /viewer/);
@@ -121,6 +122,16 @@ export function sessionTests(test, { browser, out }) {
       await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 5000);
       assert.equal((await status(srv.base)).lease.holder, "bob");
       await pb.screenshot({ path: join(out, "9-turn-granted.png"), fullPage: true });
+
+      // an admin's page extends bob's turn, then ends it (operators are not offered either)
+      assert.ok((await pb.isHidden("[data-testid=extend]")) && (await pb.isHidden("[data-testid=end-turn]")), "an operator is offered an admin's actions");
+      await waitFor("root's page offers extend", async () => !(await pr.isHidden("[data-testid=extend]")));
+      const left = seconds(await pb.textContent("[data-testid=turn-left]"));
+      await pr.click("[data-testid=extend]");
+      await waitFor("bob's turn 5 min longer", async () => seconds(await pb.textContent("[data-testid=turn-left]")) >= left + 290, 5000);
+      await pr.click("[data-testid=end-turn]");
+      await waitFor("bob's turn ended by root", async () => (await standing(pb)) === "free", 5000);
+      await waitFor("the end in the events", async () => /lease\.turn_ended\]: the turn of bob .* had the turn ended by root/.test(await events(pb)), 5000);
       for (const p of pages) {
         assert.deepEqual(p.errors, []);
         assert.deepEqual(await p.page.evaluate(() => window.__csp), []);

@@ -19,6 +19,9 @@ import { clock, gate } from "../lease";
 import { showError, showReply } from "../replies";
 import type { SessionInfo, StateMsg } from "../types";
 
+/** What an admin's "Extend" adds to the turn someone holds (s). */
+const EXTEND_S = 300;
+
 /** How often the countdowns are redrawn between two states (ms). */
 const REDRAW_MS = 250;
 
@@ -48,6 +51,10 @@ export class SessionView {
     byId("queue").addEventListener("click", async () => showReply("lease", await this.lease("queue")));
     byId("leave").addEventListener("click", async () => showReply("lease", await this.lease("leave")));
     byId("release").addEventListener("click", async () => showReply("lease", await this.lease("release")));
+    byId("extend").addEventListener("click", async () =>
+      showReply("lease", await command("lease", JSON.stringify({ schema: 1, action: "extend", seconds: EXTEND_S }))),
+    );
+    byId("end-turn").addEventListener("click", async () => showReply("lease", await this.lease("end")));
     app.onSession(() => this.render());
     app.onState((s) => {
       this.state = s;
@@ -105,6 +112,7 @@ export class SessionView {
     byId<HTMLButtonElement>("estop").disabled = !g.estop;
     const buttons: [string, boolean][] = [["take", g.take], ["queue", g.queue], ["leave", g.leave], ["release", g.release]];
     for (const [id, on] of buttons) byId<HTMLButtonElement>(id).disabled = !on;
+    for (const id of ["extend", "end-turn"]) byId(id).hidden = !g.manage;
     byId("take").textContent = g.takeOver ? "Take control over" : "Take control";
     setText("why", g.why);
     byId("why").classList.toggle("warn", g.warning);
