@@ -555,11 +555,15 @@ pub struct RecorderConfig {
     pub camera_frames_hz: f64,
     /// Seconds of samples kept for a trip snapshot (`data/snapshots/`; 0: no snapshots; at most 60).
     pub trip_snapshot_s: f64,
+    /// Trip snapshots kept: after each one the oldest beyond this many are
+    /// removed, so that a rig that trips again and again cannot fill its disk
+    /// (0: keep all).
+    pub keep_snapshots: usize,
 }
 
 impl Default for RecorderConfig {
     fn default() -> Self {
-        Self { flush_interval_s: 0.5, mcap: true, camera_frames_hz: 0.0, trip_snapshot_s: 10.0 }
+        Self { flush_interval_s: 0.5, mcap: true, camera_frames_hz: 0.0, trip_snapshot_s: 10.0, keep_snapshots: 100 }
     }
 }
 

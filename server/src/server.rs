@@ -186,7 +186,7 @@ impl Server {
             Some(rx) => {
                 let (tx, ctl) = crossbeam_channel::bounded(16);
                 handler.set_snapshots(tx);
-                let ring = Snapshots::new(&cfg.data_dir, cfg.recorder.trip_snapshot_s, dt, cfg.recorder.mcap);
+                let ring = Snapshots::new(&cfg.data_dir, cfg.recorder.trip_snapshot_s, dt, cfg.recorder.mcap).keeping(cfg.recorder.keep_snapshots);
                 Some(std::thread::Builder::new().name("snapshots".into()).spawn(move || ring.run(rx, ctl))?)
             }
             None => None,

@@ -48,6 +48,8 @@ pub struct Snapshots {
     ring: VecDeque<Telemetry>,
     keep: usize,
     mcap: bool,
+    /// How many snapshots are kept on disk (0: all).
+    retain: usize,
     /// Snapshots written since start (their folders).
     pub written: Vec<PathBuf>,
 }
@@ -56,7 +58,38 @@ impl Snapshots {
     /// A ring of `seconds` at the loop period `dt_s`, written under `<data_dir>/snapshots`.
     pub fn new(data_dir: &Path, seconds: f64, dt_s: f64, mcap: bool) -> Self {
         let keep = ((seconds / dt_s).round() as usize).max(1);
-        Self { dir: data_dir.join("snapshots"), ring: VecDeque::with_capacity(keep), keep, mcap, written: vec![] }
+        Self { dir: data_dir.join("snapshots"), ring: VecDeque::with_capacity(keep), keep, mcap, retain: 0, written: vec![] }
+    }
+
+    /// Keeps at most `n` snapshots on disk (`recorder.keep_snapshots`; 0: all).
+    pub fn keeping(mut self, n: usize) -> Self {
+        self.retain = n;
+        self
+    }
+
+    /// Removes the oldest snapshots beyond `retain`. Only folders this
+    /// thread names are touched (`<stamp>-<code>`, whose time stamp sorts
+    /// oldest first, and that hold a manifest); anything else under
+    /// `snapshots/` is left alone.
+    fn prune(&self) -> std::io::Result<Vec<PathBuf>> {
+        if self.retain == 0 {
+            return Ok(vec![]);
+        }
+        let mut ours: Vec<(String, PathBuf)> = std::fs::read_dir(&self.dir)?
+            .flatten()
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+            .filter_map(|e| Some((e.file_name().into_string().ok()?, e.path())))
+            .filter(|(name, path)| is_snapshot_name(name) && path.join("manifest.json").is_file())
+            .collect();
+        if ours.len() <= self.retain {
+            return Ok(vec![]);
+        }
+        ours.sort_by(|a, b| snapshot_order(&a.0).cmp(&snapshot_order(&b.0)));
+        let gone: Vec<PathBuf> = ours.drain(..ours.len() - self.retain).map(|(_, p)| p).collect();
+        for p in &gone {
+            std::fs::remove_dir_all(p)?;
+        }
+        Ok(gone)
     }
 
     fn push(&mut self, t: Telemetry) {
@@ -84,6 +117,11 @@ impl Snapshots {
                             Ok(dir) => {
                                 tracing::warn!("safety trip: the last {} steps are in {}", self.ring.len(), dir.display());
                                 self.written.push(dir);
+                                match self.prune() {
+                                    Ok(gone) if !gone.is_empty() => tracing::info!("removed {} old trip snapshots (recorder.keep_snapshots = {})", gone.len(), self.retain),
+                                    Ok(_) => {}
+                                    Err(e) => tracing::error!("cannot remove old trip snapshots: {e}"),
+                                }
                             }
                             Err(e) => tracing::error!("cannot write the trip snapshot: {e}"),
                         }
@@ -144,6 +182,26 @@ impl Snapshots {
     }
 }
 
+/// Whether `name` is a folder name [`Snapshots::write`] gives: a UTC time
+/// stamp `YYYYMMDDTHHMMSSZ`, `-`, the trip's code (and `-<n>` when taken).
+fn is_snapshot_name(name: &str) -> bool {
+    let b = name.as_bytes();
+    b.len() > 17
+        && b[..8].iter().all(u8::is_ascii_digit)
+        && b[8] == b'T'
+        && b[9..15].iter().all(u8::is_ascii_digit)
+        && b[15] == b'Z'
+        && b[16] == b'-'
+        && b[17..].iter().all(|c| c.is_ascii_alphanumeric() || *c == b'_' || *c == b'-')
+}
+
+/// A snapshot folder's place in time: its stamp, then the `-<n>` a second
+/// trip in the same second was given (codes never hold a `-`).
+fn snapshot_order(name: &str) -> (&str, u64) {
+    let n = name.rsplit_once('-').filter(|(head, _)| head.len() > 16).and_then(|(_, n)| n.parse().ok()).unwrap_or(1);
+    (&name[..16], n)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,5 +250,38 @@ mod tests {
         let mcap = run_mcap::read(&std::fs::read(dir.join("run.mcap")).unwrap()).unwrap();
         assert_eq!(mcap.rows, Row::all(&table).unwrap());
         assert!((mcap.events[0].run_t_s - 0.99).abs() < 1e-9);
+    }
+
+    #[test]
+    fn only_the_newest_snapshots_are_kept_and_nothing_else_is_touched() {
+        let data = tempfile::tempdir().unwrap();
+        let dir = data.path().join("snapshots");
+        let ours = [
+            "20261218T100000Z-safety_camera_lost",
+            "20261218T100000Z-safety_camera_lost-2",
+            "20261218T100000Z-safety_camera_lost-10",
+            "20261217T235959Z-safety_deadline_missed",
+            "20261218T100001Z-safety_backend_silent",
+        ];
+        for name in ours {
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+            std::fs::write(dir.join(name).join("manifest.json"), "{}").unwrap();
+        }
+        // not the thread's: a folder of another name, one without a manifest, a file
+        std::fs::create_dir_all(dir.join("notes")).unwrap();
+        std::fs::write(dir.join("notes").join("manifest.json"), "{}").unwrap();
+        std::fs::create_dir_all(dir.join("20261201T000000Z-half_written")).unwrap();
+        std::fs::write(dir.join("20261201T000000Z-file"), "x").unwrap();
+        let snaps = Snapshots::new(data.path(), 1.0, 0.01, false).keeping(2);
+        let mut gone: Vec<String> = snaps.prune().unwrap().iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+        gone.sort();
+        assert_eq!(gone, [ours[3], ours[0], ours[1]].iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let mut left: Vec<String> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, ["20261201T000000Z-file", "20261201T000000Z-half_written", ours[2], ours[4], "notes"]);
+        // within the limit nothing goes; 0 keeps all
+        assert!(snaps.prune().unwrap().is_empty());
+        assert!(Snapshots::new(data.path(), 1.0, 0.01, false).keeping(0).prune().unwrap().is_empty());
+        assert!(!is_snapshot_name("20261218T100000Z") && !is_snapshot_name("2026121xT100000Z-a") && is_snapshot_name(ours[2]));
     }
 }

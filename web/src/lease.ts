@@ -44,6 +44,12 @@ export function clock(seconds: number): string {
 
 const ordinalPlace = (p: number) => `number ${p} in line`;
 
+/** An RFC 3339 time as `2026-12-18 15:30 UTC` (the server's bookings are UTC). */
+export function when(rfc3339: string): string {
+  const m = /^(\d{4}-\d\d-\d\d)T(\d\d:\d\d)(:\d\d)?(\.\d+)?Z$/.exec(rfc3339);
+  return m ? `${m[1]} ${m[2]} UTC` : rfc3339;
+}
+
 /**
  * What this page may do, given who it is and the state (both as last
  * heard); `warnS` are the rig's warnings before a turn ends (s left).
@@ -60,17 +66,21 @@ export function gate(session: SessionInfo | null, state: StateMsg | null, warnS:
           : "You are not logged in: log in with an operator token to control the rig.";
     return { ...none, standing: "viewer", why };
   }
-  const me = session.client;
   const admin = session.role === "admin";
   const mayTake = admin || !session.tokens_required;
+  // the server's `Caller::same_holder`: one token from any interface; without tokens, the same
+  // name from the same interface and host, which is what the description shows
+  const isMe = (e: { name?: string; holder?: string; description: string; authenticated: boolean }) =>
+    session.tokens_required ? e.authenticated && (e.name ?? e.holder) === session.client : !e.authenticated && e.description === session.description;
   const lease = state?.lease ?? null;
   const queue = state?.queue ?? [];
   const booking = (state?.bookings ?? []).find((b) => b.active) ?? null;
-  const place = queue.find((q) => q.name === me) ?? null;
+  const bookedForMe = booking !== null && booking.for === session.client;
+  const place = queue.find(isMe) ?? null;
   const position = place ? place.position : null;
   const inLine = position !== null;
   const line = { queue: !inLine, leave: inLine, position };
-  const mine = lease !== null && lease.holder === me;
+  const mine = lease !== null && isMe(lease);
   const live = lease !== null && lease.expires_in_s > 0;
   const manage = mayTake && live && lease.turn_left_s != null;
   const turnLeft = (s: number | null | undefined) => (s === null || s === undefined ? "" : ` (${clock(s)} left of the turn)`);
@@ -82,24 +92,33 @@ export function gate(session: SessionInfo | null, state: StateMsg | null, warnS:
     return { ...none, standing: "holder", writes: true, estop: true, release: true, why, warning, manage };
   }
   const wait = place?.expected_wait_s != null ? `, expected in about ${clock(place.expected_wait_s)}` : "";
-  const yourPlace = inLine ? ` You are ${ordinalPlace(position)}${wait}.` : " Join the line to be next.";
-  if (booking && booking.for !== me && !admin) {
-    const why = `The rig is booked for ${booking.for} until ${booking.to}: only they (and admins) may control it now.${inLine ? ` You are ${ordinalPlace(position)} for after the booking.` : " Join the line for after the booking."}`;
+  const join = queue.length ? ` Join the line (${queue.length} waiting).` : " Join the line to be next.";
+  const yourPlace = inLine ? ` You are ${ordinalPlace(position)}${wait}.` : join;
+  // during a booking only its person and admins may hold the lease; the line waits
+  if (booking && !bookedForMe && !admin) {
+    const why = `The rig is booked for ${booking.for} until ${when(booking.to)}: only they (and admins) may control it now.${inLine ? ` You are ${ordinalPlace(position)} for after the booking.` : " Join the line for after the booking."}`;
     return { ...none, ...line, standing: "booked", estop: true, why };
   }
-  if (live && !mine) {
+  if (live) {
     const takeHint = mayTake ? (admin ? " As an admin you may take control over." : " You may take control over.") : "";
     const why = `Not your turn: ${lease.description} holds control${turnLeft(lease.turn_left_s)}.${yourPlace}${takeHint}`;
     return { ...none, ...line, standing: inLine ? "queued" : "held", estop: true, take: mayTake, takeOver: mayTake, why, manage };
   }
+  if (booking) {
+    const why = bookedForMe
+      ? `The rig is booked for you until ${when(booking.to)}: take control, or your first command takes it.`
+      : `The rig is booked for ${booking.for} until ${when(booking.to)}; as an admin you may still take control (it is their time).`;
+    return { ...none, ...line, queue: false, leave: inLine, standing: "free", writes: true, estop: true, take: true, why };
+  }
   // the lease is free (or lapsed): while people wait, it goes to the first of them
   const first = queue[0] ?? null;
-  if (first && first.name !== me) {
-    const why = `Control is free, but ${first.description} is next in line.${yourPlace}`;
-    return { ...none, ...line, standing: inLine ? "queued" : "waiting-line", estop: true, take: mayTake, takeOver: mayTake, why };
+  if (first && !isMe(first)) {
+    const takeHint = mayTake ? (admin ? " As an admin you may take control before them." : " You may take control before them.") : "";
+    const why = `Control is free, but ${first.description} is next in line.${yourPlace}${takeHint}`;
+    return { ...none, ...line, standing: inLine ? "queued" : "waiting-line", estop: true, take: mayTake, why };
   }
   if (first) {
-    return { ...none, ...line, standing: "queued", estop: true, why: "You are first in line: control is yours in a moment." };
+    return { ...none, ...line, queue: false, standing: "queued", writes: true, estop: true, take: true, why: "You are first in line: control is yours (it comes to you within a second)." };
   }
   return { ...none, ...line, queue: false, standing: "free", writes: true, estop: true, take: true, why: "Control is free: take it, or your first command takes it." };
 }

@@ -7,7 +7,10 @@
 // 4 s timeout (ada's page renews her turn, bob's page his place in line), so
 // ada's turn runs to its end with both warnings, the rig is reset, and bob's
 // controls are enabled when his turn comes; a command from his page is then
-// accepted; an admin's page extends his turn and ends it.
+// accepted; an admin's page extends his turn and ends it. A second test: a
+// booking for bob — ada's page says the rig is booked for him and joins the
+// line for after it, bob's page drives the rig, and the line resumes with
+// ada when the booking ends.
 
 import { rmSync } from "node:fs";
 import { join } from "node:path";
@@ -132,6 +135,63 @@ export function sessionTests(test, { browser, out }) {
       await pr.click("[data-testid=end-turn]");
       await waitFor("bob's turn ended by root", async () => (await standing(pb)) === "free", 5000);
       await waitFor("the end in the events", async () => /lease\.turn_ended\]: the turn of bob .* had the turn ended by root/.test(await events(pb)), 5000);
+      for (const p of pages) {
+        assert.deepEqual(p.errors, []);
+        assert.deepEqual(await p.page.evaluate(() => window.__csp), []);
+      }
+    } finally {
+      for (const p of pages) await p.context.close();
+      await srv.stop();
+      rmSync(srv.dir, { recursive: true, force: true });
+    }
+  });
+
+  test("a booking: only the booked person's page may control the rig, the others say why and wait, the line resumes after it", async () => {
+    const srv = await startServer({ lease: LEASE });
+    const pages = [];
+    try {
+      const ada = await open(browser, srv.base, OPERATOR, "ada");
+      const bob = await open(browser, srv.base, OPERATOR2, "bob");
+      pages.push(ada, bob);
+      const [pa, pb] = [ada.page, bob.page];
+      await pa.click("[data-testid=take]");
+      await waitFor("ada holds control", async () => (await standing(pa)) === "holder");
+      // root books the rig for bob from 3 s to 9 s from now
+      const at = (s) => new Date(Math.round(Date.now() / 1000 + s) * 1000).toISOString().replace(/\.\d+Z$/, "Z");
+      const booked = await api(srv.base, "/api/v1/book", {
+        method: "POST",
+        headers: { "Content-Type": "application/json", Authorization: `Bearer ${ADMIN}` },
+        body: JSON.stringify({ schema: 1, action: "add", for: "bob", from: at(3), to: at(9) }),
+      });
+      assert.equal(booked.status, 200, JSON.stringify(booked.body));
+      for (const p of [pa, pb]) {
+        await waitFor("the booking listed", async () => /^#\d+ bob: \d{4}-\d\d-\d\d \d\d:\d\d UTC → .* UTC$/.test((await p.textContent("[data-testid=booking]")) ?? ""));
+      }
+      // it begins: ada's page says the rig is booked for bob, bob's page may control it
+      await waitFor("ada's page: booked for bob", async () => (await standing(pa)) === "booked", 10000);
+      assert.match(await why(pa), /^The rig is booked for bob until \d{4}-\d\d-\d\d \d\d:\d\d UTC: only they \(and admins\) may control it now\. Join the line for after the booking\.$/);
+      for (const id of WRITES) assert.ok(await pa.isDisabled(`[data-testid=${id}]`), `${id} enabled for ada during bob's booking`);
+      await waitFor("bob's page: booked for him", async () => /booked for you/.test(await why(pb)));
+      for (const id of WRITES) assert.ok(!(await pb.isDisabled(`[data-testid=${id}]`)), `${id} disabled for bob in his booking`);
+      assert.match(await pb.textContent("[data-testid=booking]"), /\(now\)$/);
+      // ada waits for after it; bob's page drives the rig
+      await pa.click("[data-testid=queue-join]");
+      await waitFor("ada in line for after the booking", async () => /You are number 1 in line for after the booking/.test(await why(pa)));
+      const before = (await status(srv.base)).method;
+      const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
+      await pb.selectOption("[data-testid=method]", other);
+      await pb.click("[data-testid=method-apply]");
+      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 5000);
+      await waitFor("bob holds control", async () => (await standing(pb)) === "holder");
+      await pb.screenshot({ path: join(out, "10-booking.png"), fullPage: true });
+      // it ends: bob's holding with it, and the line resumes with ada
+      await waitFor("ada's turn after the booking", async () => (await standing(pa)) === "holder", 15000);
+      await waitFor("bob's page: ada holds control", async () => (await standing(pb)) === "held");
+      assert.equal(await pb.textContent("[data-testid=bookings]"), "");
+      const ev = await events(pa);
+      assert.match(ev, /lease\.booking_began\]/);
+      assert.match(ev, /lease\.booking_ended\]/);
+      assert.match(ev, /lease\.granted\]: the lease is granted to ada/);
       for (const p of pages) {
         assert.deepEqual(p.errors, []);
         assert.deepEqual(await p.page.evaluate(() => window.__csp), []);

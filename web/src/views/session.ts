@@ -15,12 +15,15 @@
 import { api, command, getJson, setToken, token } from "../api";
 import type { App } from "../app";
 import { byId, h, setText } from "../dom";
-import { clock, gate } from "../lease";
+import { clock, gate, when } from "../lease";
 import { showError, showReply } from "../replies";
 import type { SessionInfo, StateMsg } from "../types";
 
 /** What an admin's "Extend" adds to the turn someone holds (s). */
 const EXTEND_S = 300;
+
+/** A state older than this (ms; the server sends one at least every second) means the page does not hear the rig. */
+const STALE_MS = 5000;
 
 /** How often the countdowns are redrawn between two states (ms). */
 const REDRAW_MS = 250;
@@ -29,6 +32,10 @@ export class SessionView {
   /** The newest state and when it arrived (performance.now()), to count down between states. */
   private state: StateMsg | null = null;
   private stateAt = 0;
+  /** When this page left the line (performance.now()), or -1. */
+  private leftAt = -1;
+  /** Whether the lease panel shows a heartbeat's refusal (cleared by the next one accepted). */
+  private heartbeatError = false;
 
   constructor(private app: App) {
     byId("login").addEventListener("submit", async (ev) => {
@@ -49,7 +56,11 @@ export class SessionView {
       showReply("lease", await command("lease", JSON.stringify({ schema: 1, action: mayTake ? "take" : "acquire" })));
     });
     byId("queue").addEventListener("click", async () => showReply("lease", await this.lease("queue")));
-    byId("leave").addEventListener("click", async () => showReply("lease", await this.lease("leave")));
+    byId("leave").addEventListener("click", async () => {
+      // no heartbeat puts this page back in line before a state shows it out of it
+      this.leftAt = performance.now();
+      showReply("lease", await this.lease("leave"));
+    });
     byId("release").addEventListener("click", async () => showReply("lease", await this.lease("release")));
     byId("extend").addEventListener("click", async () =>
       showReply("lease", await command("lease", JSON.stringify({ schema: 1, action: "extend", seconds: EXTEND_S }))),
@@ -62,8 +73,9 @@ export class SessionView {
       this.render();
     });
     window.setInterval(() => this.render(), REDRAW_MS);
-    const every = Math.min(10, Math.max(1, app.limits.lease_timeout_s / 3)) * 1000;
-    window.setInterval(() => void this.keepAlive(), every);
+    const timeout = app.limits.lease_timeout_s;
+    const every = Number.isFinite(timeout) && timeout > 0 ? Math.min(10, Math.max(0.25, timeout / 3)) : 10;
+    window.setInterval(() => void this.keepAlive(), every * 1000);
   }
 
   /** Asks the server who this page is. */
@@ -75,16 +87,31 @@ export class SessionView {
     return command("lease", JSON.stringify({ schema: 1, action }));
   }
 
-  /** Keeps this page's place in line, and (a rig with turns) the lease it holds. */
+  /**
+   * Keeps this page's place in line, and (a rig with turns) the lease it
+   * holds — only while the page hears the rig (a state in the last
+   * STALE_MS), never right after it left the line, and never for an admin
+   * in line during someone else's booking (a `queue` would hand an admin
+   * the booked person's time).
+   */
   private async keepAlive(): Promise<void> {
     const g = this.app.gate;
-    if (!g) return;
+    const s = this.state;
+    if (!g || !s || performance.now() - this.stateAt > STALE_MS) return;
+    const booking = (s.bookings ?? []).find((b) => b.active);
+    const adminInBooking = this.app.session?.role === "admin" && booking !== undefined && booking.for !== this.app.session.client;
     let action: string | null = null;
-    if (g.position !== null) action = "queue";
+    if (g.position !== null && this.stateAt > this.leftAt && !adminInBooking) action = "queue";
     else if (g.standing === "holder" && this.app.limits.turn_s > 0) action = "renew";
     if (!action) return;
     const r = await this.lease(action);
-    if (!r.ok) showError("lease", r);
+    if (!r.ok) {
+      showError("lease", r);
+      this.heartbeatError = true;
+    } else if (this.heartbeatError) {
+      showError("lease", null);
+      this.heartbeatError = false;
+    }
   }
 
   /** The state as it stands now: the countdowns of the last state less the time since it came. */
@@ -153,7 +180,7 @@ export class SessionView {
     const bookings = s.bookings ?? [];
     byId("bookings-list").replaceChildren(
       ...bookings.map((b) =>
-        h("li", { data: { testid: "booking", id: String(b.id) }, className: b.active ? "now" : "" }, `#${b.id} ${b.for}: ${b.from} → ${b.to}`, b.active ? " (now)" : ""),
+        h("li", { data: { testid: "booking", id: String(b.id) }, className: b.active ? "now" : "" }, `#${b.id} ${b.for}: ${when(b.from)} → ${when(b.to)}`, b.active ? " (now)" : ""),
       ),
     );
     setText("bookings-empty", bookings.length ? "" : "no bookings");
