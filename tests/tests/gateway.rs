@@ -205,6 +205,28 @@ fn a_lab_of_two_rigs_through_one_gateway() {
     assert_eq!(code, 200, "{r}");
     assert_eq!(gw.get("/api/v1/rigs/finger1/status", None).json()["bookings"], json!([]));
     assert_eq!(gw.get("/api/v1/rigs/finger2/status", None).json()["queue"], json!([]), "finger2 is another rig");
+    // finger1's audit log through the gateway: admins only, every command above with its caller and code
+    let log = gw.get("/api/v1/rigs/finger1/audit?since_s=3600&limit=100", Some(ADMIN));
+    assert_eq!(log.status, 200, "{}", log.text());
+    let lines = log.json();
+    let seen: Vec<(String, String, String)> = lines
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| {
+            (l["caller"].as_str().unwrap_or("").to_string(), l["command"].as_str().unwrap_or("").to_string(), l["code"].as_str().unwrap_or("ok").to_string())
+        })
+        .collect();
+    for want in
+        [("bob", "gains", "lease.held"), ("bob", "lease", "ok"), ("bob", "lease", "auth.forbidden"), ("ada", "book", "auth.forbidden"), ("root", "book", "ok")]
+    {
+        assert!(seen.iter().any(|(c, cmd, code)| c.starts_with(want.0) && cmd == want.1 && code == want.2), "{want:?} not in the audit log: {seen:?}");
+    }
+    assert!(!log.text().contains(OPERATOR) && !log.text().contains(ADMIN), "a token in the audit log");
+    let r = gw.get("/api/v1/rigs/finger1/audit", Some(OPERATOR));
+    assert_eq!((r.status, r.json()["code"].clone()), (403, json!("auth.forbidden")), "{}", r.text());
+    let r = gw.get("/api/v1/rigs/finger1/audit?limit=zero", Some(ADMIN));
+    assert_eq!((r.status, r.json()["code"].clone()), (400, json!("audit.bad_query")), "{}", r.text());
 
     // a run on finger2 driven through the gateway; its stream gap-free
     let mut ws = stream_at(gport, "/api/v1/rigs/finger2/stream?rate_hz=1000&frame_hz=20");

@@ -54,6 +54,7 @@ pub fn router(gw: GwState) -> axum::Router {
         .route("/api/v1/rigs/{rig}/runs/{id}/files/{name}", get(run_file))
         .route("/api/v1/rigs/{rig}/stream", get(stream))
         .route("/api/v1/rigs/{rig}/camera.jpg", get(camera))
+        .route("/api/v1/rigs/{rig}/audit", get(audit))
         .route("/api/v1/rigs/{rig}/{cmd}", post(command))
         .route("/api/{*rest}", any(api::not_found))
         .fallback_service(dashboard::service(&gw.dashboard, Home::Lab))
@@ -141,6 +142,32 @@ async fn session(State(gw): State<GwState>, ConnectInfo(peer): ConnectInfo<Socke
     };
     let (token, name) = caller(&headers, peer);
     match gw.rigs.proven(&k.session(), Vec::new(), token.as_deref(), &name).await {
+        Ok(body) => pass_on(&body, true),
+        Err(e) => error(&e),
+    }
+}
+
+/// The rig's audit log (admins): its `audit` query, proven with the caller's
+/// token like a command, the parameters checked here as a rig server checks
+/// them (`since_s`, `limit`).
+async fn audit(
+    State(gw): State<GwState>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    Path(rig): Path<String>,
+    headers: HeaderMap,
+    Query(params): Query<api::AuditParams>,
+) -> Response {
+    let k = match keys(&rig) {
+        Ok(k) => k,
+        Err(e) => return error(&e),
+    };
+    let q = match params.check() {
+        Ok(q) => q,
+        Err(e) => return error(&e),
+    };
+    let payload = serde_json::json!({ "schema": fingerlab_proto::SCHEMA, "since_s": q.since_s, "limit": q.limit }).to_string().into_bytes();
+    let (token, name) = caller(&headers, peer);
+    match gw.rigs.proven(&k.audit(), payload, token.as_deref(), &name).await {
         Ok(body) => pass_on(&body, true),
         Err(e) => error(&e),
     }

@@ -342,7 +342,7 @@ async fn get_snapshot_file(State(app): State<AppState>, Path((id, name)): Path<(
 /// Query parameters of `/api/v1/audit` (read as text so that a bad one gets a code).
 #[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
-struct AuditParams {
+pub(crate) struct AuditParams {
     /// Only lines of the last `since_s` seconds (default: the whole log).
     #[param(value_type = Option<f64>)]
     since_s: Option<String>,
@@ -352,7 +352,8 @@ struct AuditParams {
 }
 
 impl AuditParams {
-    fn check(&self) -> Result<crate::audit::AuditQuery, ProtoError> {
+    /// The query these parameters ask for, or a refusal naming the bad one.
+    pub(crate) fn check(&self) -> Result<crate::audit::AuditQuery, ProtoError> {
         let bad = |name: &str, v: &str| ProtoError::new(ErrorCode::AuditBadQuery, format!("{name} '{v}' is not a number")).field(name);
         let since_s = self.since_s.as_deref().map(|v| v.trim().parse::<f64>().map_err(|_| bad("since_s", v))).transpose()?;
         let limit = self.limit.as_deref().map(|v| v.trim().parse::<usize>().map_err(|_| bad("limit", v))).transpose()?;
