@@ -291,9 +291,12 @@ impl Remote {
     /// The rig ids alive on the network (liveliness tokens).
     pub fn rigs(&self) -> Result<Vec<String>, Failure> {
         let Some(session) = &self.session else {
-            // an HTTP server is one rig
-            let s = self.query("fingerlab/_/status", None, false)?;
-            return Ok(s["rig"].as_str().map(|r| vec![r.to_string()]).unwrap_or_default());
+            // `/api/v1/rigs`: a rig server lists itself, a gateway every rig it reaches
+            let list = self.query(LIST_RIGS, None, false)?;
+            let mut rigs: Vec<String> = list.as_array().into_iter().flatten().filter_map(|e| e["rig"].as_str().map(str::to_string)).collect();
+            rigs.sort();
+            rigs.dedup();
+            return Ok(rigs);
         };
         let replies = session
             .liveliness()
@@ -360,19 +363,30 @@ struct HttpRemote {
     client: String,
 }
 
-/// The route of a zenoh key (`fingerlab/<rig>/...`): `(post, path)`.
+/// The HTTP transport's stand-in key for the list of rigs (`GET /api/v1/rigs`; over zenoh, liveliness).
+const LIST_RIGS: &str = "fingerlab/_/rigs";
+
+/// The route of a zenoh key (`fingerlab/<rig>/...`): `(post, path)`, under
+/// the rig (`/api/v1/rigs/<rig>/...`, docs/HTTP.md, Many rigs), so that the
+/// same command reaches a rig server (which answers its own id's routes, and
+/// refuses another's with `rig.unknown`) and a lab gateway alike.
 fn route(key: &str) -> Option<(bool, String)> {
-    let rest = key.splitn(3, '/').nth(2)?;
+    if key == LIST_RIGS {
+        return Some((false, "/api/v1/rigs".into()));
+    }
+    let mut it = key.splitn(3, '/');
+    let (_, rig, rest) = (it.next()?, it.next()?, it.next()?);
     let parts: Vec<&str> = rest.split('/').collect();
-    Some(match parts.as_slice() {
-        ["cmd", name] => (true, Command::from_name(name)?.route()),
-        ["status"] => (false, "/api/v1/status".into()),
-        ["audit"] => (false, "/api/v1/audit".into()),
-        ["runs"] => (false, "/api/v1/runs".into()),
-        ["runs", id] => (false, format!("/api/v1/runs/{id}")),
-        ["runs", id, "samples"] => (false, format!("/api/v1/runs/{id}/samples.csv")),
+    let (post, path) = match parts.as_slice() {
+        ["cmd", name] => (true, Command::from_name(name)?.name().to_string()),
+        ["status"] => (false, "status".into()),
+        ["audit"] => (false, "audit".into()),
+        ["runs"] => (false, "runs".into()),
+        ["runs", id] => (false, format!("runs/{id}")),
+        ["runs", id, "samples"] => (false, format!("runs/{id}/samples.csv")),
         _ => return None,
-    })
+    };
+    Some((post, format!("/api/v1/rigs/{rig}/{path}")))
 }
 
 impl HttpRemote {
@@ -419,7 +433,7 @@ impl HttpRemote {
 
 #[cfg(test)]
 mod tests {
-    use super::{is_loopback_host, route, tls_error, unbracket};
+    use super::{LIST_RIGS, is_loopback_host, route, tls_error, unbracket};
 
     #[test]
     fn tls_failures_are_told_from_other_errors_wherever_ureq_puts_them() {
@@ -448,10 +462,12 @@ mod tests {
 
     #[test]
     fn keys_map_to_routes() {
-        assert_eq!(route("fingerlab/twin/cmd/gains"), Some((true, "/api/v1/gains".into())));
-        assert_eq!(route("fingerlab/twin/status"), Some((false, "/api/v1/status".into())));
-        assert_eq!(route("fingerlab/twin/runs/r1/samples"), Some((false, "/api/v1/runs/r1/samples.csv".into())));
+        assert_eq!(route("fingerlab/twin/cmd/gains"), Some((true, "/api/v1/rigs/twin/gains".into())));
+        assert_eq!(route("fingerlab/twin/status"), Some((false, "/api/v1/rigs/twin/status".into())));
+        assert_eq!(route("fingerlab/finger2/audit"), Some((false, "/api/v1/rigs/finger2/audit".into())));
+        assert_eq!(route("fingerlab/twin/runs/r1/samples"), Some((false, "/api/v1/rigs/twin/runs/r1/samples.csv".into())));
         assert_eq!(route("fingerlab/twin/alive"), None);
+        assert_eq!(route(LIST_RIGS), Some((false, "/api/v1/rigs".into())));
         assert_eq!(route("fingerlab/twin/cmd/nope"), None);
     }
 }

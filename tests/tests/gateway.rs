@@ -227,6 +227,22 @@ fn a_lab_of_two_rigs_through_one_gateway() {
     assert_eq!((r.status, r.json()["code"].clone()), (403, json!("auth.forbidden")), "{}", r.text());
     let r = gw.get("/api/v1/rigs/finger1/audit?limit=zero", Some(ADMIN));
     assert_eq!((r.status, r.json()["code"].clone()), (400, json!("audit.bad_query")), "{}", r.text());
+    // the CLI over HTTP reaches a rig through the gateway as it reaches a rig server
+    let cli = |args: &[&str], token: &str| {
+        let out =
+            Command::new(binary("fingerlab")).args(args).args(["--http", &format!("http://127.0.0.1:{gport}")]).env("FINGERLAB_TOKEN", token).output().unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (code, out, err) = cli(&["audit", "finger1", "--since", "1h", "--json"], ADMIN);
+    assert_eq!(code, Some(0), "{err}");
+    let printed: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("fingerlab audit --json: {e}: {out}"));
+    assert!(printed.as_array().unwrap().iter().any(|l| l["command"] == "book" && l["caller"].as_str().is_some_and(|c| c.starts_with("root"))), "{out}");
+    let (code, out, err) = cli(&["rigs"], OPERATOR);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("finger1") && out.contains("finger2"), "{out}");
+    let (code, out, err) = cli(&["gains", "finger1", "--kp", "-0.3"], OPERATOR2);
+    assert_eq!(code, Some(0), "{out}{err}");
+    assert_eq!(gw.get("/api/v1/rigs/finger1/status", None).json()["gains"]["kp"], -0.3);
 
     // a run on finger2 driven through the gateway; its stream gap-free
     let mut ws = stream_at(gport, "/api/v1/rigs/finger2/stream?rate_hz=1000&frame_hz=20");
@@ -336,6 +352,15 @@ fn a_rig_server_s_routes_under_its_rig_id() {
     let r = http.post_with("/api/v1/rigs/twin/gains", br#"{"schema":1,"kp":-0.45}"#, &[("content-type", "application/json")]);
     assert_eq!(r.status, 200, "{}", r.text());
     assert_eq!(http.status()["gains"]["kp"], -0.45);
+    // routes with their own parameters too (the rig's id is not taken for one of them)
+    let r = http.post_with("/api/v1/rigs/twin/run", br#"{"schema":1,"action":"start","duration_s":0.3}"#, &[("content-type", "application/json")]);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let id = r.json()["data"]["run_id"].as_str().unwrap().to_string();
+    assert!(wait_for(Duration::from_secs(10), || http.get(&format!("/api/v1/runs/{id}"), None).json()["status"] != "running"));
+    for path in [format!("runs/{id}"), format!("runs/{id}/samples.csv"), format!("runs/{id}/scores"), "presets/staircase".into()] {
+        let (plain, scoped) = (http.get(&format!("/api/v1/{path}"), None), http.get(&format!("/api/v1/rigs/twin/{path}"), None));
+        assert_eq!((scoped.status, scoped.text()), (200, plain.text()), "/api/v1/rigs/twin/{path}");
+    }
     // the zenoh `limits` and `session` queries beside `status`
     let s = fingerlab_tests::session(&server.endpoint());
     let limits = fingerlab_tests::query(&s, "fingerlab/twin/limits", None, None);

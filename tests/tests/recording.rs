@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use fingerlab_proto::run_csv::{Row, Table};
 use fingerlab_proto::run_mcap;
-use fingerlab_tests::{ServerProc, closed_manifest, collect, query, session, wait_for};
+use fingerlab_tests::{ServerProc, Stalled, check_stalled, closed_manifest, collect, query, rerun_once_if_stalled, session, wait_for};
 use serde_json::Value;
 
 fn check_mcap(run_dir: &Path, mode: &str) -> Value {
@@ -29,6 +29,13 @@ fn csv_rows(run_dir: &Path) -> Vec<Row> {
 
 #[test]
 fn a_server_run_s_mcap_reads_in_python_equal_to_its_csv_with_valid_schemas() {
+    rerun_once_if_stalled("a 500 Hz run's MCAP", mcap_of_a_run);
+}
+
+/// A 3 s run at 500 Hz, its MCAP read in Python and in Rust; `Err(Stalled)`
+/// when the machine stalled the loop into the deadline watchdog (the run
+/// then ends `tripped`, which is not what this test is about).
+fn mcap_of_a_run() -> Result<(), Stalled> {
     let server = ServerProc::start(500.0, "");
     let s = session(&server.endpoint());
     let (events, _ev) = collect(&s, "fingerlab/twin/events");
@@ -38,6 +45,9 @@ fn a_server_run_s_mcap_reads_in_python_equal_to_its_csv_with_valid_schemas() {
     let run_id = r["data"]["run_id"].as_str().unwrap().to_string();
     assert!(wait_for(Duration::from_secs(10), || events.lock().unwrap().iter().any(|e| e["kind"] == "run_start")));
     let m = closed_manifest(&s, &run_id, Duration::from_secs(30));
+    if m["status"] != "completed" {
+        check_stalled(&events)?;
+    }
     assert_eq!(m["status"], "completed", "{m}");
     let dir = server.data_dir.join("runs").join(&run_id);
     let found = check_mcap(&dir, "complete");
@@ -58,6 +68,7 @@ fn a_server_run_s_mcap_reads_in_python_equal_to_its_csv_with_valid_schemas() {
     // the MCAP is served like the run's other files
     let r = fingerlab_tests::http::Http::new(&server.http_url()).get(&format!("/api/v1/runs/{run_id}/files/run.mcap"), None);
     assert_eq!(r.header("content-type"), Some("application/octet-stream"));
+    Ok(())
 }
 
 #[test]

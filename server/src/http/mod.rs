@@ -142,6 +142,15 @@ fn with_rig_routes(inner: axum::Router, app: AppState) -> axum::Router {
                     Ok(uri) => *req.uri_mut() = uri,
                     Err(_) => return reply::error(&ProtoError::new(ErrorCode::HttpNotFound, format!("no route /api/v1/rigs/{rig}/{rest}"))),
                 }
+                // routed afresh: only what the connection gave (the peer, a WebSocket's upgrade), not
+                // this route's matched parameters, which the inner route's `Path` would see as its own
+                let mut old = std::mem::take(req.extensions_mut());
+                if let Some(peer) = old.remove::<axum::extract::ConnectInfo<std::net::SocketAddr>>() {
+                    req.extensions_mut().insert(peer);
+                }
+                if let Some(upgrade) = old.remove::<hyper::upgrade::OnUpgrade>() {
+                    req.extensions_mut().insert(upgrade);
+                }
                 match inner.oneshot(req).await {
                     Ok(r) => r,
                     Err(never) => match never {},
