@@ -158,8 +158,11 @@ test("the emergency stop sets the command to 0", async () => {
 test("runs are listed, downloadable, and compared (Fig. 18)", async () => {
   await page.click("#runs-refresh");
   await waitFor("two runs listed", async () => (await page.$$("#runs-table tbody tr")).length >= 2);
-  const boxes = await page.$$("#runs-table tbody input[type=checkbox]");
-  for (const b of boxes.slice(0, 2)) await b.check();
+  // located afresh each time: the list is redrawn when a run ends (and keeps what was ticked)
+  const boxes = page.locator("#runs-table tbody input[type=checkbox]");
+  for (const i of [0, 1]) await boxes.nth(i).check();
+  await page.click("#runs-refresh");
+  await waitFor("the ticked runs still ticked after the list is redrawn", async () => (await page.$$("#runs-table tbody input:checked")).length === 2);
   await page.click("[data-testid=compare]");
   await waitFor("scores table", async () => (await page.$$("#scores tr")).length === 3);
   assert.ok(await page.$("#plot-compare .uplot"), "comparison plot drawn");

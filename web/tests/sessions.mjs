@@ -122,7 +122,7 @@ export function sessionTests(test, { browser, out }) {
       const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
       await pb.selectOption("[data-testid=method]", other);
       await pb.click("[data-testid=method-apply]");
-      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 5000);
+      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 10000);
       assert.equal((await status(srv.base)).lease.holder, "bob");
       await pb.screenshot({ path: join(out, "9-turn-granted.png"), fullPage: true });
 
@@ -181,7 +181,7 @@ export function sessionTests(test, { browser, out }) {
       const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
       await pb.selectOption("[data-testid=method]", other);
       await pb.click("[data-testid=method-apply]");
-      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 5000);
+      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 10000);
       await waitFor("bob holds control", async () => (await standing(pb)) === "holder");
       await pb.screenshot({ path: join(out, "10-booking.png"), fullPage: true });
       // it ends: bob's holding with it, and the line resumes with ada

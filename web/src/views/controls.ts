@@ -19,9 +19,13 @@ export class ControlsView {
     for (const p of limits.presets) preset.add(new Option(p, p));
     this.gainFields(limits.gains);
 
-    byId("method-apply").addEventListener("click", async () =>
-      showReply("method", await command("method", JSON.stringify({ schema: 1, method: method.value }))),
-    );
+    // a choice not yet applied is kept: the state (every second) does not put the current method back over it
+    method.addEventListener("change", () => (method.dataset.edited = "1"));
+    byId("method-apply").addEventListener("click", async () => {
+      const r = await command("method", JSON.stringify({ schema: 1, method: method.value }));
+      showReply("method", r);
+      if (r.ok) delete method.dataset.edited;
+    });
     byId("gains-apply").addEventListener("click", () => this.applyGains());
     byId("preset-apply").addEventListener("click", async () => {
       const r = await fetch(api(`presets/${encodeURIComponent(preset.value)}`));
@@ -84,7 +88,7 @@ export class ControlsView {
     const r = s.reference;
     setText("ref-info", `installed ${name}${r.points} points, ${r.duration_s} s, up to ${r.max_angle_rad.toFixed(3)} rad`);
     const m = byId<HTMLSelectElement>("method");
-    if (document.activeElement !== m) m.value = s.method;
+    if (document.activeElement !== m && !m.dataset.edited) m.value = s.method;
     for (const b of this.app.limits.gains) {
       const input = gainInput(b.field);
       const v = s.gains[b.field as keyof GainsMsg];

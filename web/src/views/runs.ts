@@ -46,8 +46,15 @@ export class RunsView {
     byId("compare").addEventListener("click", () => void this.compare());
   }
 
+  /** The ids of the runs ticked for comparison. */
+  private selected(): Set<string> {
+    return new Set([...document.querySelectorAll<HTMLInputElement>("#runs-table input:checked")].map((c) => c.value));
+  }
+
+  /** Lists the runs again (after each run's end too); the runs ticked stay ticked. */
   async load(): Promise<void> {
     const runs = await getJson<RunManifest[]>(api("runs"));
+    const ticked = this.selected();
     const rows = runs
       .slice()
       .reverse()
@@ -57,7 +64,7 @@ export class RunsView {
         return h(
           "tr",
           {},
-          h("td", {}, h("input", { type: "checkbox", value: id, data: { testid: `select-${id}` } })),
+          h("td", {}, h("input", { type: "checkbox", value: id, checked: ticked.has(id), data: { testid: `select-${id}` } })),
           h("td", {}, id),
           h("td", {}, m.label ?? ""),
           h("td", {}, m.method),
@@ -70,7 +77,7 @@ export class RunsView {
   }
 
   async compare(): Promise<void> {
-    const ids = [...document.querySelectorAll<HTMLInputElement>("#runs-table input:checked")].map((c) => c.value);
+    const ids = [...this.selected()];
     const runs: RunError[] = [];
     const rows: HTMLTableRowElement[] = [];
     showError("compare", null);
