@@ -361,6 +361,10 @@ fn a_rig_server_s_routes_under_its_rig_id() {
         let (plain, scoped) = (http.get(&format!("/api/v1/{path}"), None), http.get(&format!("/api/v1/rigs/twin/{path}"), None));
         assert_eq!((scoped.status, scoped.text()), (200, plain.text()), "/api/v1/rigs/twin/{path}");
     }
+    // and the WebSocket stream (its upgrade survives the forwarding)
+    let mut ws = stream_at(server.http_port, "/api/v1/rigs/twin/stream?rate_hz=10");
+    let hello = next_json(&mut ws);
+    assert_eq!((hello["type"].clone(), hello["status"]["rig"].clone()), (json!("hello"), json!("twin")), "{hello}");
     // the zenoh `limits` and `session` queries beside `status`
     let s = fingerlab_tests::session(&server.endpoint());
     let limits = fingerlab_tests::query(&s, "fingerlab/twin/limits", None, None);

@@ -47,17 +47,40 @@ const why = (page) => page.textContent("[data-testid=why]");
 const events = (page) => page.textContent("[data-testid=events]");
 const queueNames = (page) => page.$$eval("[data-testid=queue-entry]", (li) => li.map((e) => [e.dataset.name, e.textContent]));
 
+/** A server with LEASE's short turns and pages opened on it (`open`), all closed and removed whatever happens. */
+async function withRig(browser, f) {
+  const srv = await startServer({ lease: LEASE });
+  const pages = [];
+  try {
+    await f(srv, async (token, who) => {
+      const p = await open(browser, srv.base, token, who);
+      pages.push(p);
+      return p.page;
+    });
+    for (const p of pages) {
+      assert.deepEqual(p.errors, []);
+      assert.deepEqual(await p.page.evaluate(() => window.__csp), []);
+    }
+  } finally {
+    for (const p of pages) await p.context.close();
+    await srv.stop();
+    rmSync(srv.dir, { recursive: true, force: true });
+  }
+}
+
+/** Switches the rig's method from `page` to one it is not using, and waits until the server has it. */
+async function switchMethod(page, base) {
+  const before = (await status(base)).method;
+  const other = (await api(base, "/api/v1/limits")).body.methods.find((m) => m !== before);
+  await page.selectOption("[data-testid=method]", other);
+  await page.click("[data-testid=method-apply]");
+  await waitFor(`method ${other}`, async () => (await status(base)).method === other, 10000);
+}
+
 export function sessionTests(test, { browser, out }) {
   test("two operators: the second waits in line with its place and countdown shown, and gets control when the first's turn ends", async () => {
-    const srv = await startServer({ lease: LEASE });
-    const pages = [];
-    try {
-      const ada = await open(browser, srv.base, OPERATOR, "ada");
-      const bob = await open(browser, srv.base, OPERATOR2, "bob");
-      const vic = await open(browser, srv.base, VIEWER, "vic");
-      const root = await open(browser, srv.base, ADMIN, "root");
-      pages.push(ada, bob, vic, root);
-      const [pa, pb, pv, pr] = [ada.page, bob.page, vic.page, root.page];
+    await withRig(browser, async (srv, page) => {
+      const [pa, pb, pv, pr] = [await page(OPERATOR, "ada"), await page(OPERATOR2, "bob"), await page(VIEWER, "vic"), await page(ADMIN, "root")];
       assert.equal(await standing(pa), "free");
       assert.equal(await standing(pv), "viewer");
       assert.match(await why(pv), /viewer/);
@@ -118,11 +141,7 @@ export function sessionTests(test, { browser, out }) {
       assert.equal((await queueNames(pv)).length, 0);
 
       // a command from bob's page is accepted
-      const before = (await status(srv.base)).method;
-      const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
-      await pb.selectOption("[data-testid=method]", other);
-      await pb.click("[data-testid=method-apply]");
-      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 10000);
+      await switchMethod(pb, srv.base);
       assert.equal((await status(srv.base)).lease.holder, "bob");
       await pb.screenshot({ path: join(out, "9-turn-granted.png"), fullPage: true });
 
@@ -135,25 +154,12 @@ export function sessionTests(test, { browser, out }) {
       await pr.click("[data-testid=end-turn]");
       await waitFor("bob's turn ended by root", async () => (await standing(pb)) === "free", 5000);
       await waitFor("the end in the events", async () => /lease\.turn_ended\]: the turn of bob .* had the turn ended by root/.test(await events(pb)), 5000);
-      for (const p of pages) {
-        assert.deepEqual(p.errors, []);
-        assert.deepEqual(await p.page.evaluate(() => window.__csp), []);
-      }
-    } finally {
-      for (const p of pages) await p.context.close();
-      await srv.stop();
-      rmSync(srv.dir, { recursive: true, force: true });
-    }
+    });
   });
 
   test("a booking: only the booked person's page may control the rig, the others say why and wait, the line resumes after it", async () => {
-    const srv = await startServer({ lease: LEASE });
-    const pages = [];
-    try {
-      const ada = await open(browser, srv.base, OPERATOR, "ada");
-      const bob = await open(browser, srv.base, OPERATOR2, "bob");
-      pages.push(ada, bob);
-      const [pa, pb] = [ada.page, bob.page];
+    await withRig(browser, async (srv, page) => {
+      const [pa, pb] = [await page(OPERATOR, "ada"), await page(OPERATOR2, "bob")];
       await pa.click("[data-testid=take]");
       await waitFor("ada holds control", async () => (await standing(pa)) === "holder");
       // root books the rig for bob from 3 s to 9 s from now
@@ -177,11 +183,7 @@ export function sessionTests(test, { browser, out }) {
       // ada waits for after it; bob's page drives the rig
       await pa.click("[data-testid=queue-join]");
       await waitFor("ada in line for after the booking", async () => /You are number 1 in line for after the booking/.test(await why(pa)));
-      const before = (await status(srv.base)).method;
-      const other = (await api(srv.base, "/api/v1/limits")).body.methods.find((m) => m !== before);
-      await pb.selectOption("[data-testid=method]", other);
-      await pb.click("[data-testid=method-apply]");
-      await waitFor(`method ${other}`, async () => (await status(srv.base)).method === other, 10000);
+      await switchMethod(pb, srv.base);
       await waitFor("bob holds control", async () => (await standing(pb)) === "holder");
       await pb.screenshot({ path: join(out, "10-booking.png"), fullPage: true });
       // it ends: bob's holding with it, and the line resumes with ada
@@ -192,14 +194,6 @@ export function sessionTests(test, { browser, out }) {
       assert.match(ev, /lease\.booking_began\]/);
       assert.match(ev, /lease\.booking_ended\]/);
       assert.match(ev, /lease\.granted\]: the lease is granted to ada/);
-      for (const p of pages) {
-        assert.deepEqual(p.errors, []);
-        assert.deepEqual(await p.page.evaluate(() => window.__csp), []);
-      }
-    } finally {
-      for (const p of pages) await p.context.close();
-      await srv.stop();
-      rmSync(srv.dir, { recursive: true, force: true });
-    }
+    });
   });
 }
