@@ -75,6 +75,15 @@ bash scripts/web.sh
 # The lab tests (tests/tests/lab_netns.rs) start the official zenoh router, the library's version (about 5 min to build on 2 cores; kept between runs).
 command -v zenohd >/dev/null || cargo install zenohd --version 1.10.2 --locked
 FINGERLAB_REQUIRE_DASHBOARD=1 cargo test --workspace --all-targets --locked
+# The build's footprint: CI machines may have only a few GB of disk free, and
+# full debug info once made each end-to-end binary ~470 MB and filled one
+# mid-link (Cargo.toml, [profile.dev]). Fails when a test binary is so big again.
+largest=$(find target/debug/deps -maxdepth 1 -type f -perm -u+x -printf '%s %f\n' | sort -n | tail -1)
+echo "build footprint: target/ $(du -sh target | cut -f1), largest test binary ${largest% *} B (${largest#* })"
+if [ "${largest% *}" -gt 200000000 ]; then
+  echo "a test binary is over 200 MB: did [profile.dev] in Cargo.toml regain full debug info?" >&2
+  exit 1
+fi
 
 # The dashboard in a browser: Debian's Chromium (never a downloaded browser),
 # then the browser tests against the server binary built above
