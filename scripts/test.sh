@@ -67,6 +67,9 @@ fi
 # newer than every source, so that an unchanged dashboard does not make
 # cargo rebuild the server).
 bash scripts/web.sh
+# The dashboard's pure rules (src/lease.ts: what a page may do, its
+# heartbeats) in Node, transpiled by the TypeScript devDependency.
+(cd web && node --test tests/unit/)
 
 # Unit, property and end-to-end tests, and the benchmarks once in test mode.
 # Building the tests also builds every binary the end-to-end tests start

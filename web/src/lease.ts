@@ -122,3 +122,34 @@ export function gate(session: SessionInfo | null, state: StateMsg | null, warnS:
   }
   return { ...none, ...line, queue: false, standing: "free", writes: true, estop: true, take: true, why: "Control is free: take it, or your first command takes it." };
 }
+
+/** How often an open page sends its heartbeat (s): a third of the lease's timeout (s), within 0.25–10 s. */
+export function heartbeatEvery(leaseTimeoutS: number): number {
+  return Number.isFinite(leaseTimeoutS) && leaseTimeoutS > 0 ? Math.min(10, Math.max(0.25, leaseTimeoutS / 3)) : 10;
+}
+
+/** What a page knows besides the session and the state when its heartbeat is due. */
+export interface HeartbeatContext {
+  /** The page had a state recently (it hears the rig). */
+  hears: boolean;
+  /** The page left the line after the newest state came (the state still shows it in line). */
+  justLeft: boolean;
+  /** The rig's turn length (s; 0 = no turns: a held lease is renewed by writing). */
+  turnS: number;
+}
+
+/**
+ * The lease action an open page sends as its heartbeat now, or null:
+ * `queue` keeps its place in line, `renew` (a rig with turns) the turn it
+ * holds — only while the page hears the rig, never right after it left the
+ * line, and never for an admin in line during someone else's booking (a
+ * `queue` would hand an admin the booked person's time).
+ */
+export function heartbeat(session: SessionInfo | null, state: StateMsg | null, g: Gate, ctx: HeartbeatContext): "queue" | "renew" | null {
+  if (!session || !state || !ctx.hears) return null;
+  const booking = (state.bookings ?? []).find((b) => b.active);
+  const adminInBooking = session.role === "admin" && booking !== undefined && booking.for !== session.client;
+  if (g.position !== null && !ctx.justLeft && !adminInBooking) return "queue";
+  if (g.standing === "holder" && ctx.turnS > 0) return "renew";
+  return null;
+}

@@ -15,7 +15,7 @@
 import { api, command, getJson, setToken, token } from "../api";
 import type { App } from "../app";
 import { byId, h, setText } from "../dom";
-import { clock, gate, when } from "../lease";
+import { clock, gate, heartbeat, heartbeatEvery, when } from "../lease";
 import { showError, showReply } from "../replies";
 import type { SessionInfo, StateMsg } from "../types";
 
@@ -73,9 +73,7 @@ export class SessionView {
       this.render();
     });
     window.setInterval(() => this.render(), REDRAW_MS);
-    const timeout = app.limits.lease_timeout_s;
-    const every = Number.isFinite(timeout) && timeout > 0 ? Math.min(10, Math.max(0.25, timeout / 3)) : 10;
-    window.setInterval(() => void this.keepAlive(), every * 1000);
+    window.setInterval(() => void this.keepAlive(), heartbeatEvery(app.limits.lease_timeout_s) * 1000);
   }
 
   /** Asks the server who this page is. */
@@ -87,22 +85,12 @@ export class SessionView {
     return command("lease", JSON.stringify({ schema: 1, action }));
   }
 
-  /**
-   * Keeps this page's place in line, and (a rig with turns) the lease it
-   * holds — only while the page hears the rig (a state in the last
-   * STALE_MS), never right after it left the line, and never for an admin
-   * in line during someone else's booking (a `queue` would hand an admin
-   * the booked person's time).
-   */
+  /** Sends this page's heartbeat when one is due (src/lease.ts `heartbeat` says which). */
   private async keepAlive(): Promise<void> {
     const g = this.app.gate;
-    const s = this.state;
-    if (!g || !s || performance.now() - this.stateAt > STALE_MS) return;
-    const booking = (s.bookings ?? []).find((b) => b.active);
-    const adminInBooking = this.app.session?.role === "admin" && booking !== undefined && booking.for !== this.app.session.client;
-    let action: string | null = null;
-    if (g.position !== null && this.stateAt > this.leftAt && !adminInBooking) action = "queue";
-    else if (g.standing === "holder" && this.app.limits.turn_s > 0) action = "renew";
+    if (!g) return;
+    const ctx = { hears: performance.now() - this.stateAt <= STALE_MS, justLeft: this.stateAt <= this.leftAt, turnS: this.app.limits.turn_s };
+    const action = heartbeat(this.app.session, this.state, g, ctx);
     if (!action) return;
     const r = await this.lease(action);
     if (!r.ok) {
