@@ -10,9 +10,10 @@
 //! (`fingerlab_proto::sign`), and only replies the rig proved are taken. Over
 //! HTTP it is the bearer token (HTTPS beyond loopback). It is never printed.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clap::Args;
+use fingerlab_proto::retry::ReadRetry;
 use fingerlab_proto::sign::{CommandProof, Key, NoProvenReply, ReplyPick, now_ms};
 use fingerlab_proto::{Command, Keys, RigId};
 use serde_json::Value;
@@ -153,6 +154,14 @@ pub fn rig(id: &str) -> Result<Keys, Failure> {
     RigId::new(id).map(|r| Keys::new(&r)).map_err(|e| Failure::refused(&e.code.to_string(), e.message))
 }
 
+/// A reply's payload, or the error reply as a [`Failure`].
+fn reply_bytes(key: &str, reply: zenoh::query::Reply) -> Result<Vec<u8>, Failure> {
+    match reply.into_result() {
+        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+        Err(e) => Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
+    }
+}
+
 impl Remote {
     /// Opens a client session to `args.connect`.
     pub fn connect(args: &RemoteArgs) -> Result<Self, Failure> {
@@ -211,6 +220,9 @@ impl Remote {
         let Some(session) = &self.session else {
             return self.http.as_ref().map_or_else(|| Err(Failure::refused("rig.no_transport", "no transport")), |h| h.send(key, payload));
         };
+        if !with_token {
+            return self.read_raw(session, key, payload.as_deref());
+        }
         let mut get = session.get(key).timeout(self.timeout);
         let mut expect = None;
         if with_token {
@@ -224,11 +236,9 @@ impl Remote {
         let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
         let replies = get.wait().map_err(|_| no_reply())?;
         let Some((nonce, k)) = expect else {
+            // a rig without tokens: its reply is taken as it comes
             return match replies.recv() {
-                Ok(reply) => match reply.into_result() {
-                    Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-                    Err(e) => Err(Failure::new(Exit::Internal, "rig.error_reply", format!("{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
-                },
+                Ok(reply) => reply_bytes(key, reply),
                 Err(_) => Err(no_reply()),
             };
         };
@@ -256,6 +266,25 @@ impl Remote {
                 ),
             )),
             NoProvenReply::NoReply => Err(no_reply()),
+        }
+    }
+
+    /// A read (never a write) over zenoh: the first reply's payload, asked
+    /// again while its queries end at once with no reply (`fingerlab_proto::retry`).
+    fn read_raw(&self, session: &zenoh::Session, key: &str, payload: Option<&[u8]>) -> Result<Vec<u8>, Failure> {
+        let retry = ReadRetry::new(self.timeout);
+        loop {
+            let asked = Instant::now();
+            let mut get = session.get(key).timeout(self.timeout);
+            if let Some(p) = payload {
+                get = get.payload(p.to_vec());
+            }
+            let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
+            let replies = get.wait().map_err(|_| no_reply())?;
+            match replies.recv() {
+                Ok(reply) => return reply_bytes(key, reply),
+                Err(_) => std::thread::sleep(retry.again(asked).ok_or_else(no_reply)?),
+            }
         }
     }
 
@@ -433,7 +462,58 @@ impl HttpRemote {
 
 #[cfg(test)]
 mod tests {
-    use super::{LIST_RIGS, is_loopback_host, route, tls_error, unbracket};
+    use super::{Identity, LIST_RIGS, Remote, is_loopback_host, route, tls_error, unbracket};
+    use fingerlab_proto::retry::READ_RETRY_FOR;
+    use std::time::{Duration, Instant};
+    use zenoh::Wait;
+
+    /// A zenoh session of its own (no scouting, no listener) as a Remote: a
+    /// query on it with no queryable declared ends at once with no reply, as
+    /// the router's does in eclipse-zenoh/zenoh#2767.
+    fn alone() -> Remote {
+        let mut c = zenoh::Config::default();
+        for (k, v) in [("mode", r#""peer""#), ("scouting/multicast/enabled", "false"), ("listen/endpoints", "[]")] {
+            c.insert_json5(k, v).unwrap();
+        }
+        let session = zenoh::open(c).wait().unwrap();
+        let identity = Identity { client: "test".into(), host: None, key: None };
+        Remote { session: Some(session), http: None, identity, timeout: Duration::from_secs(10), endpoint: "itself".into() }
+    }
+
+    #[test]
+    fn a_read_asks_again_when_its_query_ends_at_once_with_no_reply() {
+        let remote = alone();
+        let session = remote.session.clone().unwrap();
+        let key = "fingerlab/late/status";
+        let late = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(500));
+            session.declare_queryable(key).callback(|q| q.reply(q.key_expr().clone(), "answered").wait().unwrap()).background().wait().unwrap();
+        });
+        let asked = Instant::now();
+        let got = remote.get_raw(key, None, false);
+        late.join().unwrap();
+        assert_eq!(got.map_err(|f| f.to_string()).unwrap(), b"answered", "the read gave up before the queryable came");
+        assert!(asked.elapsed() >= Duration::from_millis(500), "answered before the queryable was declared?");
+    }
+
+    #[test]
+    fn a_read_with_nobody_to_answer_fails_after_its_retries_not_its_timeout() {
+        let remote = alone();
+        let asked = Instant::now();
+        let err = remote.get_raw("fingerlab/nobody/status", None, false).unwrap_err();
+        let took = asked.elapsed();
+        assert_eq!(err.code, "rig.unreachable", "{err}");
+        assert!(took + Duration::from_millis(200) >= READ_RETRY_FOR && took < remote.timeout, "{took:?}");
+    }
+
+    #[test]
+    fn a_write_that_ends_at_once_with_no_reply_is_not_sent_again() {
+        let remote = alone();
+        let asked = Instant::now();
+        let err = remote.get_raw("fingerlab/nobody/cmd/run", Some(b"{}".to_vec()), true).unwrap_err();
+        assert_eq!(err.code, "rig.unreachable", "{err}");
+        assert!(asked.elapsed() < READ_RETRY_FOR / 2, "the write was retried: {:?}", asked.elapsed());
+    }
 
     #[test]
     fn tls_failures_are_told_from_other_errors_wherever_ureq_puts_them() {

@@ -18,6 +18,7 @@ pub mod json;
 pub mod keys;
 pub mod manifest;
 pub mod messages;
+pub mod retry;
 pub mod run_csv;
 pub mod run_mcap;
 pub mod sign;

@@ -2,8 +2,9 @@
 //! their reads, and their commands with a command proof, taking only the
 //! reply the rig proved ([`fingerlab_proto::sign::ReplyPick`], as the CLI does).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use fingerlab_proto::retry::ReadRetry;
 use fingerlab_proto::sign::{CommandProof, Key, NoProvenReply, ReplyPick, now_ms};
 use fingerlab_proto::{ErrorCode, Keys, ProtoError, RigId};
 use zenoh::query::{ConsolidationMode, QueryTarget};
@@ -62,15 +63,25 @@ impl Rigs {
         Ok(rigs)
     }
 
-    /// A read (`status`, `limits`, `runs/...`): the payload of the first reply.
+    /// A read (`status`, `limits`, `runs/...`): the payload of the first
+    /// reply, asked again while its queries end at once with no reply
+    /// (`fingerlab_proto::retry`).
     pub async fn read(&self, key: &str) -> Result<Vec<u8>, ProtoError> {
-        let replies = self.session.get(key).timeout(self.timeout).await.map_err(|_| self.unreachable(key))?;
-        match replies.recv_async().await {
-            Ok(reply) => match reply.into_result() {
-                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-                Err(e) => Err(ProtoError::new(ErrorCode::RigBadReply, format!("{key}: an error reply: {}", String::from_utf8_lossy(&e.payload().to_bytes())))),
-            },
-            Err(_) => Err(self.unreachable(key)),
+        let retry = ReadRetry::new(self.timeout);
+        loop {
+            let asked = Instant::now();
+            let replies = self.session.get(key).timeout(self.timeout).await.map_err(|_| self.unreachable(key))?;
+            match replies.recv_async().await {
+                Ok(reply) => {
+                    return match reply.into_result() {
+                        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                        Err(e) => {
+                            Err(ProtoError::new(ErrorCode::RigBadReply, format!("{key}: an error reply: {}", String::from_utf8_lossy(&e.payload().to_bytes()))))
+                        }
+                    };
+                }
+                Err(_) => tokio::time::sleep(retry.again(asked).ok_or_else(|| self.unreachable(key))?).await,
+            }
         }
     }
 
