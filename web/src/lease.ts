@@ -153,3 +153,17 @@ export function heartbeat(session: SessionInfo | null, state: StateMsg | null, g
   if (g.standing === "holder" && ctx.turnS > 0) return "renew";
   return null;
 }
+
+/** A time as a `datetime-local` input's value read as UTC: `2026-12-18T15:30:00`. */
+export function utcInput(t: Date): string {
+  return t.toISOString().slice(0, 19);
+}
+
+/**
+ * A `datetime-local` input's value, read as UTC (the booking form says so),
+ * as the RFC 3339 time `cmd/book` takes, or null when it is not one.
+ */
+export function fromUtcInput(value: string): string | null {
+  const m = /^(\d{4}-\d\d-\d\dT\d\d:\d\d)(:\d\d)?(\.\d+)?$/.exec(value.trim());
+  return m ? `${m[1]}${m[2] ?? ":00"}Z` : null;
+}

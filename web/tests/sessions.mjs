@@ -10,7 +10,8 @@
 // accepted; an admin's page extends his turn and ends it. A second test: a
 // booking for bob — ada's page says the rig is booked for him and joins the
 // line for after it, bob's page drives the rig, and the line resumes with
-// ada when the booking ends.
+// ada when the booking ends. A third: an admin's page books the rig with the
+// form and cancels the booking; operators see neither.
 
 import { rmSync } from "node:fs";
 import { join } from "node:path";
@@ -154,6 +155,47 @@ export function sessionTests(test, { browser, out }) {
       await pr.click("[data-testid=end-turn]");
       await waitFor("bob's turn ended by root", async () => (await standing(pb)) === "free", 5000);
       await waitFor("the end in the events", async () => /lease\.turn_ended\]: the turn of bob .* had the turn ended by root/.test(await events(pb)), 5000);
+    });
+  });
+
+  test("an admin's page books the rig and cancels the booking; a bad window is refused beside the form and books nothing; operators see neither", async () => {
+    await withRig(browser, async (srv, page) => {
+      const [pa, pr] = [await page(OPERATOR, "ada"), await page(ADMIN, "root")];
+      const bookings = async () => (await status(srv.base)).bookings ?? [];
+      await waitFor("root's booking form", () => pr.isVisible("[data-testid=book-form]"));
+      assert.ok(await pa.isHidden("[data-testid=book-form]"), "an operator's page shows the booking form");
+      // it starts at the next minute, for 30 min
+      const [from0, to0] = [await pr.inputValue("[data-testid=book-from]"), await pr.inputValue("[data-testid=book-to]")];
+      assert.equal(Date.parse(`${to0}Z`) - Date.parse(`${from0}Z`), 30 * 60000, `${from0} -> ${to0}`);
+      assert.equal(Date.parse(`${from0}Z`) % 60000, 0);
+      const at = (s) => new Date(Math.round(Date.now() / 1000 + s) * 1000).toISOString().slice(0, 19);
+      const book = async (who, from, to) => {
+        await pr.fill("[data-testid=book-for]", who);
+        await pr.fill("[data-testid=book-from]", from);
+        await pr.fill("[data-testid=book-to]", to);
+        await pr.click("[data-testid=book-add]");
+      };
+      // a window that ends before it begins: the server's refusal beside the form, nothing booked
+      await book("bob", at(7200), at(3600));
+      await waitFor("the refusal beside the form", async () => /\(book\.bad_window\)$/.test(await pr.textContent("[data-testid=err-book]")));
+      assert.deepEqual(await bookings(), []);
+      // a good one, read back from the server as the form said it, in UTC
+      const [from, to] = [at(3600), at(5400)];
+      await book("bob", from, to);
+      await waitFor("booked", async () => (await bookings()).length === 1);
+      const [b] = await bookings();
+      assert.deepEqual([b.for, b.from, b.to, b.active], ["bob", `${from}Z`, `${to}Z`, false]);
+      assert.match(b.by, /^root \(dashboard\) via http from /);
+      await waitFor("the refusal cleared by the accepted booking", async () => (await pr.textContent("[data-testid=err-book]")) === "");
+      const listed = `#${b.id} bob: ${from.slice(0, 10)} ${from.slice(11, 16)} UTC → ${to.slice(0, 10)} ${to.slice(11, 16)} UTC`;
+      await waitFor("ada's page lists it", async () => (await pa.textContent("[data-testid=booking]")) === listed);
+      assert.equal(await pa.locator("[data-testid=booking-cancel]").count(), 0, "an operator's page offers to cancel");
+      // root cancels it from the list
+      await waitFor("root's cancel button", () => pr.isVisible(`[data-testid=booking-cancel][data-cancel="${b.id}"]`));
+      await pr.click(`[data-testid=booking-cancel][data-cancel="${b.id}"]`);
+      await waitFor("cancelled", async () => (await bookings()).length === 0);
+      await waitFor("ada's page: no bookings", async () => (await pa.textContent("[data-testid=bookings]")) === "");
+      await pr.screenshot({ path: join(out, "11-booking-form.png"), fullPage: true });
     });
   });
 

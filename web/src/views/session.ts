@@ -15,7 +15,7 @@
 import { api, command, getJson, setToken, token } from "../api";
 import type { App } from "../app";
 import { byId, h, setText } from "../dom";
-import { clock, gate, heartbeat, heartbeatEvery, when } from "../lease";
+import { clock, fromUtcInput, gate, heartbeat, heartbeatEvery, utcInput, when } from "../lease";
 import { showError, showReply } from "../replies";
 import type { SessionInfo, StateMsg } from "../types";
 
@@ -36,6 +36,8 @@ export class SessionView {
   private leftAt = -1;
   /** Whether the lease panel shows a heartbeat's refusal (cleared by the next one accepted). */
   private heartbeatError = false;
+  /** The bookings last drawn (and whether with admins' buttons), to redraw only on a change. */
+  private bookingsKey = "";
 
   constructor(private app: App) {
     byId("login").addEventListener("submit", async (ev) => {
@@ -66,6 +68,15 @@ export class SessionView {
       showReply("lease", await command("lease", JSON.stringify({ schema: 1, action: "extend", seconds: EXTEND_S }))),
     );
     byId("end-turn").addEventListener("click", async () => showReply("lease", await this.lease("end")));
+    byId("book-form").addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      showReply("book", await this.book());
+    });
+    // one listener for the bookings' cancel buttons, which are redrawn with the list
+    byId("bookings-list").addEventListener("click", async (ev) => {
+      const id = (ev.target as HTMLElement).closest<HTMLElement>("[data-cancel]")?.dataset.cancel;
+      if (id) showReply("book", await command("book", JSON.stringify({ schema: 1, action: "cancel", id: Number(id) })));
+    });
     app.onSession(() => this.render());
     app.onState((s) => {
       this.state = s;
@@ -79,6 +90,16 @@ export class SessionView {
   /** Asks the server who this page is. */
   async load(): Promise<void> {
     this.app.setSession(await getJson<SessionInfo>(api("session")));
+  }
+
+  /** An admin's booking from the form (its times read as UTC); the server checks the name and the window. */
+  private book() {
+    const who = byId<HTMLInputElement>("book-for").value.trim();
+    const [from, to] = ["book-from", "book-to"].map((id) => byId<HTMLInputElement>(id).value);
+    const [fromT, toT] = [fromUtcInput(from), fromUtcInput(to)];
+    if (!who) return Promise.resolve({ ok: false, code: "book.missing_field", message: "give whom the rig is booked for", field: "book" });
+    if (!fromT || !toT) return Promise.resolve({ ok: false, code: "book.bad_time", message: "give both times (UTC)", field: "book" });
+    return command("book", JSON.stringify({ schema: 1, action: "add", for: who, from: fromT, to: toT }));
   }
 
   private lease(action: string) {
@@ -138,6 +159,21 @@ export class SessionView {
     setText("turn-left", l && left != null ? clock(left) : "–");
     setText("lease", l ? `control: ${l.description} (${l.role}${left != null ? `, ${clock(left)} left` : `, ${Math.round(l.expires_in_s)} s`})` : "control: free");
     if (s) this.line(s, session?.client ?? null);
+    this.bookingForm(session);
+  }
+
+  /** The booking form, for admins only; its times start at the next minute, for 30 min. */
+  private bookingForm(session: SessionInfo | null): void {
+    const admin = session?.role === "admin";
+    const form = byId("book-form");
+    if (form.hidden === !admin) return;
+    form.hidden = !admin;
+    const [from, to] = [byId<HTMLInputElement>("book-from"), byId<HTMLInputElement>("book-to")];
+    if (admin && !from.value && !to.value) {
+      const start = Math.ceil(Date.now() / 60000) * 60000;
+      from.value = utcInput(new Date(start));
+      to.value = utcInput(new Date(start + 30 * 60000));
+    }
   }
 
   private who(s: SessionInfo): void {
@@ -166,9 +202,20 @@ export class SessionView {
     );
     setText("queue-empty", queue.length ? "" : "nobody waits");
     const bookings = s.bookings ?? [];
+    // redrawn only when they change, so that a cancel button is not replaced under the pointer
+    const admin = this.app.session?.role === "admin";
+    const key = JSON.stringify([admin, bookings]);
+    if (key === this.bookingsKey) return;
+    this.bookingsKey = key;
     byId("bookings-list").replaceChildren(
       ...bookings.map((b) =>
-        h("li", { data: { testid: "booking", id: String(b.id) }, className: b.active ? "now" : "" }, `#${b.id} ${b.for}: ${when(b.from)} → ${when(b.to)}`, b.active ? " (now)" : ""),
+        h(
+          "li",
+          { data: { testid: "booking", id: String(b.id) }, className: b.active ? "now" : "" },
+          `#${b.id} ${b.for}: ${when(b.from)} → ${when(b.to)}`,
+          b.active ? " (now)" : "",
+          admin ? h("button", { type: "button", title: `Cancel booking #${b.id}`, data: { testid: "booking-cancel", cancel: String(b.id) } }, "Cancel") : null,
+        ),
       ),
     );
     setText("bookings-empty", bookings.length ? "" : "no bookings");

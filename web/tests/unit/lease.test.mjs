@@ -10,7 +10,7 @@ import assert from "node:assert/strict";
 import { test } from "node:test";
 import { loadTs } from "./load-ts.mjs";
 
-const { gate, heartbeat, heartbeatEvery, clock, when } = await loadTs("src/lease.ts");
+const { gate, heartbeat, heartbeatEvery, clock, when, utcInput, fromUtcInput } = await loadTs("src/lease.ts");
 
 // ---- who the page is (/api/v1/session) -------------------------------------
 const withTokens = (client, role) => ({ client, role, can_write: role !== "viewer", tokens_required: true, description: `${client} via http from 127.0.0.1` });
@@ -166,4 +166,15 @@ test("clock and when", () => {
   assert.equal(when("2026-12-18T15:30:00Z"), "2026-12-18 15:30 UTC");
   assert.equal(when("2026-12-18T15:30:00.250Z"), "2026-12-18 15:30 UTC");
   assert.equal(when("not a time"), "not a time");
+});
+
+test("the booking form's times are UTC both ways", () => {
+  assert.equal(utcInput(new Date(Date.UTC(2026, 11, 18, 15, 30, 5, 250))), "2026-12-18T15:30:05");
+  assert.equal(fromUtcInput("2026-12-18T15:30:05"), "2026-12-18T15:30:05Z");
+  assert.equal(fromUtcInput("2026-12-18T15:30"), "2026-12-18T15:30:00Z");
+  assert.equal(fromUtcInput("2026-12-18T15:30:05.500"), "2026-12-18T15:30:05Z");
+  for (const bad of ["", "15:30", "2026-12-18", "2026-12-18T15:30:05Z", "2026-12-18 15:30"]) assert.equal(fromUtcInput(bad), null, bad);
+  // the round trip is the instant, whatever the machine's time zone
+  const t = new Date(Date.UTC(2027, 0, 2, 3, 4, 5));
+  assert.equal(Date.parse(fromUtcInput(utcInput(t))), t.getTime());
 });
