@@ -103,11 +103,23 @@ def command(session, rig, name, payload, token=None, client="python-example"):
     sys.exit(f"cmd/{name}: no reply (is the server running?)")
 
 
-def get(session, key):
-    for reply in session.get(key, timeout=10.0):
-        if reply.ok is not None:
-            return reply.ok.payload.to_string()
-    sys.exit(f"{key}: no reply")
+def get(session, key, timeout=10.0):
+    """A read: the first reply's payload. A query that ends with no reply long
+    before its timeout never waited for the rig (zenoh 1.10 can end a query
+    through a router at once while the rig's queryable is declared,
+    eclipse-zenoh/zenoh#2767): it is asked again, every 100 ms for up to 2 s,
+    as the CLI does (proto/src/retry.rs). Commands are never sent twice."""
+    first = time.monotonic()
+    while True:
+        asked = time.monotonic()
+        for reply in session.get(key, timeout=timeout):
+            if reply.ok is not None:
+                return reply.ok.payload.to_string()
+            sys.exit(f"{key}: an error reply: {reply.err.payload.to_string()}")
+        now = time.monotonic()
+        if now - asked >= timeout / 2 or now - first + 0.1 >= min(2.0, timeout):
+            sys.exit(f"{key}: no reply")
+        time.sleep(0.1)
 
 
 def zenoh_config(args):
