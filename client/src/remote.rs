@@ -223,23 +223,18 @@ impl Remote {
         if !with_token {
             return self.read_raw(session, key, payload.as_deref());
         }
-        let mut get = session.get(key).timeout(self.timeout);
-        let mut expect = None;
-        if with_token {
-            let (attachment, nonce) = self.identity.attachment(key, payload.as_deref().unwrap_or_default())?;
-            get = get.attachment(attachment.into_bytes()).target(QueryTarget::All).consolidation(ConsolidationMode::None);
-            expect = nonce.zip(self.identity.key.clone());
-        }
+        let (attachment, nonce) = self.identity.attachment(key, payload.as_deref().unwrap_or_default())?;
+        let mut get =
+            session.get(key).timeout(self.timeout).attachment(attachment.into_bytes()).target(QueryTarget::All).consolidation(ConsolidationMode::None);
         if let Some(p) = payload {
             get = get.payload(p);
         }
-        let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
-        let replies = get.wait().map_err(|_| no_reply())?;
-        let Some((nonce, k)) = expect else {
+        let replies = get.wait().map_err(|_| self.no_reply(key))?;
+        let Some((nonce, k)) = nonce.zip(self.identity.key.clone()) else {
             // a rig without tokens: its reply is taken as it comes
             return match replies.recv() {
                 Ok(reply) => reply_bytes(key, reply),
-                Err(_) => Err(no_reply()),
+                Err(_) => Err(self.no_reply(key)),
             };
         };
         let mut pick = ReplyPick::new(k, key, &nonce);
@@ -265,7 +260,7 @@ impl Remote {
                     if n == 1 { "y" } else { "ies" }
                 ),
             )),
-            NoProvenReply::NoReply => Err(no_reply()),
+            NoProvenReply::NoReply => Err(self.no_reply(key)),
         }
     }
 
@@ -279,13 +274,16 @@ impl Remote {
             if let Some(p) = payload {
                 get = get.payload(p.to_vec());
             }
-            let no_reply = || Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint));
-            let replies = get.wait().map_err(|_| no_reply())?;
+            let replies = get.wait().map_err(|_| self.no_reply(key))?;
             match replies.recv() {
                 Ok(reply) => return reply_bytes(key, reply),
-                Err(_) => std::thread::sleep(retry.again(asked).ok_or_else(no_reply)?),
+                Err(_) => std::thread::sleep(retry.again(asked).ok_or_else(|| self.no_reply(key))?),
             }
         }
+    }
+
+    fn no_reply(&self, key: &str) -> Failure {
+        Failure::new(Exit::Unreachable, "rig.unreachable", format!("no reply from {key} via {} (is the rig running?)", self.endpoint))
     }
 
     /// Sends a query and returns the reply's `data`, or the rig's refusal as a [`Failure`].

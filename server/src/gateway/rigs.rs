@@ -138,3 +138,41 @@ impl Rigs {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Rigs;
+    use std::time::{Duration, Instant};
+    use zenoh::Wait;
+
+    /// A zenoh session of its own: a query on it with no queryable declared
+    /// ends at once with no reply, as the router's does in eclipse-zenoh/zenoh#2767.
+    fn alone() -> zenoh::Session {
+        let mut c = zenoh::Config::default();
+        for (k, v) in [("mode", r#""peer""#), ("scouting/multicast/enabled", "false"), ("listen/endpoints", "[]")] {
+            c.insert_json5(k, v).unwrap();
+        }
+        zenoh::open(c).wait().unwrap()
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_read_asks_again_when_its_query_ends_at_once_with_no_reply() {
+        let session = alone();
+        let rigs = Rigs::new(session.clone(), Duration::from_secs(10), "gw".into());
+        let key = "fingerlab/late/status";
+        let late = tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(500)).await;
+            session.declare_queryable(key).callback(|q| q.reply(q.key_expr().clone(), "answered").wait().unwrap()).background().await.unwrap();
+        });
+        let asked = Instant::now();
+        let got = rigs.read(key).await;
+        late.await.unwrap();
+        assert_eq!(got.map_err(|e| e.message).unwrap(), b"answered", "the read gave up before the queryable came");
+        assert!(asked.elapsed() >= Duration::from_millis(500));
+        // nobody to answer: unreachable after the retries, not after the 10 s timeout
+        let asked = Instant::now();
+        let e = rigs.read("fingerlab/nobody/status").await.unwrap_err();
+        assert_eq!(e.code.to_string(), "rig.unreachable", "{}", e.message);
+        assert!(asked.elapsed() < Duration::from_secs(5), "{:?}", asked.elapsed());
+    }
+}

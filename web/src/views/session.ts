@@ -158,7 +158,10 @@ export class SessionView {
     const left = l?.turn_left_s;
     setText("turn-left", l && left != null ? clock(left) : "–");
     setText("lease", l ? `control: ${l.description} (${l.role}${left != null ? `, ${clock(left)} left` : `, ${Math.round(l.expires_in_s)} s`})` : "control: free");
-    if (s) this.line(s, session?.client ?? null);
+    if (s) {
+      this.line(s, session?.client ?? null);
+      this.bookings(s, session?.role === "admin");
+    }
     this.bookingForm(session);
   }
 
@@ -185,7 +188,7 @@ export class SessionView {
     byId("login-btn").hidden = loggedIn;
   }
 
-  /** The line and the bookings, as text nodes. */
+  /** The line, as text nodes. */
   private line(s: StateMsg, me: string | null): void {
     const queue = s.queue ?? [];
     const list = byId("queue-list");
@@ -201,9 +204,11 @@ export class SessionView {
       ),
     );
     setText("queue-empty", queue.length ? "" : "nobody waits");
+  }
+
+  /** The bookings, as text nodes (an admin's with cancel buttons); redrawn only when they change, so that a button is not replaced under the pointer. */
+  private bookings(s: StateMsg, admin: boolean): void {
     const bookings = s.bookings ?? [];
-    // redrawn only when they change, so that a cancel button is not replaced under the pointer
-    const admin = this.app.session?.role === "admin";
     const key = JSON.stringify([admin, bookings]);
     if (key === this.bookingsKey) return;
     this.bookingsKey = key;
