@@ -196,7 +196,7 @@ impl Server {
             Some(rx) => Some(HttpAdapter::start(cfg.clone(), handler.clone(), shared.clone(), camera.as_ref().map(Camera::snapshot), rx)?),
             None => None,
         };
-        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), zenoh_rx)?;
+        let zenoh = ZenohAdapter::start(&cfg.zenoh, keys.clone(), handler.clone(), zenoh_rx, shared.telemetry_dropped.clone())?;
 
         let h = handler.clone();
         let events_thread = std::thread::Builder::new().name("events".into()).spawn(move || {

@@ -7,6 +7,7 @@
 
 use fingerlab_proto::ErrorCode;
 use std::sync::Arc;
+use std::sync::atomic::AtomicU64;
 use std::thread::JoinHandle;
 
 use crossbeam_channel::Receiver;
@@ -122,7 +123,8 @@ fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<
 
 impl ZenohAdapter {
     /// Opens the session and declares every key of the rig.
-    pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>) -> anyhow::Result<Self> {
+    /// A step whose `angle` or `pressure` zenoh does not take counts in `dropped`.
+    pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>, dropped: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
         handler.add_outlet(Arc::new(outlet));
@@ -227,13 +229,21 @@ impl ZenohAdapter {
         let angle = publisher(&session, keys.angle())?;
         let pressure = publisher(&session, keys.pressure())?;
         let publisher = std::thread::Builder::new().name("zenoh-telemetry".into()).spawn(move || {
+            // a sample zenoh would not take is a sample the server dropped: counted, and said once
+            let mut said = false;
+            let mut failed = |what: &str, e: &dyn std::fmt::Display| {
+                dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if !std::mem::replace(&mut said, true) {
+                    tracing::warn!("zenoh did not take a sample of {what}: {e} (counted in telemetry_dropped)");
+                }
+            };
             for t in telemetry {
                 let (a, p) = t.messages();
-                if let Ok(b) = serde_json::to_vec(&a) {
-                    let _ = angle.put(b).wait();
+                if let Err(e) = serde_json::to_vec(&a).map_err(|e| e.to_string()).and_then(|b| angle.put(b).wait().map_err(|e| e.to_string())) {
+                    failed("angle", &e);
                 }
-                if let Ok(b) = serde_json::to_vec(&p) {
-                    let _ = pressure.put(b).wait();
+                if let Err(e) = serde_json::to_vec(&p).map_err(|e| e.to_string()).and_then(|b| pressure.put(b).wait().map_err(|e| e.to_string())) {
+                    failed("pressure", &e);
                 }
             }
         })?;
