@@ -379,3 +379,32 @@ pub fn closed_manifest(data_dir: &Path, run_id: &str, timeout: Duration) -> Valu
 pub fn gap_free(seqs: &[u64]) -> bool {
     seqs.windows(2).all(|w| w[1] == w[0] + 1)
 }
+
+/// Checks that `lines` of `fingerlab watch --json` hold every one of the `n`
+/// samples of the one run they show, gap-free by `seq`; else panics saying
+/// which are missing and where the run fell in the watch (`what` names the
+/// watcher). Returns the run's seqs.
+pub fn assert_whole_run(lines: &[String], n: usize, what: &str) -> Vec<u64> {
+    let parsed: Vec<Value> = lines.iter().filter_map(|l| serde_json::from_str::<Value>(l).ok()).collect();
+    let in_run: Vec<usize> = parsed.iter().enumerate().filter(|(_, v)| v["run"].is_u64()).map(|(i, _)| i).collect();
+    let seqs: Vec<u64> = in_run.iter().filter_map(|&i| parsed[i]["seq"].as_u64()).collect();
+    if seqs.len() == n && gap_free(&seqs) {
+        return seqs;
+    }
+    let gaps: Vec<(u64, u64)> = seqs.windows(2).filter(|w| w[1] != w[0] + 1).map(|w| (w[0], w[1])).collect();
+    let all: Vec<u64> = parsed.iter().filter_map(|v| v["seq"].as_u64()).collect();
+    let all_gaps: Vec<(u64, u64)> = all.windows(2).filter(|w| w[1] != w[0] + 1).map(|w| (w[0], w[1])).collect();
+    let (before, after) = match (in_run.first(), in_run.last()) {
+        (Some(&f), Some(&l)) => (f, parsed.len() - 1 - l),
+        _ => (parsed.len(), 0),
+    };
+    panic!(
+        "{what} saw {} of the run's {n} samples ({} lines in all, {} samples): run seqs {:?}..{:?}, gaps in the run {gaps:?}, \
+         {before} samples before the run and {after} after it, every gap of the watch {all_gaps:?}",
+        seqs.len(),
+        lines.len(),
+        parsed.len(),
+        seqs.first(),
+        seqs.last(),
+    );
+}

@@ -199,6 +199,25 @@ impl HostProc {
         self.lines.try_iter().collect()
     }
 
+    /// Waits up to `timeout` for the process to exit (killing it then), and
+    /// returns every line it printed that [`Self::wait_line`] did not take,
+    /// to the last one: the reader of its stdout is still reading what the
+    /// pipe holds when the process has exited, so this reads until the pipe's
+    /// end (a [`Self::drain`] right after the exit can miss the last lines).
+    pub fn finish(&mut self, timeout: Duration) -> Vec<String> {
+        let end = Instant::now() + timeout;
+        while self.child.try_wait().ok().flatten().is_none() && Instant::now() < end {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.kill();
+        let mut lines = Vec::new();
+        // the pipe is closed now: its reader ends as soon as it has read the rest
+        while let Ok(l) = self.lines.recv_timeout(Duration::from_secs(5)) {
+            lines.push(l);
+        }
+        lines
+    }
+
     /// Kills it now.
     pub fn kill(&mut self) {
         let _ = self.child.kill();

@@ -75,16 +75,12 @@ fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
         out.split("completed with ").nth(1).and_then(|r| r.split_whitespace().next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{out}"));
     assert_eq!(n, 100, "2 s at 50 Hz: {out}");
     let mut watch = watch;
-    let deadline = Instant::now() + Duration::from_secs(15);
-    while watch.child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let lines = watch.drain();
-    watch.kill();
-    let samples: Vec<Value> = lines.iter().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter(|v| v["run"].is_u64()).collect();
-    assert_eq!(samples.len(), n, "every sample of the run reached the CLI ({} lines in all)", lines.len());
-    let seqs: Vec<u64> = samples.iter().filter_map(|v| v["seq"].as_u64()).collect();
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "gap-free seq: {seqs:?}");
+    let lines = watch.finish(Duration::from_secs(15));
+    // the server's side first: rig2 handed zenoh every step (a loss after it is the network's)
+    let o = fl(&site, &["status", "rig2", "--json"], &ada);
+    let timing = serde_json::from_slice::<Value>(&o.stdout).map(|v| v["timing"].clone()).unwrap_or(Value::Null);
+    assert_eq!(timing["telemetry_dropped"].as_u64(), Some(0), "rig2 dropped samples: {}", text(&o));
+    fingerlab_tests::lab::assert_whole_run(&lines, n, "the CLI's watch");
 
     // the Python example on the client host, through the router over mutual
     // TLS, with deploy/zenoh/client.json5 (this lab's router address and

@@ -230,16 +230,8 @@ fn two_sites_linked_by_their_routers_with_the_committed_configs() {
     let n: usize =
         out.split("completed with ").nth(1).and_then(|r| r.split_whitespace().next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{out}"));
     assert_eq!(n, 200, "2 s at deploy/finger1.toml's 100 Hz: {out}");
-    let deadline = Instant::now() + Duration::from_secs(15);
-    while watch.child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let lines = watch.drain();
-    watch.kill();
-    let samples: Vec<Value> = lines.iter().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter(|v| v["run"].is_u64()).collect();
-    assert_eq!(samples.len(), n, "every sample of the run reached site 2 ({} lines in all)", lines.len());
-    let seqs: Vec<u64> = samples.iter().filter_map(|v| v["seq"].as_u64()).collect();
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "gap-free seq: {seqs:?}");
+    let lines = watch.finish(Duration::from_secs(15));
+    fingerlab_tests::lab::assert_whole_run(&lines, n, "site 2's watch");
 
     // site 2's router applies the lab's rules to its own participants: a
     // viewer there reads finger1, but its command never leaves site 2
