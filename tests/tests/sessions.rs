@@ -310,3 +310,152 @@ fn a_booking_is_honoured_and_the_line_resumes_after_it() {
     assert!(String::from_utf8_lossy(&again.stderr).contains("error[book.not_found]"), "{}", String::from_utf8_lossy(&again.stderr));
     assert!(status(&s)["bookings"].as_array().unwrap().is_empty());
 }
+
+/// A `fingerlab` child whose stdout lines are gathered as they come; killed if the test ends first.
+struct Cli {
+    child: std::process::Child,
+    lines: Arc<std::sync::Mutex<Vec<String>>>,
+    reader: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Cli {
+    fn spawn(args: &[&str], endpoint: &str, who: &str) -> Self {
+        use std::io::BufRead;
+        let mut child = std::process::Command::new(binary("fingerlab"))
+            .args(args)
+            .args(["--connect", endpoint])
+            .env("FINGERLAB_TOKEN", token(who))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start fingerlab");
+        let out = child.stdout.take().unwrap();
+        let lines = Arc::new(std::sync::Mutex::new(vec![]));
+        let sink = lines.clone();
+        let reader = std::thread::spawn(move || {
+            for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Self { child, lines, reader: Some(reader) }
+    }
+
+    fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Waits until a line matches `pred` (its index), or fails with all lines so far.
+    fn wait_line(&self, what: &str, timeout: Duration, pred: impl Fn(&str) -> bool) -> usize {
+        let mut at = None;
+        let ok = wait_for(timeout, || {
+            at = self.lines().iter().position(|l| pred(l));
+            at.is_some()
+        });
+        assert!(ok, "no line {what} in {timeout:?}: {:?}", self.lines());
+        at.unwrap()
+    }
+
+    /// The exit code, stdout's lines and stderr once it exits (within `timeout`).
+    fn finish(mut self, timeout: Duration) -> (Option<i32>, Vec<String>, String) {
+        use std::io::Read;
+        let end = Instant::now() + timeout;
+        let code = loop {
+            if let Some(st) = self.child.try_wait().unwrap() {
+                break st.code();
+            }
+            assert!(Instant::now() < end, "fingerlab did not exit in {timeout:?}: {:?}", self.lines());
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        self.reader.take().unwrap().join().unwrap();
+        let mut err = String::new();
+        self.child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+        (code, self.lines(), err)
+    }
+}
+
+impl Drop for Cli {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_turn() {
+    let server = ServerProc::start(20.0, &format!("{}[lease]\ntimeout_s = 3.0\nturn_s = 30.0\nwarn_s = [5.0, 2.0]\n", tokens_toml(&TOKENS)));
+    let s = session(&server.endpoint());
+    let (events, _ev) = collect(&s, "fingerlab/twin/events");
+    let (ada_on, cyd_on) = (Arc::new(AtomicBool::new(true)), Arc::new(AtomicBool::new(true)));
+    // ada holds control; cyd waits first in line (both kept in touch over zenoh)
+    assert_eq!(send(&s, "ada", "gains", r#"{"schema":1,"kp":-0.55}"#)["ok"], true);
+    assert_eq!(lease(&s, "cyd", "queue")["data"]["position"], 1);
+    let (ada, cyd) = (keep_in_touch(&s, "ada", ada_on.clone()), keep_in_touch(&s, "cyd", cyd_on.clone()));
+
+    // bob waits with the CLI: number 2, then 1 when cyd leaves, then the lease when ada releases
+    let bob = Cli::spawn(&["lease", "twin", "queue", "--wait", "--every", "0.3"], &server.endpoint(), "bob");
+    let first = bob.wait_line("of bob's place", Duration::from_secs(10), |l| l.starts_with("twin: number"));
+    let said = bob.lines()[first].clone();
+    assert!(said.starts_with("twin: number 2 in line (2 waiting), expected wait "), "{said}");
+    let wait: f64 = said.rsplit("expected wait ").next().unwrap().trim_end_matches(" s").parse().unwrap_or_else(|_| panic!("{said}"));
+    assert!(wait > 30.0 && wait <= 60.0, "bob waits what is left of ada's turn and one of cyd's: {said}");
+    // (cyd's keeper stopped first, so that it cannot put her back in line after she leaves)
+    cyd_on.store(false, Ordering::Relaxed);
+    cyd.join().unwrap();
+    assert_eq!(lease(&s, "cyd", "leave")["ok"], true);
+    bob.wait_line("saying bob moved up", Duration::from_secs(5), |l| l.starts_with("twin: number 1 in line (1 waiting)"));
+    ada_on.store(false, Ordering::Relaxed);
+    ada.join().unwrap();
+    assert_eq!(lease(&s, "ada", "release")["ok"], true);
+    let (code, lines, err) = bob.finish(Duration::from_secs(10));
+    assert_eq!(code, Some(0), "{lines:?} {err}");
+    // a line for each move, none as the expected wait counts down
+    assert_eq!(lines.len(), 4, "{lines:?}");
+    assert!(lines[1].starts_with("twin: number 1 in line (1 waiting), expected wait "), "{lines:?}");
+    assert_eq!(lines[2], "twin: the lease is yours", "{lines:?}");
+    assert!(
+        lines[3].starts_with("twin: you hold control for ") && lines[3].contains(" without a command from you"),
+        "bob is told how long his turn lasts and how it is kept: {lines:?}"
+    );
+    wait_event(&events, "lease.granted", "bob", Duration::from_secs(3));
+    let st = status(&s);
+    assert_eq!((st["lease"]["holder"].as_str(), queue_names(&st).len()), (Some("bob"), 0), "{st}");
+    let left = st["lease"]["turn_left_s"].as_f64().unwrap();
+
+    // an admin lengthens bob's turn and ends it; bob may do neither
+    let fl = |args: &[&str], who: &str| {
+        let out = std::process::Command::new(binary("fingerlab"))
+            .args(args)
+            .args(["--connect", &server.endpoint()])
+            .env("FINGERLAB_TOKEN", token(who))
+            .output()
+            .unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (code, _, err) = fl(&["lease", "twin", "extend", "--seconds", "60"], "bob");
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("error[auth.forbidden]"), "{err}");
+    let (code, out, err) = fl(&["lease", "twin", "extend", "--seconds", "60"], "root");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.starts_with("twin: lease extend: held by bob"), "{out}");
+    let longer = status(&s)["lease"]["turn_left_s"].as_f64().unwrap();
+    assert!(longer > left + 55.0 && longer <= left + 60.0, "60 s more: {left} -> {longer}");
+    assert!(out.contains(" left of the turn"), "{out}");
+    let (code, out, err) = fl(&["lease", "twin", "end"], "root");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("nobody holds control now"), "{out}");
+    wait_event(&events, "lease.turn_ended", "had the turn ended by root", Duration::from_secs(3));
+    wait_event(&events, "lease.reset", "after the turn of bob", Duration::from_secs(3));
+    // the wrong flags are refused before anything is sent
+    let (code, _, err) = fl(&["lease", "twin", "acquire", "--wait"], "bob");
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("error[lease.wait_needs_queue]"), "{err}");
+
+    // a wait with --max-wait gives up with its code while someone holds the rig, and leaves nothing held
+    assert_eq!(send(&s, "ada", "gains", r#"{"schema":1,"kp":-0.5}"#)["ok"], true);
+    let cyd = Cli::spawn(&["lease", "twin", "queue", "--wait", "--every", "0.3", "--max-wait", "1"], &server.endpoint(), "cyd");
+    let (code, lines, err) = cyd.finish(Duration::from_secs(10));
+    assert_eq!(code, Some(4), "{lines:?} {err}");
+    assert!(err.contains("error[lease.wait_timed_out]: twin: still in line after 1 s (--max-wait)"), "{err}");
+    assert!(lines.len() == 1 && lines[0].starts_with("twin: number 1 in line (1 waiting), expected wait "), "{lines:?} {err}");
+    assert_eq!(status(&s)["lease"]["holder"], "ada");
+}

@@ -29,6 +29,21 @@ fn place(rig: &str, reply: &Value) -> String {
     }
 }
 
+/// What a holder is told once the line gave them the lease (`queue --wait`):
+/// what is left of the turn, and how soon it lapses without news.
+fn held(rig: &str, status: &Value) -> String {
+    let l = &status["lease"];
+    if l.is_null() {
+        return format!("{rig}: the lease was given to you but has lapsed already; join the line again (`fingerlab lease {rig} queue --wait`)");
+    }
+    let turn = l["turn_left_s"].as_f64().map(|t| format!(" for {} more", span(t))).unwrap_or_default();
+    let lapse = l["expires_in_s"]
+        .as_f64()
+        .map(|e| format!("; it lapses after {} without a command from you (`fingerlab lease {rig} renew` keeps it)", span(e)))
+        .unwrap_or_default();
+    format!("{rig}: you hold control{turn}{lapse}")
+}
+
 /// `fingerlab lease RIG ACTION`.
 pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
     let keys = rig(&args.rig)?;
@@ -49,8 +64,10 @@ pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
     let send = || remote.command(&keys, Command::Lease, payload.to_string().into_bytes());
     let reply = send()?;
     if args.action == "queue" {
-        let mut said = place(&args.rig, &reply);
-        println!("{said}");
+        // a new line when the place changes (not as the expected wait counts down)
+        let spot = |r: &Value| (r["position"].as_u64(), r["waiting"].as_u64());
+        println!("{}", place(&args.rig, &reply));
+        let mut said = spot(&reply);
         if args.wait {
             let started = Instant::now();
             let mut reply = reply;
@@ -59,17 +76,18 @@ pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
                     return Err(Failure::new(
                         Exit::Refused,
                         "lease.wait_timed_out",
-                        format!("{}: still in line after {} s (--max-wait)", args.rig, span(started.elapsed().as_secs_f64())),
+                        format!("{}: still in line after {} (--max-wait)", args.rig, span(started.elapsed().as_secs_f64())),
                     ));
                 }
                 std::thread::sleep(Duration::from_secs_f64(args.every));
                 reply = send()?;
-                let now = place(&args.rig, &reply);
-                if now != said {
-                    println!("{now}");
-                    said = now;
+                if spot(&reply) != said {
+                    println!("{}", place(&args.rig, &reply));
+                    said = spot(&reply);
                 }
             }
+            // the lease is this caller's now: say for how long, and how it is kept
+            println!("{}", held(&args.rig, &remote.status(&keys)?));
         }
         return Ok(());
     }
@@ -94,5 +112,13 @@ mod tests {
         assert_eq!(place("twin", &json!({"position": 2, "waiting": 3, "expected_wait_s": 1200.0})), "twin: number 2 in line (3 waiting), expected wait 20 min");
         assert_eq!(place("twin", &json!({"position": 1, "waiting": 1, "expected_wait_s": null})), "twin: number 1 in line (1 waiting)");
         assert_eq!(place("twin", &json!({"position": 0})), "twin: the lease is yours");
+        assert_eq!(
+            held("twin", &json!({"lease": {"turn_left_s": 899.6, "expires_in_s": 29.9}})),
+            "twin: you hold control for 15 min more; it lapses after 30 s without a command from you (`fingerlab lease twin renew` keeps it)"
+        );
+        assert_eq!(
+            held("twin", &json!({"lease": {"turn_left_s": null, "expires_in_s": 30.0}})),
+            "twin: you hold control; it lapses after 30 s without a command from you (`fingerlab lease twin renew` keeps it)"
+        );
     }
 }
