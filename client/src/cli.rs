@@ -458,7 +458,8 @@ pub struct LeaseArgs {
     /// (`leave` leaves it); `extend` and `end` change the current turn (admins).
     #[arg(value_parser = ["acquire", "renew", "release", "take", "queue", "leave", "extend", "end"])]
     pub action: String,
-    /// With `queue`: stay in line (asking again every `--every` s, which keeps the place) until the lease is yours.
+    /// With `queue`: stay in line (asking again every `--every` s, which keeps the place) until the lease is yours,
+    /// printing a line each time the place changes, then how long the turn lasts and how soon it lapses without news.
     #[arg(long)]
     pub wait: bool,
     /// With `queue --wait`: how often to ask (s); well below the rig's lease timeout.

@@ -419,7 +419,12 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     wait_event(&events, "lease.granted", "bob", Duration::from_secs(3));
     let st = status(&s);
     assert_eq!((st["lease"]["holder"].as_str(), queue_names(&st).len()), (Some("bob"), 0), "{st}");
-    let left = st["lease"]["turn_left_s"].as_f64().unwrap();
+    // bob's run trips on a backend he made stall (fault injection): the next turn must not inherit it
+    let r = send(&s, "bob", "run", r#"{"schema":1,"action":"start","duration_s":20}"#);
+    assert_eq!(r["ok"], true, "{r}");
+    assert_eq!(send(&s, "bob", "fault", r#"{"schema":1,"fault":"stall_backend"}"#)["ok"], true);
+    wait_event(&events, "safety.backend_silent", "", Duration::from_secs(5));
+    let left = status(&s)["lease"]["turn_left_s"].as_f64().unwrap();
 
     // an admin lengthens bob's turn and ends it; bob may do neither
     let fl = |args: &[&str], who: &str| {
@@ -444,7 +449,14 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     assert_eq!(code, Some(0), "{err}");
     assert!(out.contains("nobody holds control now"), "{out}");
     wait_event(&events, "lease.turn_ended", "had the turn ended by root", Duration::from_secs(3));
-    wait_event(&events, "lease.reset", "after the turn of bob", Duration::from_secs(3));
+    let reset = wait_event(&events, "lease.reset", "after the turn of bob", Duration::from_secs(3));
+    assert!(reset["message"].as_str().unwrap().ends_with("no injected fault"), "{reset}");
+    // the rig answers again after the reset: a run of 1 s completes
+    let r = send(&s, "root", "run", r#"{"schema":1,"action":"start","duration_s":1}"#);
+    assert_eq!(r["ok"], true, "{r}");
+    let m = closed_manifest(&s, r["data"]["run_id"].as_str().unwrap(), Duration::from_secs(10));
+    assert_eq!(m["status"], "completed", "a run after the reset trips on the last turn's stalled backend: {m}");
+    assert_eq!(lease(&s, "root", "release")["ok"], true);
     // the wrong flags are refused before anything is sent
     let (code, _, err) = fl(&["lease", "twin", "acquire", "--wait"], "bob");
     assert_eq!(code, Some(4), "{err}");

@@ -273,7 +273,8 @@ impl Handler {
 
     /// Puts the rig back as it started (a turn ended): the run stopped (and
     /// so recorded), the finger vented (the idle loop commands 0 kPa), the
-    /// configured reference, method and gains.
+    /// configured reference, method and gains, and (where faults may be
+    /// injected) a backend answering again.
     fn reset(&self, state: &mut State, after: &str) {
         let mut done = vec![];
         if state.book.check_stop().is_ok() && self.send(LoopCmd::Stop).is_ok() {
@@ -281,8 +282,14 @@ impl Handler {
             done.push("the run stopped");
         }
         let d = &self.defaults;
-        let sent =
-            [self.send(LoopCmd::SetReference(Box::new(d.reference.clone()))), self.send(LoopCmd::SetGains(d.gains)), self.send(LoopCmd::SetMethod(d.method))];
+        // a stalled backend injected in one turn is not the next one's
+        let faults = if self.config.fault_injection { self.send(LoopCmd::Fault(validate::FaultCmd::ResumeBackend)) } else { Ok(()) };
+        let sent = [
+            self.send(LoopCmd::SetReference(Box::new(d.reference.clone()))),
+            self.send(LoopCmd::SetGains(d.gains)),
+            self.send(LoopCmd::SetMethod(d.method)),
+            faults,
+        ];
         if sent.iter().any(Result::is_err) {
             self.emit("lease", Some("lease.reset_failed"), "the loop did not take the reset; the rig may not be in its starting state".into(), None, state);
             return;
@@ -292,6 +299,9 @@ impl Handler {
         state.gains = d.gains;
         state.method = d.method;
         done.extend(["0 kPa", "the configured reference, method and gains"]);
+        if self.config.fault_injection {
+            done.push("no injected fault");
+        }
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
         self.emit("lease", Some("lease.reset"), format!("the rig is reset after the turn of {after}: {}", done.join(", ")), seq, state);
     }
