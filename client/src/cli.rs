@@ -484,10 +484,10 @@ pub struct BookArgs {
     /// Whom the rig is booked for: a token's configured name.
     #[arg(long = "for", value_name = "NAME", required_unless_present = "cancel")]
     pub for_name: Option<String>,
-    /// From: an RFC 3339 time (2026-12-18T15:00:00Z), `now`, or a span from now (`10m`).
+    /// From: an RFC 3339 time (2026-12-18T15:00:00Z), a UTC time of day (`15:00Z`: the next one), `now`, or a span from now (`10m`).
     #[arg(long, value_name = "TIME", requires = "for_name")]
     pub from: Option<String>,
-    /// Until: an RFC 3339 time, or a span after `--from` (`30m`, `1h`).
+    /// Until: an RFC 3339 time, a UTC time of day (the next one after `--from`), or a span after `--from` (`30m`, `1h`).
     #[arg(long, value_name = "TIME", requires = "for_name")]
     pub to: Option<String>,
     /// Cancel this booking (its number, from `fingerlab status` or the booking's reply).
