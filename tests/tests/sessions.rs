@@ -316,6 +316,8 @@ struct Cli {
     child: std::process::Child,
     lines: Arc<std::sync::Mutex<Vec<String>>>,
     reader: Option<std::thread::JoinHandle<()>>,
+    /// stderr, read on its own thread (a full pipe would block the child).
+    err: Option<std::thread::JoinHandle<String>>,
 }
 
 impl Cli {
@@ -330,6 +332,12 @@ impl Cli {
             .spawn()
             .expect("start fingerlab");
         let out = child.stdout.take().unwrap();
+        let mut stderr = child.stderr.take().unwrap();
+        let err = std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = std::io::Read::read_to_string(&mut stderr, &mut text);
+            text
+        });
         let lines = Arc::new(std::sync::Mutex::new(vec![]));
         let sink = lines.clone();
         let reader = std::thread::spawn(move || {
@@ -337,7 +345,7 @@ impl Cli {
                 sink.lock().unwrap().push(line);
             }
         });
-        Self { child, lines, reader: Some(reader) }
+        Self { child, lines, reader: Some(reader), err: Some(err) }
     }
 
     fn lines(&self) -> Vec<String> {
@@ -357,7 +365,6 @@ impl Cli {
 
     /// The exit code, stdout's lines and stderr once it exits (within `timeout`).
     fn finish(mut self, timeout: Duration) -> (Option<i32>, Vec<String>, String) {
-        use std::io::Read;
         let end = Instant::now() + timeout;
         let code = loop {
             if let Some(st) = self.child.try_wait().unwrap() {
@@ -367,8 +374,7 @@ impl Cli {
             std::thread::sleep(Duration::from_millis(50));
         };
         self.reader.take().unwrap().join().unwrap();
-        let mut err = String::new();
-        self.child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+        let err = self.err.take().unwrap().join().unwrap();
         (code, self.lines(), err)
     }
 }
@@ -398,6 +404,9 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     assert!(said.starts_with("twin: number 2 in line (2 waiting), expected wait "), "{said}");
     let wait: f64 = said.rsplit("expected wait ").next().unwrap().trim_end_matches(" s").parse().unwrap_or_else(|_| panic!("{said}"));
     assert!(wait > 30.0 && wait <= 60.0, "bob waits what is left of ada's turn and one of cyd's: {said}");
+    // while his place stays the same, the CLI says nothing more (the expected wait counts down unsaid)
+    std::thread::sleep(Duration::from_millis(2500));
+    assert_eq!(bob.lines().len(), 1, "{:?}", bob.lines());
     // (cyd's keeper stopped first, so that it cannot put her back in line after she leaves)
     cyd_on.store(false, Ordering::Relaxed);
     cyd.join().unwrap();
@@ -419,6 +428,9 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     wait_event(&events, "lease.granted", "bob", Duration::from_secs(3));
     let st = status(&s);
     assert_eq!((st["lease"]["holder"].as_str(), queue_names(&st).len()), (Some("bob"), 0), "{st}");
+    // bob keeps his turn alive (3 s without news would end it) until an admin ends it
+    let bob_on = Arc::new(AtomicBool::new(true));
+    let bob_keeper = keep_in_touch(&s, "bob", bob_on.clone());
     // bob's run trips on a backend he made stall (fault injection): the next turn must not inherit it
     let r = send(&s, "bob", "run", r#"{"schema":1,"action":"start","duration_s":20}"#);
     assert_eq!(r["ok"], true, "{r}");
@@ -449,8 +461,10 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     assert_eq!(code, Some(0), "{err}");
     assert!(out.contains("nobody holds control now"), "{out}");
     wait_event(&events, "lease.turn_ended", "had the turn ended by root", Duration::from_secs(3));
+    bob_on.store(false, Ordering::Relaxed);
+    bob_keeper.join().unwrap();
     let reset = wait_event(&events, "lease.reset", "after the turn of bob", Duration::from_secs(3));
-    assert!(reset["message"].as_str().unwrap().ends_with("no injected fault"), "{reset}");
+    assert!(reset["message"].as_str().unwrap().ends_with("the backend answering again"), "{reset}");
     // the rig answers again after the reset: a run of 1 s completes
     let r = send(&s, "root", "run", r#"{"schema":1,"action":"start","duration_s":1}"#);
     assert_eq!(r["ok"], true, "{r}");
@@ -464,10 +478,15 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
 
     // a wait with --max-wait gives up with its code while someone holds the rig, and leaves nothing held
     assert_eq!(send(&s, "ada", "gains", r#"{"schema":1,"kp":-0.5}"#)["ok"], true);
+    let ada_on = Arc::new(AtomicBool::new(true));
+    let ada = keep_in_touch(&s, "ada", ada_on.clone());
     let cyd = Cli::spawn(&["lease", "twin", "queue", "--wait", "--every", "0.3", "--max-wait", "1"], &server.endpoint(), "cyd");
     let (code, lines, err) = cyd.finish(Duration::from_secs(10));
     assert_eq!(code, Some(4), "{lines:?} {err}");
-    assert!(err.contains("error[lease.wait_timed_out]: twin: still in line after 1 s (--max-wait)"), "{err}");
+    assert!(err.contains("error[lease.wait_timed_out]: twin: still in line after ") && err.contains(" s (--max-wait); left the line"), "{err}");
     assert!(lines.len() == 1 && lines[0].starts_with("twin: number 1 in line (1 waiting), expected wait "), "{lines:?} {err}");
-    assert_eq!(status(&s)["lease"]["holder"], "ada");
+    let st = status(&s);
+    assert_eq!((st["lease"]["holder"].as_str(), queue_names(&st).len()), (Some("ada"), 0), "cyd gave up and left the line: {st}");
+    ada_on.store(false, Ordering::Relaxed);
+    ada.join().unwrap();
 }

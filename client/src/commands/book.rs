@@ -20,8 +20,8 @@ fn bad(what: &str, text: &str) -> Failure {
 }
 
 /// A UTC time of day, `HH:MM` or `HH:MM:SS` with a `Z`: the first such
-/// instant at or after `base`.
-fn time_of_day(text: &str, base: SystemTime) -> Option<SystemTime> {
+/// instant at or after `base` (strictly after it when `after`).
+fn time_of_day(text: &str, base: SystemTime, after: bool) -> Option<SystemTime> {
     let clock = text.strip_suffix('Z').or_else(|| text.strip_suffix('z'))?;
     let parts: Vec<&str> = clock.split(':').collect();
     if !(2..=3).contains(&parts.len()) || parts.iter().any(|p| p.len() != 2 || !p.bytes().all(|b| b.is_ascii_digit())) {
@@ -35,11 +35,11 @@ fn time_of_day(text: &str, base: SystemTime) -> Option<SystemTime> {
     let since = base.duration_since(SystemTime::UNIX_EPOCH).ok()?;
     let day = since.as_secs() - since.as_secs() % 86_400;
     let at = SystemTime::UNIX_EPOCH + Duration::from_secs(day + h * 3600 + m * 60 + s);
-    Some(if at < base { at + Duration::from_secs(86_400) } else { at })
+    Some(if at < base || (after && at == base) { at + Duration::from_secs(86_400) } else { at })
 }
 
 /// `--from`/`--to` as a time: RFC 3339, a UTC time of day (the next one at
-/// or after `base`), `now`, or a span after `base`.
+/// or after `base`; for `--to`, after it), `now`, or a span after `base`.
 pub fn when(what: &str, text: &str, base: SystemTime) -> Result<SystemTime, Failure> {
     let t = text.trim();
     if t == "now" {
@@ -48,7 +48,8 @@ pub fn when(what: &str, text: &str, base: SystemTime) -> Result<SystemTime, Fail
     if let Ok(at) = humantime::parse_rfc3339_weak(t) {
         return Ok(at);
     }
-    if let Some(at) = time_of_day(t, base) {
+    // an end is after its start: `--from 15:00Z --to 15:00Z` is a whole day
+    if let Some(at) = time_of_day(t, base, what == "to") {
         return Ok(at);
     }
     humantime::parse_duration(t).map(|d| base + d).map_err(|_| bad(what, text))
@@ -103,7 +104,8 @@ mod tests {
         assert_eq!(when("from", "16:30Z", base).unwrap(), base + Duration::from_secs(5400));
         assert_eq!(when("from", "14:59:30Z", base).unwrap(), base + Duration::from_secs(86_370), "past today: tomorrow");
         assert_eq!(when("to", "00:00Z", base + Duration::from_millis(1)).unwrap(), base + Duration::from_secs(9 * 3600));
-        for bad in ["15:00", "25:00Z", "15:60Z", "1:00Z", "15:00:00:00Z", "15-00Z", "15:0aZ"] {
+        assert_eq!(when("to", "15:00Z", base).unwrap(), base + Duration::from_secs(86_400), "an end is after its start");
+        for bad in ["15:00", "24:00Z", "23:59:60Z", "25:00Z", "15:60Z", "1:00Z", "15:00:00:00Z", "15-00Z", "15:0aZ"] {
             assert_eq!(when("from", bad, base).unwrap_err().code, "book.bad_time", "{bad}");
         }
     }

@@ -31,10 +31,17 @@ fn place(rig: &str, reply: &Value) -> String {
 
 /// What a holder is told once the line gave them the lease (`queue --wait`):
 /// what is left of the turn, and how soon it lapses without news.
-fn held(rig: &str, status: &Value) -> String {
+/// `me` is how the rig describes this caller (its `session` read), to tell
+/// whether the lease is still theirs.
+fn held(rig: &str, status: &Value, me: Option<&str>) -> String {
     let l = &status["lease"];
     if l.is_null() {
-        return format!("{rig}: the lease was given to you but has lapsed already; join the line again (`fingerlab lease {rig} queue --wait`)");
+        return format!("{rig}: the lease was given to you, but nobody holds it now; join the line again (`fingerlab lease {rig} queue --wait`)");
+    }
+    if let (Some(me), Some(holder)) = (me, l["description"].as_str())
+        && me != holder
+    {
+        return format!("{rig}: the lease was given to you, but {holder} holds it now");
     }
     let turn = l["turn_left_s"].as_f64().map(|t| format!(" for {} more", span(t))).unwrap_or_default();
     let lapse = l["expires_in_s"]
@@ -73,10 +80,13 @@ pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
             let mut reply = reply;
             while reply["position"].as_u64() != Some(0) {
                 if args.max_wait.is_some_and(|m| started.elapsed().as_secs_f64() >= m) {
+                    // a place nobody keeps would be given a turn nobody uses
+                    let left = remote.command(&keys, Command::Lease, json!({"schema": 1, "action": "leave"}).to_string().into_bytes());
+                    let left = if left.is_ok() { "; left the line" } else { "; the place lapses on its own" };
                     return Err(Failure::new(
                         Exit::Refused,
                         "lease.wait_timed_out",
-                        format!("{}: still in line after {} (--max-wait)", args.rig, span(started.elapsed().as_secs_f64())),
+                        format!("{}: still in line after {} (--max-wait){left}", args.rig, span(started.elapsed().as_secs_f64())),
                     ));
                 }
                 std::thread::sleep(Duration::from_secs_f64(args.every));
@@ -86,8 +96,12 @@ pub fn run(args: &LeaseArgs) -> Result<(), Failure> {
                     said = spot(&reply);
                 }
             }
-            // the lease is this caller's now: say for how long, and how it is kept
-            println!("{}", held(&args.rig, &remote.status(&keys)?));
+            // the lease is this caller's now: say for how long, and how it is
+            // kept (if the rig says; the lease is held whatever these reads do)
+            if let Ok(status) = remote.status(&keys) {
+                let me = remote.query(&keys.session(), None, true).ok();
+                println!("{}", held(&args.rig, &status, me.as_ref().and_then(|m| m["description"].as_str())));
+            }
         }
         return Ok(());
     }
@@ -112,13 +126,19 @@ mod tests {
         assert_eq!(place("twin", &json!({"position": 2, "waiting": 3, "expected_wait_s": 1200.0})), "twin: number 2 in line (3 waiting), expected wait 20 min");
         assert_eq!(place("twin", &json!({"position": 1, "waiting": 1, "expected_wait_s": null})), "twin: number 1 in line (1 waiting)");
         assert_eq!(place("twin", &json!({"position": 0})), "twin: the lease is yours");
+        let me = Some("bob (lab-pc) via zenoh");
         assert_eq!(
-            held("twin", &json!({"lease": {"turn_left_s": 899.6, "expires_in_s": 29.9}})),
+            held("twin", &json!({"lease": {"turn_left_s": 899.6, "expires_in_s": 29.9, "description": "bob (lab-pc) via zenoh"}}), me),
             "twin: you hold control for 15 min more; it lapses after 30 s without a command from you (`fingerlab lease twin renew` keeps it)"
         );
         assert_eq!(
-            held("twin", &json!({"lease": {"turn_left_s": null, "expires_in_s": 30.0}})),
+            held("twin", &json!({"lease": {"turn_left_s": null, "expires_in_s": 30.0}}), None),
             "twin: you hold control; it lapses after 30 s without a command from you (`fingerlab lease twin renew` keeps it)"
         );
+        assert_eq!(
+            held("twin", &json!({"lease": {"description": "root (console) via http"}}), me),
+            "twin: the lease was given to you, but root (console) via http holds it now"
+        );
+        assert!(held("twin", &json!({"lease": null}), me).contains("nobody holds it now"));
     }
 }

@@ -300,7 +300,7 @@ impl Handler {
         state.method = d.method;
         done.extend(["0 kPa", "the configured reference, method and gains"]);
         if self.config.fault_injection {
-            done.push("no injected fault");
+            done.push("the backend answering again");
         }
         let seq = Some(self.shared.steps.load(Ordering::Relaxed));
         self.emit("lease", Some("lease.reset"), format!("the rig is reset after the turn of {after}: {}", done.join(", ")), seq, state);
