@@ -134,20 +134,8 @@ impl Lab {
     /// Starts `program args` on `host`, its stdout lines on a channel.
     pub fn spawn(&self, host: &str, program: &Path, args: &[&str], log: &Path) -> HostProc {
         let mut c = self.command(host, program);
-        c.args(args).stdin(Stdio::null()).stdout(Stdio::piped());
-        c.stderr(std::fs::File::create(log).map(Stdio::from).unwrap_or_else(|_| Stdio::null()));
-        let mut child = c.spawn().expect("ip netns exec");
-        let (tx, rx) = mpsc::channel();
-        if let Some(out) = child.stdout.take() {
-            std::thread::spawn(move || {
-                for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    if tx.send(line).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
-        HostProc { child, lines: rx }
+        c.args(args);
+        HostProc::start(c, log)
     }
 
     /// Makes address `addr` unreachable from `host`: a blackhole route for
@@ -181,6 +169,25 @@ pub struct HostProc {
 }
 
 impl HostProc {
+    /// Starts `c` (on this host, or in a namespace when `c` is an `ip netns
+    /// exec`), its stdout read line by line, its stderr into `log`.
+    pub fn start(mut c: Command, log: &Path) -> HostProc {
+        c.stdin(Stdio::null()).stdout(Stdio::piped());
+        c.stderr(std::fs::File::create(log).map(Stdio::from).unwrap_or_else(|_| Stdio::null()));
+        let mut child = c.spawn().unwrap_or_else(|e| panic!("start {:?}: {e}", c.get_program()));
+        let (tx, rx) = mpsc::channel();
+        if let Some(out) = child.stdout.take() {
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    if tx.send(line).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        HostProc { child, lines: rx }
+    }
+
     /// Waits up to `timeout` for a line that satisfies `pred`; returns it.
     pub fn wait_line(&self, timeout: Duration, pred: impl Fn(&str) -> bool) -> Option<String> {
         let end = Instant::now() + timeout;

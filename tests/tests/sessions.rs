@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use fingerlab_tests::http::Http;
 use fingerlab_tests::lab::tokens_toml;
+use fingerlab_tests::netns::HostProc;
 use fingerlab_tests::{Collected, ServerProc, binary, closed_manifest, collect, free_port, proof, query, session, status, wait_for};
 use serde_json::Value;
 
@@ -259,9 +260,7 @@ fn a_booking_is_honoured_and_the_line_resumes_after_it() {
     let keepers = [keep_in_touch(&s, "ada", on.clone()), keep_in_touch(&s, "bob", on.clone()), keep_in_touch(&s, "cyd", on.clone())];
 
     // an admin books the rig for cyd, 3 s from now, for 6 s, with the CLI; an operator may not book
-    let fl = |args: &[&str], who: &str| {
-        std::process::Command::new(binary("fingerlab")).args(args).args(["--connect", &server.endpoint()]).env("FINGERLAB_TOKEN", token(who)).output().unwrap()
-    };
+    let fl = |args: &[&str], who: &str| fingerlab(args, &server, who).output().unwrap();
     let out = fl(&["book", "twin", "--for", "cyd", "--from", "3s", "--to", "6s"], "root");
     let said = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(out.status.success() && said.contains("booked for cyd from"), "{said}{}", String::from_utf8_lossy(&out.stderr));
@@ -311,84 +310,30 @@ fn a_booking_is_honoured_and_the_line_resumes_after_it() {
     assert!(status(&s)["bookings"].as_array().unwrap().is_empty());
 }
 
-/// A `fingerlab` child whose stdout lines are gathered as they come; killed if the test ends first.
-struct Cli {
-    child: std::process::Child,
-    lines: Arc<std::sync::Mutex<Vec<String>>>,
-    reader: Option<std::thread::JoinHandle<()>>,
-    /// stderr, read on its own thread (a full pipe would block the child).
-    err: Option<std::thread::JoinHandle<String>>,
+/// `fingerlab ARGS` as `who` (their token) against `server` over zenoh.
+fn fingerlab(args: &[&str], server: &ServerProc, who: &str) -> std::process::Command {
+    let mut c = std::process::Command::new(binary("fingerlab"));
+    c.args(args).args(["--connect", &server.endpoint()]).env("FINGERLAB_TOKEN", token(who));
+    c
 }
 
-impl Cli {
-    fn spawn(args: &[&str], endpoint: &str, who: &str) -> Self {
-        use std::io::BufRead;
-        let mut child = std::process::Command::new(binary("fingerlab"))
-            .args(args)
-            .args(["--connect", endpoint])
-            .env("FINGERLAB_TOKEN", token(who))
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("start fingerlab");
-        let out = child.stdout.take().unwrap();
-        let mut stderr = child.stderr.take().unwrap();
-        let err = std::thread::spawn(move || {
-            let mut text = String::new();
-            let _ = std::io::Read::read_to_string(&mut stderr, &mut text);
-            text
-        });
-        let lines = Arc::new(std::sync::Mutex::new(vec![]));
-        let sink = lines.clone();
-        let reader = std::thread::spawn(move || {
-            for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
-                sink.lock().unwrap().push(line);
-            }
-        });
-        Self { child, lines, reader: Some(reader), err: Some(err) }
-    }
-
-    fn lines(&self) -> Vec<String> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    /// Waits until a line matches `pred` (its index), or fails with all lines so far.
-    fn wait_line(&self, what: &str, timeout: Duration, pred: impl Fn(&str) -> bool) -> usize {
-        let mut at = None;
-        let ok = wait_for(timeout, || {
-            at = self.lines().iter().position(|l| pred(l));
-            at.is_some()
-        });
-        assert!(ok, "no line {what} in {timeout:?}: {:?}", self.lines());
-        at.unwrap()
-    }
-
-    /// The exit code, stdout's lines and stderr once it exits (within `timeout`).
-    fn finish(mut self, timeout: Duration) -> (Option<i32>, Vec<String>, String) {
-        let end = Instant::now() + timeout;
-        let code = loop {
-            if let Some(st) = self.child.try_wait().unwrap() {
-                break st.code();
-            }
-            assert!(Instant::now() < end, "fingerlab did not exit in {timeout:?}: {:?}", self.lines());
-            std::thread::sleep(Duration::from_millis(50));
-        };
-        self.reader.take().unwrap().join().unwrap();
-        let err = self.err.take().unwrap().join().unwrap();
-        (code, self.lines(), err)
-    }
+/// [`fingerlab`] running, its lines read as they come, its stderr in `dir/<who>.log`.
+fn cli(args: &[&str], server: &ServerProc, who: &str, dir: &std::path::Path) -> HostProc {
+    HostProc::start(fingerlab(args, server, who), &dir.join(format!("{who}.log")))
 }
 
-impl Drop for Cli {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// A [`cli`]'s exit code, the lines [`HostProc::wait_line`] did not take, and
+/// its stderr, once it exits (killed after 10 s).
+fn finish(mut p: HostProc, who: &str, dir: &std::path::Path) -> (Option<i32>, Vec<String>, String) {
+    let lines = p.finish(Duration::from_secs(10));
+    let code = p.child.try_wait().ok().flatten().and_then(|st| st.code());
+    (code, lines, std::fs::read_to_string(dir.join(format!("{who}.log"))).unwrap_or_default())
 }
 
 #[test]
 fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_turn() {
     let server = ServerProc::start(20.0, &format!("{}[lease]\ntimeout_s = 3.0\nturn_s = 30.0\nwarn_s = [5.0, 2.0]\n", tokens_toml(&TOKENS)));
+    let logs = tempfile::tempdir().unwrap();
     let s = session(&server.endpoint());
     let (events, _ev) = collect(&s, "fingerlab/twin/events");
     let (ada_on, cyd_on) = (Arc::new(AtomicBool::new(true)), Arc::new(AtomicBool::new(true)));
@@ -398,31 +343,30 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     let (ada, cyd) = (keep_in_touch(&s, "ada", ada_on.clone()), keep_in_touch(&s, "cyd", cyd_on.clone()));
 
     // bob waits with the CLI: number 2, then 1 when cyd leaves, then the lease when ada releases
-    let bob = Cli::spawn(&["lease", "twin", "queue", "--wait", "--every", "0.3"], &server.endpoint(), "bob");
-    let first = bob.wait_line("of bob's place", Duration::from_secs(10), |l| l.starts_with("twin: number"));
-    let said = bob.lines()[first].clone();
+    let bob = cli(&["lease", "twin", "queue", "--wait", "--every", "0.3"], &server, "bob", logs.path());
+    let said = bob.wait_line(Duration::from_secs(10), |_| true).expect("bob's place said");
     assert!(said.starts_with("twin: number 2 in line (2 waiting), expected wait "), "{said}");
     let wait: f64 = said.rsplit("expected wait ").next().unwrap().trim_end_matches(" s").parse().unwrap_or_else(|_| panic!("{said}"));
     assert!(wait > 30.0 && wait <= 60.0, "bob waits what is left of ada's turn and one of cyd's: {said}");
     // while his place stays the same, the CLI says nothing more (the expected wait counts down unsaid)
     std::thread::sleep(Duration::from_millis(2500));
-    assert_eq!(bob.lines().len(), 1, "{:?}", bob.lines());
+    assert_eq!(bob.drain(), Vec::<String>::new(), "nothing said while bob's place stayed the same");
     // (cyd's keeper stopped first, so that it cannot put her back in line after she leaves)
     cyd_on.store(false, Ordering::Relaxed);
     cyd.join().unwrap();
     assert_eq!(lease(&s, "cyd", "leave")["ok"], true);
-    bob.wait_line("saying bob moved up", Duration::from_secs(5), |l| l.starts_with("twin: number 1 in line (1 waiting)"));
+    let moved = bob.wait_line(Duration::from_secs(5), |_| true).expect("bob's move said");
+    assert!(moved.starts_with("twin: number 1 in line (1 waiting), expected wait "), "{moved}");
     ada_on.store(false, Ordering::Relaxed);
     ada.join().unwrap();
     assert_eq!(lease(&s, "ada", "release")["ok"], true);
-    let (code, lines, err) = bob.finish(Duration::from_secs(10));
+    let (code, lines, err) = finish(bob, "bob", logs.path());
     assert_eq!(code, Some(0), "{lines:?} {err}");
     // a line for each move, none as the expected wait counts down
-    assert_eq!(lines.len(), 4, "{lines:?}");
-    assert!(lines[1].starts_with("twin: number 1 in line (1 waiting), expected wait "), "{lines:?}");
-    assert_eq!(lines[2], "twin: the lease is yours", "{lines:?}");
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert_eq!(lines[0], "twin: the lease is yours", "{lines:?}");
     assert!(
-        lines[3].starts_with("twin: you hold control for ") && lines[3].contains(" without a command from you"),
+        lines[1].starts_with("twin: you hold control for ") && lines[1].contains(" without a command from you"),
         "bob is told how long his turn lasts and how it is kept: {lines:?}"
     );
     wait_event(&events, "lease.granted", "bob", Duration::from_secs(3));
@@ -440,12 +384,7 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
 
     // an admin lengthens bob's turn and ends it; bob may do neither
     let fl = |args: &[&str], who: &str| {
-        let out = std::process::Command::new(binary("fingerlab"))
-            .args(args)
-            .args(["--connect", &server.endpoint()])
-            .env("FINGERLAB_TOKEN", token(who))
-            .output()
-            .unwrap();
+        let out = fingerlab(args, &server, who).output().unwrap();
         (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
     };
     let (code, _, err) = fl(&["lease", "twin", "extend", "--seconds", "60"], "bob");
@@ -480,8 +419,8 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     assert_eq!(send(&s, "ada", "gains", r#"{"schema":1,"kp":-0.5}"#)["ok"], true);
     let ada_on = Arc::new(AtomicBool::new(true));
     let ada = keep_in_touch(&s, "ada", ada_on.clone());
-    let cyd = Cli::spawn(&["lease", "twin", "queue", "--wait", "--every", "0.3", "--max-wait", "1"], &server.endpoint(), "cyd");
-    let (code, lines, err) = cyd.finish(Duration::from_secs(10));
+    let cyd = cli(&["lease", "twin", "queue", "--wait", "--every", "0.3", "--max-wait", "1"], &server, "cyd", logs.path());
+    let (code, lines, err) = finish(cyd, "cyd", logs.path());
     assert_eq!(code, Some(4), "{lines:?} {err}");
     assert!(err.contains("error[lease.wait_timed_out]: twin: still in line after ") && err.contains(" s (--max-wait); left the line"), "{err}");
     assert!(lines.len() == 1 && lines[0].starts_with("twin: number 1 in line (1 waiting), expected wait "), "{lines:?} {err}");
