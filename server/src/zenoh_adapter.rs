@@ -112,12 +112,6 @@ enum Read {
     Audit,
 }
 
-/// `m` as JSON on `p`, or why it was not sent.
-fn put_json<T: serde::Serialize>(p: &Publisher<'_>, m: &T) -> Result<(), String> {
-    let bytes = serde_json::to_vec(m).map_err(|e| e.to_string())?;
-    p.put(bytes).wait().map_err(|e| e.to_string())
-}
-
 fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<'static>> {
     session
         .declare_publisher(key)
@@ -129,7 +123,7 @@ fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<Publisher<
 
 impl ZenohAdapter {
     /// Opens the session and declares every key of the rig.
-    /// Each `angle` or `pressure` sample zenoh does not take counts in `dropped`.
+    /// A step whose `angle` or `pressure` zenoh does not take counts in `dropped`.
     pub fn start(cfg: &ZenohConfig, keys: Keys, handler: Arc<Handler>, telemetry: Receiver<Telemetry>, dropped: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let session = zenoh::open(zenoh_config(cfg)?).wait().map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))?;
         let outlet = ZenohOutlet { state: publisher(&session, keys.state())?, events: publisher(&session, keys.events())? };
@@ -245,10 +239,10 @@ impl ZenohAdapter {
             };
             for t in telemetry {
                 let (a, p) = t.messages();
-                if let Err(e) = put_json(&angle, &a) {
+                if let Err(e) = serde_json::to_vec(&a).map_err(|e| e.to_string()).and_then(|b| angle.put(b).wait().map_err(|e| e.to_string())) {
                     failed("angle", &e);
                 }
-                if let Err(e) = put_json(&pressure, &p) {
+                if let Err(e) = serde_json::to_vec(&p).map_err(|e| e.to_string()).and_then(|b| pressure.put(b).wait().map_err(|e| e.to_string())) {
                     failed("pressure", &e);
                 }
             }
