@@ -58,8 +58,10 @@ impl std::fmt::Debug for RecorderOptions {
 /// Control messages to the recorder (samples come on their own channel).
 #[derive(Debug)]
 pub enum RecorderMsg {
-    /// Open a run's files.
-    Start(Box<RunManifest>),
+    /// Open a run's files; then, if given, say so on the channel (the
+    /// handler waits for it, so that the run id its reply names is readable
+    /// at once: `runs`, `runs/<id>`, `fetch`).
+    Start(Box<RunManifest>, Option<crossbeam_channel::Sender<()>>),
     /// An event during run `run`.
     Event {
         /// Run number.
@@ -230,9 +232,12 @@ impl Recorder {
 
     fn control(&mut self, msg: RecorderMsg, samples: &Receiver<Telemetry>, control: &Receiver<RecorderMsg>) {
         match msg {
-            RecorderMsg::Start(manifest) => {
+            RecorderMsg::Start(manifest, opened) => {
                 if let Err(e) = self.start(*manifest) {
                     tracing::error!("recorder: cannot open run: {e}");
+                }
+                if let Some(tx) = opened {
+                    let _ = tx.send(());
                 }
             }
             RecorderMsg::Event { run, event } => {

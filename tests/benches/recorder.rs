@@ -9,7 +9,7 @@
 //!    the default (MCAP on), alternating, each row the server's own lateness
 //!    histogram and miss counter, plus the files' sizes.
 //!
-//!     cargo bench -p fingerlab-tests --bench recorder
+//!     cargo bench -p fingerlab-tests --bench benches -- recorder
 //!
 //! Under `cargo test` (no `--bench` argument) it runs a small smoke version.
 
@@ -61,7 +61,7 @@ fn drain(dir: &Path, n: u64, mcap: bool) -> (f64, u64, u64) {
     let recorder = Recorder::new(dir, Duration::from_millis(500), RecorderOptions { mcap, ..Default::default() }).unwrap();
     let (tx, rx) = crossbeam_channel::bounded(n as usize + 1);
     let (ctl_tx, ctl_rx) = crossbeam_channel::bounded(8);
-    ctl_tx.send(RecorderMsg::Start(Box::new(manifest("bench")))).unwrap();
+    ctl_tx.send(RecorderMsg::Start(Box::new(manifest("bench")), None)).unwrap();
     for k in 0..n {
         tx.send(step(k)).unwrap();
     }
@@ -103,7 +103,7 @@ fn loop_phase(seconds: f64, mcap: bool, realtime: Option<(i32, usize)>) -> Value
     })
 }
 
-fn main() {
+pub fn main() {
     let bench = std::env::args().any(|a| a == "--bench");
     let (n, rounds, seconds) =
         if bench { (60_000, 7, std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20.0)) } else { (2_000, 1, 1.0) };

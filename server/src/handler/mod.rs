@@ -66,6 +66,9 @@ struct Defaults {
 
 /// Where the line is kept, so that it survives a restart.
 const LINE_FILE: &str = "lease-queue.json";
+/// How long a run's start waits for the recorder to have written the run's
+/// manifest (a few milliseconds when the disk answers).
+const RECORDER_OPEN_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// The command handler.
 pub struct Handler {
@@ -745,8 +748,13 @@ impl Handler {
         let id = run_book::run_id(SystemTime::now(), number);
         let seed = seed.unwrap_or(self.config.twin.seed);
         let manifest = self.manifest(state, id.clone(), number, label.clone(), caller.describe(), seed, plan.samples);
-        // the recorder hears of the run before the loop produces its first sample
-        self.recorder.send(RecorderMsg::Start(Box::new(manifest))).map_err(|_| reject(ErrorCode::ServerStopped, "the recorder has ended"))?;
+        // the recorder hears of the run before the loop produces its first
+        // sample, and has written its manifest before the reply names it
+        let (opened_tx, opened) = crossbeam_channel::bounded(1);
+        self.recorder.send(RecorderMsg::Start(Box::new(manifest), Some(opened_tx))).map_err(|_| reject(ErrorCode::ServerStopped, "the recorder has ended"))?;
+        if opened.recv_timeout(RECORDER_OPEN_WAIT).is_err() {
+            tracing::warn!("recorder: run {id} not opened within {RECORDER_OPEN_WAIT:?}; the run starts, its files may show a moment later");
+        }
         self.send(LoopCmd::Start { run: number, seed, samples: plan.samples })?;
         state.book.started(id.clone(), label, plan.duration_s, self.shared.recorder_dropped.load(Ordering::Relaxed));
         state.safety.state = "ok".into();
