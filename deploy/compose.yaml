@@ -22,7 +22,7 @@
 # (fingerlab-server hash-token) in deploy/finger1.toml and finger2.toml.
 #
 # Not run where it was written (no container engine runs there);
-# tests/tests/deploy_files.rs checks it statically: it parses, every file it
+# tests/tests/e2e/deploy_files.rs checks it statically: it parses, every file it
 # mounts exists (or is one the lab-certs command above writes), each process
 # is given every file its configuration names, and only 7447 and 8443 are
 # published.

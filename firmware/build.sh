@@ -49,7 +49,7 @@ rm -f "$out/core.a"
 avr-gcc-ar rcs "$out/core.a" "${objs[@]}" 2>/dev/null || avr-ar rcs "$out/core.a" "${objs[@]}"
 
 # The sketch: C++ with Arduino.h, every warning an error (the host build in
-# link/tests/sketch.rs is as strict).
+# link/tests/integration/sketch.rs is as strict).
 avr-g++ -c -Wall -Wextra -Werror "${cxxflags[@]}" "${defs[@]}" "${inc[@]}" -x c++ "$here/fingerlab_mcu/fingerlab_mcu.ino" -o "$out/fingerlab_mcu.o"
 avr-gcc -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections -mmcu=$mcu -o "$out/fingerlab_mcu.elf" "$out/fingerlab_mcu.o" "$out/core.a" -lm
 avr-objcopy -O ihex -R .eeprom "$out/fingerlab_mcu.elf" "$out/fingerlab_mcu.hex"

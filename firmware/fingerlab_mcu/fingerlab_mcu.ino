@@ -5,7 +5,7 @@
 // compiles it for the host against a stand-in Arduino core and checks it
 // answers byte for byte like the board rules (which fingerlab-mcu-sim runs);
 // firmware/build.sh builds it for an Arduino Uno with Debian's AVR toolchain
-// and core, and tests/tests/firmware_avr.rs runs that image in simavr against
+// and core, and tests/tests/e2e/firmware_avr.rs runs that image in simavr against
 // the server; selftest() checks the document's test vectors at power-up.
 // (Helper names avoid the core's: USBAPI.h has `typedef unsigned short u16`.)
 //

@@ -19,7 +19,7 @@
 // the pin is low, 255 while high; times on the board's own clock, cycles
 // since reset, so that the vent rule can be checked whatever the host's load).
 //
-// Built by tests/tests/firmware_avr.rs with the system's C compiler against
+// Built by tests/tests/e2e/firmware_avr.rs with the system's C compiler against
 // Debian's libsimavr-dev: cc avr_board.c -I/usr/include/simavr -lsimavr.
 #define _GNU_SOURCE
 #include <errno.h>

@@ -16,8 +16,8 @@
 //! well-framed packets, in arbitrary splits, never panic it, what a parser
 //! accepts encodes back to the same packet, and every valid frame embedded
 //! in garbage is recovered.
-//! `cargo test -p fingerlab-link --test codec` runs 2000 cases a property;
-//! `PROPTEST_CASES=1000000 cargo test --release -p fingerlab-link --test codec`
+//! `cargo test -p fingerlab-link --test integration codec::` runs 2000 cases a property;
+//! `PROPTEST_CASES=1000000 cargo test --release -p fingerlab-link --test integration codec::`
 //! is a long fuzzing session (a failure prints a minimal input and is stored
 //! under `tests/codec.proptest-regressions`, to commit).
 //! With a nightly toolchain, `link/fuzz/` is a cargo-fuzz target of the same

@@ -3,7 +3,7 @@
 //! could not have waited for the rig. zenoh 1.10 can end a client's query
 //! through a router with zero replies within milliseconds while the rig's
 //! queryable is declared, and answer the same query a moment later
-//! (eclipse-zenoh/zenoh#2767, #2516; seen in tests/tests/lab_netns.rs as a
+//! (eclipse-zenoh/zenoh#2767, #2516; seen in tests/tests/e2e/lab_netns.rs as a
 //! `run --wait` that lost the rig's status right after starting its run).
 //! Such a read is asked again for a short while. A write is never asked
 //! again: one that reached the rig would be done twice.

@@ -3,7 +3,7 @@
 //! files, the summary and every figure as PNG and SVG — timed end to end as a
 //! user runs it, from process start to exit. Median, min and max of several.
 //!
-//!     cargo build --release -p fingerlab && cargo bench -p fingerlab-tests --bench compare
+//!     cargo build --release -p fingerlab && cargo bench -p fingerlab-tests --bench benches -- compare
 //!
 //! `BENCH_REPEATS` (default 7) sets how many times. The computation alone is
 //! criterion's `p2_compare` in `control/benches/control.rs`. Under
@@ -12,7 +12,7 @@
 use std::process::Command;
 use std::time::Instant;
 
-fn main() {
+pub fn main() {
     let bench = std::env::args().any(|a| a == "--bench");
     let repeats: usize = if bench { std::env::var("BENCH_REPEATS").ok().and_then(|s| s.parse().ok()).unwrap_or(7) } else { 1 };
     let exe = fingerlab_tests::binary("fingerlab");

@@ -16,7 +16,7 @@
 //!     written through the writer and through a plain slice, side by side in
 //!     one run, medians.
 //!
-//!     cargo bench -p fingerlab-tests --bench frame_link
+//!     cargo bench -p fingerlab-tests --bench benches -- frame_link
 //!
 //! `BENCH_SECONDS` sets P4's length (default 10). Under `cargo test` (no
 //! `--bench` argument) it runs a short smoke version whose subscriber
@@ -321,7 +321,7 @@ fn writer_cost(reps: usize) {
     println!("writer / plain slice (same bytes, same Vec): {:.2}", writer_on_vec / through_slice.max(1.0));
 }
 
-fn main() {
+pub fn main() {
     match std::env::var("FRAME_BENCH_ROLE").as_deref() {
         Ok("iox-sub") => return iox_subscriber(),
         Ok("zenoh-sub") => return zenoh_subscriber(),

@@ -10,7 +10,7 @@
 //! - P9: a 1 000 000-point CSV reference uploaded over HTTP, the time to the
 //!   reply, median of several, and the loop's deadline misses meanwhile.
 //!
-//!     cargo bench -p fingerlab-tests --bench http
+//!     cargo bench -p fingerlab-tests --bench benches -- http
 //!
 //! `BENCH_SECONDS` (default 60) sets each loop phase's length;
 //! `BENCH_REALTIME=1` asks every server for `[realtime] priority = 50, cpu = 1`
@@ -165,7 +165,7 @@ fn upload(points: usize, repeats: usize) -> Value {
     })
 }
 
-fn main() {
+pub fn main() {
     let bench = std::env::args().any(|a| a == "--bench");
     let seconds: f64 = if bench { std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(60.0) } else { 2.0 };
     let base = loop_phase(seconds, 0, "");

@@ -25,7 +25,7 @@
 //! (`BENCH_SCALE_LINK=tls`: the lab's TLS router with access control).
 //!
 //!     cargo build --release --workspace --bins
-//!     cargo bench -p fingerlab-tests --bench lab
+//!     cargo bench -p fingerlab-tests --bench benches -- lab
 //!
 //! Each part measures `BENCH_WINDOWS` (default 3) windows of `BENCH_SECONDS`
 //! (default 20) one after the other on the same processes and reports each
@@ -744,7 +744,7 @@ fn report_scale(rows: &[(usize, ScaleWindow)], subscribers: usize) {
     }
 }
 
-fn main() {
+pub fn main() {
     let bench = std::env::args().any(|a| a == "--bench");
     let (seconds, windows) = if bench { (env_or("BENCH_SECONDS", 20.0), env_or("BENCH_WINDOWS", 3usize).max(1)) } else { (2.0, 1) };
     let subscribers = if bench { env_or("BENCH_SUBSCRIBERS", 50usize).max(1) } else { 5 };

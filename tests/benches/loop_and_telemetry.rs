@@ -13,7 +13,7 @@
 //!     must arrive; p50/p99 against a bare zenoh publisher process sending a
 //!     payload of the same size at the same rate, measured at the same time.
 //!
-//!     cargo bench -p fingerlab-tests --bench loop_and_telemetry
+//!     cargo bench -p fingerlab-tests --bench benches -- loop_and_telemetry
 //!
 //! `BENCH_SECONDS` (default 60) sets each phase's length. Under `cargo test`
 //! (no `--bench` argument) it runs a 2 s smoke version.
@@ -188,7 +188,7 @@ fn p7(seconds: f64) -> Value {
     })
 }
 
-fn main() {
+pub fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("--bare-publisher") {
         bare_publisher(args[2].parse().unwrap(), args[3].parse().unwrap(), args[4].parse().unwrap());

@@ -1,7 +1,7 @@
 //! P9 over zenoh: a reference of 1 000 000 points (CSV) validated and
 //! installed within 2 s, the loop undisturbed (atomic swap).
 //!
-//!     cargo bench -p fingerlab-tests --bench upload
+//!     cargo bench -p fingerlab-tests --bench benches -- upload
 //!
 //! Measures, against a server looping at 1 kHz: the time from sending
 //! `cmd/reference` to its reply (the server has parsed, validated and handed
@@ -32,7 +32,7 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-fn main() {
+pub fn main() {
     let bench = std::env::args().any(|a| a == "--bench");
     let (points, repeats) = if bench { (1_000_000, 5) } else { (100_000, 1) };
     let rt = std::env::var("P9_REALTIME").is_ok();

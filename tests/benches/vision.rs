@@ -1,11 +1,11 @@
 //! P5: vision on a 640x480 frame against one plain pass that reads every pixel,
 //! side by side in one run.
 //!
-//!     cargo bench -p fingerlab-tests --bench vision
+//!     cargo bench -p fingerlab-tests --bench benches -- vision
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::Criterion;
 use fingerlab_camera::render::{RenderConfig, Renderer};
 use fingerlab_server::vision::{ColorSpace, VisionConfig, detect};
 
@@ -27,5 +27,11 @@ fn p5(c: &mut Criterion) {
     c.bench_function("render_640x480", |b| b.iter(|| r.render(black_box(1.2), &mut buf)));
 }
 
-criterion_group!(benches, p5);
-criterion_main!(benches);
+/// Criterion reads `--bench` (else its test mode, one pass of each) from
+/// the command line; the bench names the dispatcher selects by are not
+/// criterion's filter, so every benchmark here runs.
+pub fn main() {
+    let mut c = Criterion::default().configure_from_args().with_filter("");
+    p5(&mut c);
+    c.final_summary();
+}

@@ -1,6 +1,6 @@
 """Reads a fingerlab run's run.mcap with an independent reader (the `mcap`
 package from PyPI) and checks it against the run's own samples.csv and
-manifest.json (tests/tests/recording.rs runs it; the README's test command
+manifest.json (tests/tests/e2e/recording.rs runs it; the README's test command
 installs `mcap` and `jsonschema`).
 
     python3 check_mcap.py RUN_DIR complete   # a closed run: summary, every sample

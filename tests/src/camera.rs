@@ -1,5 +1,5 @@
 //! The loop through real images, as scenarios the end-to-end tests
-//! (`tests/camera_loop.rs`, at the paper's 10 Hz) and the camera bench
+//! (`tests/tests/e2e/camera_loop.rs`, at the paper's 10 Hz) and the camera bench
 //! (`benches/camera_loop.rs`, at the main job's 30 Hz) both run: the server
 //! measures on frames a separate camera process renders from the twin's
 //! truth and hands over through iceoryx2 shared memory. Each scenario takes
@@ -137,6 +137,12 @@ pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<()
     let offline = simulate(&cfg, &twin, &tr, planned as f64 / rate, 9).unwrap();
     let twin_rmse = rmse(offline.iter().map(|s| s.error_rad));
     let cam = &st["camera"];
+    // a live frame of the twin carries the true angle it was rendered at,
+    // and the vision measures that frame within its 0.01 rad (docs/RESULTS.md),
+    // plus as much again for the base direction calibrated on a noisy frame
+    let truth = cam["truth_angle_rad"].as_f64().unwrap_or_else(|| panic!("a live frame carries the twin's true angle: {cam}"));
+    let seen = cam["angle_rad"].as_f64().unwrap();
+    assert!((truth - seen).abs() <= 0.02, "frame rendered at {truth} rad, measured {seen} rad: {cam}");
     let received = cam["frames_received"].as_u64().unwrap() - received_before;
     println!(
         "{rate} Hz: RMSE through images {camera_rmse:.4} rad, no-camera twin {twin_rmse:.4} rad (ratio {:.3}); {planned} samples, \
@@ -147,6 +153,10 @@ pub fn staircase_through_images(rate: f64, duration_s: Option<f64>) -> Result<()
         cam["vision_us"]
     );
     assert!((camera_rmse - twin_rmse).abs() <= 0.25 * twin_rmse, "through images {camera_rmse} vs twin {twin_rmse}");
+    // a new frame for (almost) every step: one frame per loop period, the
+    // angle held on at most 1 % of the steps (a frame that came late)
+    assert!(received + planned / 100 >= planned, "{received} frames received during a run of {planned} steps");
+    assert!(held as u64 <= planned / 100, "{held} of {planned} samples measured on a held angle: frames missing");
     assert_eq!(cam["frames_lost"], 0, "frames the camera sent and the server never saw: {cam}");
     assert_eq!(cam["frames_refused"], 0, "frames the vision refused: {cam}");
     // the MCAP holds the annotated frames at 2 per second, as foxglove.CompressedImage JPEGs

@@ -40,6 +40,21 @@ pub fn zenohd() -> PathBuf {
     on_path.or_else(in_cargo).expect("zenohd is not installed: `cargo install zenohd --version 1.10.2 --locked` (scripts/test.sh does)")
 }
 
+/// Whether a test may go on that needs `what` (`netns`, `systemd`, ...),
+/// which `available` says is here or not. Missing, it fails the test,
+/// unless the skip was asked for by name in `FINGERLAB_SKIP` (a comma
+/// list, e.g. `FINGERLAB_SKIP=netns,systemd`): a check that cannot run is
+/// never a silent pass (issue 24). The test command installs what they need.
+pub fn required(what: &str, available: Result<(), String>) -> bool {
+    let Err(why) = available else { return true };
+    let skips = std::env::var("FINGERLAB_SKIP").unwrap_or_default();
+    if skips.split(',').any(|s| s.trim() == what) {
+        eprintln!("skipped as FINGERLAB_SKIP asks ({what}): {why}");
+        return false;
+    }
+    panic!("this test needs {what}: {why} (set FINGERLAB_SKIP={what} to skip it on purpose)");
+}
+
 /// A free TCP port on 127.0.0.1 (bound, then released).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
@@ -301,12 +316,24 @@ pub fn check_stalled(events: &Collected) -> Result<(), Stalled> {
 /// Runs `attempt`; if it ended in [`Stalled`] (and only then) says so and runs
 /// it once more. A second stall fails, and so does anything else `attempt`
 /// asserts.
+/// Each rerun is also written to the file `FINGERLAB_RERUN_LOG` names (the
+/// test command counts them in its summary).
 pub fn rerun_once_if_stalled(name: &str, mut attempt: impl FnMut() -> Result<(), Stalled>) {
     if let Err(Stalled(why)) = attempt() {
         println!("{name}: the machine stalled the loop ({why}); this is not the failure under test, running it once more");
+        note_rerun(name, &why);
         if let Err(Stalled(why)) = attempt() {
             panic!("{name}: the loop's deadline watchdog tripped on the rerun too ({why})");
         }
+    }
+}
+
+/// Appends `name: why` to the file `FINGERLAB_RERUN_LOG` names, if any.
+pub fn note_rerun(name: &str, why: &str) {
+    use std::io::Write;
+    let Some(path) = std::env::var_os("FINGERLAB_RERUN_LOG") else { return };
+    if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(path) {
+        let _ = writeln!(f, "{name}: {why}");
     }
 }
 

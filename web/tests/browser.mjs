@@ -95,11 +95,21 @@ test("a staircase dropped on the page runs to completion and the plotted angle f
   });
   assert.ok(run.samples >= 1200, `${run.samples} samples in a 12 s run at 100 Hz`);
   const [, ref, angle] = await page.evaluate(() => window.fingerlab.plots().angle.slice(0, 3));
-  // the end of each step: the plotted angle is within 0.1 rad of the reference
-  for (const level of [0.3, 0.8, 0.5]) {
-    const at = idx.filter((i) => ref[i] !== null && Math.abs(ref[i] - level) < 1e-9);
-    assert.ok(at.length > 200, `${at.length} samples at ${level}`);
-    const err = Math.max(...at.slice(-40).map((i) => Math.abs(angle[i] - ref[i])));
+  // what the page plots is what the server recorded, sample for sample
+  const csv = (await (await fetch(`${base}/api/v1/runs/${run.run_id}/samples.csv`)).text()).trim().split("\n");
+  const cols = csv[0].split(",");
+  const [ci, ca] = [cols.indexOf("reference_rad"), cols.indexOf("angle_rad")];
+  const rec = csv.slice(1).map((l) => l.split(",").map(Number));
+  assert.equal(rec.length, idx.length, "recorded vs plotted samples");
+  idx.forEach((i, k) => {
+    assert.ok(Math.abs(angle[i] - rec[k][ca]) < 1e-9 && Math.abs(ref[i] - rec[k][ci]) < 1e-9, `sample ${k}: plotted ${angle[i]}/${ref[i]}, recorded ${rec[k][ca]}/${rec[k][ci]}`);
+  });
+  // the end of each step of the uploaded staircase (STAIRS: 4 s each): the angle is within 0.1 rad of its level
+  const dt = 1 / (await status(base)).timing.rate_hz;
+  for (const [level, end] of [[0.3, 4], [0.8, 8], [0.5, 12]]) {
+    const last = rec.filter((_, k) => k * dt > end - 0.4 && k * dt < end - 0.01);
+    assert.ok(last.length > 30, `${last.length} samples before ${end} s`);
+    const err = Math.max(...last.map((r) => Math.abs(r[ca] - level)));
     assert.ok(err < 0.1, `at the end of the ${level} rad step the angle is off by ${err.toFixed(3)} rad`);
   }
   await page.screenshot({ path: join(out, "2-staircase-run.png"), fullPage: true });
@@ -107,6 +117,9 @@ test("a staircase dropped on the page runs to completion and the plotted angle f
 
 test("an invalid gain shows the server's error beside the field and changes nothing", async () => {
   const before = await status(base);
+  const sent = [];
+  const onRequest = (r) => r.method() === "POST" && r.url().endsWith("/gains") && sent.push(r.postData());
+  page.on("request", onRequest);
   // out of the in-page bounds: refused in the page, nothing sent
   await page.fill("[data-testid=gain-kp]", "0.5");
   await waitFor("in-page error", async () => (await page.textContent("[data-testid=err-kp]")).includes("-1 < Kp < 0"));
@@ -116,6 +129,10 @@ test("an invalid gain shows the server's error beside the field and changes noth
   await page.fill("[data-testid=gain-lambda]", "0.05");
   await page.click("[data-testid=gains-apply]");
   await waitFor("server error beside lambda", async () => (await page.textContent("[data-testid=err-lambda]")).includes("gain.breaks_reference_bound"));
+  page.off("request", onRequest);
+  // one request went out, the second one: the page sent nothing for Kp 0.5
+  assert.equal(sent.length, 1, `gains requests sent: ${JSON.stringify(sent)}`);
+  assert.ok(JSON.parse(sent[0]).lambda === 0.05, `the one sent: ${sent[0]}`);
   assert.equal(settable(await status(base)), settable(before));
   await page.screenshot({ path: join(out, "3-gain-refused.png"), fullPage: true });
   await page.fill("[data-testid=gain-lambda]", String(before.gains.lambda));
@@ -123,10 +140,14 @@ test("an invalid gain shows the server's error beside the field and changes noth
 
 test("the emergency stop sets the command to 0", async () => {
   // pressurised in a run; a run the deadline watchdog stopped first (a machine stall) is said and started once more
+  let runId;
   for (let attempt = 1; ; attempt++) {
     const before = (await status(base)).run.run_id;
     await page.click("[data-testid=start]");
-    await waitFor("a new run", async () => (await status(base)).run.run_id !== before);
+    runId = await waitFor("a new run", async () => {
+      const id = (await status(base)).run.run_id;
+      return id !== before && id;
+    });
     const outcome = await waitFor("pressurised in the run", async () => {
       const p = await page.evaluate(() => window.fingerlab.plots().pressure[1]);
       if (p.length > 0 && p[p.length - 1] > 1.0) return "pressurised";
@@ -146,10 +167,15 @@ test("the emergency stop sets the command to 0", async () => {
   const st = await status(base);
   assert.equal(st.safety.code, "safety.estop");
   assert.equal(st.run.active, false);
-  // 30 samples after the trip reached the page: each one 0 kPa
-  await waitFor("30 samples after the e-stop", async () => (await page.evaluate(() => window.fingerlab.lastSeq())) > lastSeq + 60, 10000);
-  const cmd = await page.evaluate(() => window.fingerlab.plots().pressure[1].slice(-30));
-  assert.ok(cmd.every((c) => c === 0), `command after the estop: ${cmd}`);
+  // every sample after the run's last (the trip's step) reached the page at 0 kPa, 60 of them at least
+  await waitFor("60 samples after the e-stop", async () => (await page.evaluate(() => window.fingerlab.lastSeq())) > lastSeq + 60, 10000);
+  const number = (await api(base, `/api/v1/runs/${runId}`)).body.run_number;
+  const { run: runOf, cmd } = await page.evaluate(() => ({ run: window.fingerlab.samples().run, cmd: window.fingerlab.plots().pressure[1] }));
+  const end = runOf.lastIndexOf(number);
+  assert.ok(end >= 0, `no sample of run ${number} in the plots`);
+  const after = cmd.slice(end + 1);
+  assert.ok(after.length >= 60, `${after.length} samples after the run`);
+  assert.ok(after.every((c) => c === 0), `a command after the estop is not 0: ${after.filter((c) => c !== 0)}`);
   assert.equal(await page.textContent("[data-testid=command-now]"), "0.000 kPa");
   assert.ok((await page.textContent("[data-testid=safety-reason]")).includes("safety.estop"));
   await page.screenshot({ path: join(out, "4-estop.png"), fullPage: true });
@@ -167,7 +193,12 @@ test("runs are listed, downloadable, and compared (Fig. 18)", async () => {
   await waitFor("scores table", async () => (await page.$$("#scores tr")).length === 3);
   assert.ok(await page.$("#plot-compare .uplot"), "comparison plot drawn");
   const rmse = await page.$$eval("#scores tr td:nth-child(2)", (tds) => tds.map((td) => Number(td.textContent)));
-  assert.ok(rmse.length === 2 && rmse.every((v) => Number.isFinite(v) && v >= 0), `RMSE cells: ${rmse}`);
+  // the table's RMSE is the server's score of each ticked run, to the 4 digits shown
+  const ticked = await page.$$eval("#runs-table tbody input:checked", (bs) => bs.map((b) => b.value));
+  const served = [];
+  for (const id of ticked) served.push((await api(base, `/api/v1/runs/${id}/scores`)).body.measured.rmse_rad);
+  assert.equal(rmse.length, 2, `RMSE cells: ${rmse}`);
+  assert.deepEqual(rmse, served.map((v) => Number(v.toFixed(4))), `RMSE cells ${rmse}, the server's ${served}`);
   const href = await page.getAttribute("#runs-table tbody tr a", "href");
   const csv = await fetch(base + href);
   assert.equal(csv.status, 200);

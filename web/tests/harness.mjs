@@ -3,7 +3,7 @@
 // it, waiting for conditions with deadlines, and runs that must complete.
 
 import { spawn, execFileSync } from "node:child_process";
-import { mkdtempSync, writeFileSync } from "node:fs";
+import { appendFileSync, mkdtempSync, writeFileSync } from "node:fs";
 import { createServer } from "node:net";
 import { tmpdir } from "node:os";
 import { join, resolve, dirname } from "node:path";
@@ -134,6 +134,8 @@ export async function runToCompletion(base, start, { what = "run", timeoutMs = 6
     if (m.status === "completed") return m;
     if (m.stop_code === "safety.deadline_missed" && attempt === 1) {
       console.log(`  ${what}: run ${id} was stopped by the deadline watchdog (safety.deadline_missed: the machine stalled the loop); running it once more`);
+      // the test command counts reruns in its summary
+      if (process.env.FINGERLAB_RERUN_LOG) appendFileSync(process.env.FINGERLAB_RERUN_LOG, `browser ${what}: run ${id} safety.deadline_missed\n`);
       continue;
     }
     throw new Error(`${what}: run ${id} ended '${m.status}' (${m.stop_code}) after ${m.samples} of ${m.planned_samples} samples`);

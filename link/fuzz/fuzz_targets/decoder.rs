@@ -1,7 +1,7 @@
 //! Any bytes into the streaming decoder: no panic, at most one outcome per
 //! delimiter, and every checked packet parses (or is refused) as a host and
 //! as a board message without panicking either; what a parser accepts
-//! encodes back to the same packet. `link/tests/codec.rs` (`fuzz_one`) runs
+//! encodes back to the same packet. `link/tests/integration/codec.rs` (`fuzz_one`) runs
 //! the same body on stable.
 #![no_main]
 

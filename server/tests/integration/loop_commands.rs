@@ -1,10 +1,25 @@
 //! Commands that arrive within one sample period are applied in order.
 
-mod common;
+use crate::common;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use fingerlab_server::rt_loop::{self, LoopCmd, LoopEvent, StopReason};
+
+/// Receives telemetry until `n` steps of run `run` came (or 10 s pass).
+fn steps_of(telemetry: &crossbeam_channel::Receiver<fingerlab_server::telemetry::Telemetry>, run: u64, n: usize) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut got = 0;
+    while got < n {
+        let Some(left) = deadline.checked_duration_since(Instant::now()) else { return false };
+        match telemetry.recv_timeout(left) {
+            Ok(t) if t.run == Some(run) => got += 1,
+            Ok(_) => {}
+            Err(_) => return false,
+        }
+    }
+    true
+}
 
 #[test]
 fn stop_then_start_in_one_period_runs_the_new_run() {
@@ -12,11 +27,11 @@ fn stop_then_start_in_one_period_runs_the_new_run() {
     let (cmd_tx, ev_rx) = (ends.commands, ends.events);
     let looper = std::thread::spawn(move || drop(rt_loop::run(parts)));
     cmd_tx.send(LoopCmd::Start { run: 1, seed: 1, samples: 1000 }).unwrap();
-    std::thread::sleep(Duration::from_millis(350));
+    assert!(steps_of(&ends.telemetry, 1, 3), "run 1 did not run");
     // both within one period
     cmd_tx.send(LoopCmd::Stop).unwrap();
     cmd_tx.send(LoopCmd::Start { run: 2, seed: 2, samples: 1000 }).unwrap();
-    std::thread::sleep(Duration::from_millis(450));
+    assert!(steps_of(&ends.telemetry, 2, 3), "run 2 did not run");
     cmd_tx.send(LoopCmd::Shutdown).unwrap();
     looper.join().unwrap();
     let stops: Vec<(u64, StopReason)> = ev_rx

@@ -2,9 +2,9 @@
 //! swaps, a run, a trip and shutdown included. A counting allocator counts
 //! the loop thread's own calls.
 
+use crate::common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-mod common;
 
 use std::time::{Duration, Instant};
 

@@ -66,8 +66,16 @@ fn every_remote_command_against_the_twin() {
     let printed = String::from_utf8(out.stdout).unwrap();
     assert!(printed.contains("| `cli` |") && printed.contains("| `proposed` |"), "{printed}");
     assert!(cmp.join("figures/run_cli.png").exists() && cmp.join("figures/errors.svg").exists());
+    // a run just started is listed and fetched at once, as running (issue 24)
+    let started = ok(&server, &["run", "twin", "start", "--duration", "30"]);
+    let runs: Value = serde_json::from_str(&ok(&server, &["runs", "twin", "--json"])).unwrap();
+    let newest = runs.as_array().unwrap().iter().find(|r| r["run_id"] != run_id.as_str()).unwrap_or_else(|| panic!("{started}: not in {runs}"));
+    assert_eq!(newest["status"], "running", "{runs}");
+    let new_id = newest["run_id"].as_str().unwrap();
+    assert!(started.contains(new_id), "{started} names {new_id}");
+    ok(&server, &["fetch", "twin", new_id, "--out", fetched.to_str().unwrap()]);
+    assert!(std::fs::read_to_string(fetched.join(new_id).join("samples.csv")).unwrap().starts_with("t_s,"));
     // stop and estop
-    ok(&server, &["run", "twin", "start", "--duration", "30"]);
     ok(&server, &["run", "twin", "stop"]);
     ok(&server, &["run", "twin", "start", "--duration", "30"]);
     assert!(ok(&server, &["estop", "twin"]).contains("EMERGENCY STOP"));

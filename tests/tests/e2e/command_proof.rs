@@ -124,10 +124,20 @@ fn the_python_example_signs_its_commands_and_takes_only_proven_replies() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/python/upload_and_run.py");
     let run =
         |token: &str| Command::new("python3").args([script, "--endpoint", server.endpoint().as_str(), "--rig", "twin", "--token", token]).output().unwrap();
+    // a rogue answers every command beside the rig, with a reply proof's shape
+    let evil = session(&server.endpoint());
+    let (seen, _q) = rogue(&evil, "fingerlab/twin/cmd/**");
     let out = run("py-s3cret");
     let said = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{said}");
     assert!(said.contains("recorded") && said.contains("RMSE"), "{said}");
+    assert!(said.contains("reply proven by the rig"), "{said}");
+    assert!(seen.lock().unwrap().iter().any(|(k, _, _)| k.ends_with("cmd/reference")), "the rogue was never asked");
+    // a rig only the rogue answers for: its forged replies are not taken
+    let (_, _ghost) = rogue(&evil, "fingerlab/ghost/**");
+    let out = Command::new("python3").args([script, "--endpoint", server.endpoint().as_str(), "--rig", "ghost", "--token", "py-s3cret"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("none proven by the rig"), "the example took a forged reply: {err}");
     // a wrong token is refused by the rig, and the example says so
     let out = run("not-the-token");
     let err = String::from_utf8_lossy(&out.stderr).to_string();

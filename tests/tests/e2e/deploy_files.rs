@@ -475,14 +475,15 @@ fn every_repository_path_the_deployment_files_name_exists() {
 }
 
 /// systemd's own reading of the units, where `systemd-analyze` is installed
-/// (Debian's systemd; skipped, and said so, where it is not): `verify` finds
+/// (Debian's systemd, which the test command installs; a machine without it
+/// fails the test unless `FINGERLAB_SKIP=systemd` asks for the skip): `verify` finds
 /// nothing wrong but the binaries not being installed on this machine, and
 /// `security --offline` rates each unit's exposure at most 4.0 of 10
 /// ("OK"; an unhardened service is about 9.6, "UNSAFE").
 #[test]
 fn systemd_reads_the_units_and_rates_them_hardened() {
-    if std::process::Command::new("systemd-analyze").arg("--version").output().is_err() {
-        eprintln!("deploy_files: systemd-analyze is not installed: the units' systemd check is skipped");
+    let here = std::process::Command::new("systemd-analyze").arg("--version").output().map(drop).map_err(|e| format!("systemd-analyze: {e}"));
+    if !fingerlab_tests::required("systemd", here) {
         return;
     }
     for unit in ["zenohd.service", "fingerlab-gateway.service", "fingerlab-server.service"] {

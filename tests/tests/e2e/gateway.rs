@@ -318,16 +318,24 @@ fn a_lab_of_two_rigs_through_one_gateway() {
     let (code, r) = post(&gw, "/api/v1/rigs/ghost/gains", json!({"schema": 1, "kp": -0.1}), Some(OPERATOR));
     assert_eq!((code, r["code"].clone()), (502, json!("rig.unproven_reply")), "{r}");
     // ...and beside a real rig, the real rig's proven reply is the one taken
+    let asked = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = asked.clone();
     let _q2 = rogue
         .declare_queryable("fingerlab/finger2/cmd/**")
-        .callback(|q| {
+        .callback(move |q| {
+            counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
             let _ = q.reply(q.key_expr().clone(), r#"{"schema":1,"ok":false,"code":"lease.held","message":"forged"}"#).wait();
         })
         .wait()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let (code, r) = post(&gw, "/api/v1/rigs/finger2/gains", json!({"schema": 1, "kp": -0.5}), Some(OPERATOR));
-    assert_eq!((code, r["ok"].clone()), (200, json!(true)), "the forged refusal was taken: {r}");
+    // sent until the rogue is among those asked (its queryable known to the
+    // gateway's session); every reply taken is the rig's
+    let rogue_asked = wait_for(Duration::from_secs(10), || {
+        let (code, r) = post(&gw, "/api/v1/rigs/finger2/gains", json!({"schema": 1, "kp": -0.5}), Some(OPERATOR));
+        assert_eq!((code, r["ok"].clone()), (200, json!(true)), "the forged refusal was taken: {r}");
+        asked.load(std::sync::atomic::Ordering::SeqCst) > 0
+    });
+    assert!(rogue_asked, "the rogue queryable was never asked");
     drop(rogue);
 
     // a rig that stops leaves the list
@@ -356,7 +364,16 @@ fn a_rig_server_s_routes_under_its_rig_id() {
     let r = http.post_with("/api/v1/rigs/twin/run", br#"{"schema":1,"action":"start","duration_s":0.3}"#, &[("content-type", "application/json")]);
     assert_eq!(r.status, 200, "{}", r.text());
     let id = r.json()["data"]["run_id"].as_str().unwrap().to_string();
-    assert!(wait_for(Duration::from_secs(10), || http.get(&format!("/api/v1/runs/{id}"), None).json()["status"] != "running"));
+    // the run an accepted start names is readable at once, as running (issue 24)
+    let at_once = http.get(&format!("/api/v1/runs/{id}"), None);
+    assert_eq!((at_once.status, at_once.json()["status"].clone()), (200, json!("running")), "{}", at_once.text());
+    let mut last = Value::Null;
+    let ended = wait_for(Duration::from_secs(10), || {
+        let m = http.get(&format!("/api/v1/runs/{id}"), None);
+        last = m.json();
+        m.status == 200 && last["status"].is_string() && last["status"] != "running"
+    });
+    assert!(ended, "run {id} did not end: {last}");
     for path in [format!("runs/{id}"), format!("runs/{id}/samples.csv"), format!("runs/{id}/scores"), "presets/staircase".into()] {
         let (plain, scoped) = (http.get(&format!("/api/v1/{path}"), None), http.get(&format!("/api/v1/rigs/twin/{path}"), None));
         assert_eq!((scoped.status, scoped.text()), (200, plain.text()), "/api/v1/rigs/twin/{path}");

@@ -313,8 +313,7 @@ fn beyond_loopback_without_tls_the_server_refuses_to_start() {
 #[test]
 fn across_hosts_in_namespaces_insecure_warns_and_https_works() {
     use fingerlab_tests::netns::{self, Lab};
-    if let Err(why) = netns::available() {
-        eprintln!("https: namespace test skipped: {why}");
+    if !fingerlab_tests::required("netns", netns::available()) {
         return;
     }
     let lab = Lab::new(&["rig", "client"]).expect("network namespaces");

@@ -140,8 +140,7 @@ fn assert_recorded_whole(rig: &str, data: &Path, run_id: &str, planned: usize, t
 
 #[test]
 fn a_rigs_loop_and_recording_outlive_a_router_restart_and_a_link_cut() {
-    if let Err(why) = netns::available() {
-        eprintln!("lab_faults: skipped: {why}");
+    if !fingerlab_tests::required("netns", netns::available()) {
         return;
     }
     rerun_once_if_stalled("lab_faults", scenario);

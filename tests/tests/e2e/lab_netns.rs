@@ -24,8 +24,7 @@ fn fl(site: &Site, args: &[&str], conn: &[String]) -> Output {
 
 #[test]
 fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
-    if let Err(why) = netns::available() {
-        eprintln!("lab_netns: skipped: {why}");
+    if !fingerlab_tests::required("netns", netns::available()) {
         return;
     }
     let started = Instant::now();
@@ -144,8 +143,12 @@ fn a_lab_across_hosts_over_mutual_tls_with_access_control() {
         site.peer("client", "listener", &a)
     };
     assert_eq!(listener.wait_line(Duration::from_secs(10), |l| l == "open" || l.starts_with("refused")).as_deref(), Some("open"));
-    // let the declarations settle as a real rogue would
-    std::thread::sleep(Duration::from_secs(1));
+    // the declarations have settled once the listener hears the rig (the
+    // positive control of the absences below: this path carries samples)
+    assert!(
+        listener.wait_line(Duration::from_secs(10), |l| l.starts_with("sample fingerlab/rig1/angle") && !l.contains("forged")).is_some(),
+        "the listener never heard the rig"
+    );
     let o = fl(&site, &["gains", "rig1", "--kp", "-0.4"], &ada);
     let out = text(&o);
     assert!(o.status.success() && out.contains("Kp -0.4") && !out.contains("Kp -0.1"), "the rig's own reply: {out}");

@@ -13,7 +13,7 @@ use std::process::Output;
 use std::time::{Duration, Instant};
 
 use fingerlab_tests::lab::{Site, text, tokens_toml};
-use fingerlab_tests::netns;
+use fingerlab_tests::{netns, wait_for};
 use serde_json::Value;
 
 const TOKEN: &str = "ada-plain-token";
@@ -35,8 +35,7 @@ fn contains(hay: &[u8], needle: &[u8]) -> bool {
 
 #[test]
 fn a_command_captured_on_another_host_holds_no_token_and_its_replay_is_refused() {
-    if let Err(why) = netns::available() {
-        eprintln!("lab_replay: skipped: {why}");
+    if !fingerlab_tests::required("netns", netns::available()) {
         return;
     }
     let started = Instant::now();
@@ -55,25 +54,34 @@ fn a_command_captured_on_another_host_holds_no_token_and_its_replay_is_refused()
     a.extend(["capture".into(), "fingerlab/rig1/cmd/**".into(), dir.display().to_string()]);
     let rogue = site.peer("rogue", "rogue", &a);
     assert_eq!(rogue.wait_line(Duration::from_secs(10), |l| l == "open" || l.starts_with("refused")).as_deref(), Some("open"));
-    // let its declaration reach the router, as a real rogue would
-    std::thread::sleep(Duration::from_secs(1));
 
-    // the operator changes a gain, twice: the CLI prints the rig's reply, never the rogue's
-    for kp in ["-0.4", "-0.3"] {
+    // the operator changes a gain until the rogue is given the command (its
+    // declaration has reached the router), then once more: the CLI prints
+    // the rig's reply, never the rogue's
+    let send = |kp: &str| {
         let o = fl(&site, &["gains", "rig1", "--kp", kp], &conn);
         let out = text(&o);
         assert!(o.status.success() && out.contains(&format!("Kp {kp}")) && !out.contains("Kp -0.1"), "the rig's own reply: {out}");
-    }
-    for n in 1..=2 {
-        let want = format!("captured {n} fingerlab/rig1/cmd/gains");
-        assert!(rogue.wait_line(Duration::from_secs(5), |l| l == want).is_some(), "the rogue was given the command ({want})");
-    }
+    };
+    let number = |l: &str| l.strip_prefix("captured ").and_then(|r| r.strip_suffix(" fingerlab/rig1/cmd/gains")).and_then(|n| n.parse::<u32>().ok());
+    let mut first = None;
+    let given = wait_for(Duration::from_secs(20), || {
+        send("-0.4");
+        first = rogue.wait_line(Duration::from_millis(500), |l| number(l).is_some()).and_then(|l| number(&l));
+        first.is_some()
+    });
+    assert!(given, "the rogue was never given the command");
+    send("-0.3");
+    let captures = rogue
+        .wait_line(Duration::from_secs(5), |l| number(l).is_some_and(|n| Some(n) > first))
+        .and_then(|l| number(&l))
+        .expect("the rogue was given the second command");
     let before = gains(&site, &conn);
     assert_eq!(before["kp"].as_f64(), Some(-0.3), "{before}");
 
     // what the client host sent holds neither the token nor its SHA-256 (the key of the proof)
     let hash = fingerlab_server::auth::hash_token(TOKEN);
-    for n in 1..=2 {
+    for n in 1..=captures {
         for ext in ["selector", "payload", "attachment"] {
             let bytes = std::fs::read(dir.join(format!("{n}.{ext}"))).unwrap();
             for secret in [TOKEN.to_string(), hash.to_lowercase(), hash.to_uppercase()] {

@@ -89,8 +89,7 @@ impl Site<'_> {
 
 #[test]
 fn two_sites_linked_by_their_routers_with_the_committed_configs() {
-    if let Err(why) = netns::available() {
-        eprintln!("lab_sites: skipped: {why}");
+    if !fingerlab_tests::required("netns", netns::available()) {
         return;
     }
     let zenohd = netns::zenohd().expect("zenohd is not installed: `cargo install zenohd --version 1.10.2 --locked` (scripts/test.sh does)");
@@ -201,8 +200,12 @@ fn two_sites_linked_by_their_routers_with_the_committed_configs() {
     for p in [&rogue_q, &rogue_put, &listener] {
         assert_eq!(p.wait_line(Duration::from_secs(10), |l| l == "open" || l.starts_with("refused")).as_deref(), Some("open"));
     }
-    // let the declarations settle as a real rogue would
-    std::thread::sleep(Duration::from_secs(1));
+    // the declarations have settled once the listener hears the rig (the
+    // positive control of the absences below: this path carries samples)
+    assert!(
+        listener.wait_line(Duration::from_secs(10), |l| l.starts_with("sample fingerlab/finger1/angle") && !l.contains("forged")).is_some(),
+        "the listener never heard the rig"
+    );
     let o = fl(&lab, "client", &["gains", "finger1", "--kp", "-0.4"], &ada);
     let out = text(&o);
     assert!(o.status.success() && out.contains("Kp -0.4") && !out.contains("Kp -0.1"), "finger1's own reply, from site 2: {out}");

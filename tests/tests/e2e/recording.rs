@@ -44,6 +44,8 @@ fn mcap_of_a_run() -> Result<(), Stalled> {
     assert_eq!(r["ok"], true, "{r}");
     let run_id = r["data"]["run_id"].as_str().unwrap().to_string();
     assert!(wait_for(Duration::from_secs(10), || events.lock().unwrap().iter().any(|e| e["kind"] == "run_start")));
+    let r = query(&s, "fingerlab/twin/cmd/gains", Some(br#"{"schema":1,"kp":-0.4}"#), None);
+    assert_eq!(r["ok"], true, "{r}");
     let m = closed_manifest(&s, &run_id, Duration::from_secs(30));
     if m["status"] != "completed" {
         check_stalled(&events)?;
@@ -58,13 +60,15 @@ fn mcap_of_a_run() -> Result<(), Stalled> {
         found["topics"],
         serde_json::json!(["/fingerlab/twin/angle", "/fingerlab/twin/events", "/fingerlab/twin/log", "/fingerlab/twin/pressure", "/fingerlab/twin/state"])
     );
-    assert!(found["events"].as_u64().unwrap() >= 2, "run_start and run_stop: {found}");
+    assert!(found["events"].as_u64().unwrap() >= 3, "run_start, gains_changed and run_stop: {found}");
     // and the Rust reader agrees, events with their time in the run
     let run = run_mcap::read(&std::fs::read(dir.join(run_mcap::FILE_NAME)).unwrap()).unwrap();
     assert!(run.complete);
     assert_eq!(run.rows, csv_rows(&dir));
     let stop = run.events.iter().find(|e| e.event.kind == "run_stop").expect("run_stop in the MCAP");
     assert!((stop.run_t_s - 3.0).abs() < 0.1, "run_stop at run time {}", stop.run_t_s);
+    let gains = run.events.iter().find(|e| e.event.kind == "gains_changed").expect("gains_changed in the MCAP");
+    assert!(gains.run_t_s > 0.0 && gains.run_t_s < 3.0, "gains_changed at run time {}", gains.run_t_s);
     // the MCAP is served like the run's other files
     let r = fingerlab_tests::http::Http::new(&server.http_url()).get(&format!("/api/v1/runs/{run_id}/files/run.mcap"), None);
     assert_eq!(r.header("content-type"), Some("application/octet-stream"));

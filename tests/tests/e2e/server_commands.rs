@@ -241,9 +241,21 @@ fn method_switch_and_gain_change_mid_run_are_events() {
     let s = session(&server.endpoint());
     let w = watch(&s);
     start_long_run(&s);
+    assert!(wait_for(Duration::from_secs(10), || event(&w, "run_start", None).is_some()), "no run_start");
+    let started = event(&w, "run_start", None).unwrap()["seq"].as_u64().unwrap();
     assert_eq!(cmd(&s, "method", br#"{"schema":1,"method":"c-rcf"}"#, None)["ok"], true);
     assert!(wait_for(Duration::from_secs(5), || event(&w, "method_switch", None).is_some()));
     assert_eq!(status(&s)["method"], "c-rcf");
+    // a gains change mid-run: its event, at a step of the run, and the gains in force
+    let r = cmd(&s, "gains", br#"{"schema":1,"kp":-0.3,"lambda":2.5}"#, None);
+    assert_eq!(r["ok"], true, "{r}");
+    assert!(wait_for(Duration::from_secs(5), || event(&w, "gains_changed", None).is_some()), "no gains_changed event");
+    let changed = event(&w, "gains_changed", None).unwrap();
+    assert!(changed["seq"].as_u64().is_some_and(|q| q >= started), "gains_changed outside the run: {changed}");
+    assert!(changed["message"].as_str().is_some_and(|m| m.starts_with("gains set by")), "{changed}");
+    let g = status(&s)["gains"].clone();
+    assert_eq!((g["kp"].as_f64(), g["lambda"].as_f64()), (Some(-0.3), Some(2.5)), "{g}");
+    assert_eq!(status(&s)["run"]["active"], true, "the run went on through both changes");
     assert_eq!(cmd(&s, "run", br#"{"schema":1,"action":"stop"}"#, None)["ok"], true);
     assert!(wait_for(Duration::from_secs(5), || event(&w, "run_stop", Some("run.stopped")).is_some()));
     // liveliness: the rig is discoverable

@@ -47,8 +47,10 @@ fn sigkill_loses_at_most_a_second_and_the_restart_is_healthy() {
     let (angles, sub) = collect(&s, "fingerlab/twin/angle");
     let r = query(&s, "fingerlab/twin/cmd/run", Some(br#"{"schema":1,"action":"start","duration_s":60}"#), None);
     assert_eq!(r["ok"], true);
-    std::thread::sleep(Duration::from_millis(2600));
-    let published_before_kill = angles.lock().unwrap().iter().filter(|a| a["run"] == 1).count();
+    // 2.5 s of the run published (its recorder flushed at least twice), then the kill
+    let run_samples = || angles.lock().unwrap().iter().filter(|a| a["run"] == 1).count();
+    assert!(wait_for(Duration::from_secs(20), || run_samples() as f64 >= 2.5 * rate), "{} samples of the run", run_samples());
+    let published_before_kill = run_samples();
     server.signal("KILL");
     server.wait_exit(Duration::from_secs(5)).expect("killed");
     drop(sub);

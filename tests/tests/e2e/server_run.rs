@@ -32,6 +32,9 @@ fn run_streams_every_sample() -> Result<(), Stalled> {
     assert_eq!(r["ok"], true, "{r}");
     let run_id = r["data"]["run_id"].as_str().unwrap().to_string();
     assert_eq!(r["data"]["planned_samples"], 600);
+    // the run an accepted start names is readable at once over zenoh, as running (issue 24)
+    let at_once = query(&s, &format!("fingerlab/twin/runs/{run_id}"), None, None);
+    assert_eq!(at_once["data"]["status"], "running", "{at_once}");
     assert!(wait_for(Duration::from_secs(60), || status(&s)["run"]["active"] == false), "run did not end");
     check_stalled(&events)?;
     // the server's own record of where the run ended

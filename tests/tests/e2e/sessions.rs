@@ -348,8 +348,15 @@ fn the_cli_waits_in_line_saying_each_move_and_an_admin_lengthens_and_ends_the_tu
     assert!(said.starts_with("twin: number 2 in line (2 waiting), expected wait "), "{said}");
     let wait: f64 = said.rsplit("expected wait ").next().unwrap().trim_end_matches(" s").parse().unwrap_or_else(|_| panic!("{said}"));
     assert!(wait > 30.0 && wait <= 60.0, "bob waits what is left of ada's turn and one of cyd's: {said}");
-    // while his place stays the same, the CLI says nothing more (the expected wait counts down unsaid)
-    std::thread::sleep(Duration::from_millis(2500));
+    // while his place stays the same, the CLI says nothing more (the expected
+    // wait counts down unsaid): six more of its `queue`s (every 0.3 s, each in
+    // the audit log, each a reply it could have printed) and not a line
+    let bobs = || {
+        let log = std::fs::read_to_string(server.data_dir.join("audit.jsonl")).unwrap_or_default();
+        log.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter(|l| l["command"] == "lease" && l["caller"] == "bob").count()
+    };
+    let asked = bobs();
+    assert!(wait_for(Duration::from_secs(10), || bobs() >= asked + 6), "bob's CLI stopped asking ({} queues)", bobs());
     assert_eq!(bob.drain(), Vec::<String>::new(), "nothing said while bob's place stayed the same");
     // (cyd's keeper stopped first, so that it cannot put her back in line after she leaves)
     cyd_on.store(false, Ordering::Relaxed);

@@ -63,6 +63,22 @@ fn annotated_snapshot_is_a_jpeg() {
     let d = detect(&f, w, h, &VisionConfig::default()).unwrap();
     let jpeg = annotated_jpeg(&f, w, h, Some(&d), 80).unwrap();
     assert_eq!(&jpeg[..2], &[0xff, 0xd8]);
-    let back = image::load_from_memory(&jpeg).unwrap();
+    let back = image::load_from_memory(&jpeg).unwrap().to_rgb8();
     assert_eq!((back.width() as usize, back.height() as usize), (w, h));
+    // the markers are drawn where the vision found them: a yellow cross on
+    // each centroid, a white line between them (JPEG moves a colour a little)
+    let near = |x: f64, y: f64, want: [u8; 3]| {
+        let p = back.get_pixel(x as u32, y as u32).0;
+        p.iter().zip(want).all(|(&a, b)| a.abs_diff(b) <= 60)
+    };
+    for (m, what) in [(d.red, "red"), (d.blue, "blue")] {
+        assert!(near(m.x_px + 8.0, m.y_px, [255, 255, 0]), "no yellow cross on the {what} marker at ({}, {})", m.x_px, m.y_px);
+        assert!(!near(m.x_px + 8.0, m.y_px, [255, 255, 0]) || !near(m.x_px + 40.0, m.y_px + 40.0, [255, 255, 0]), "yellow everywhere");
+    }
+    let (mx, my) = ((d.red.x_px + d.blue.x_px) / 2.0, (d.red.y_px + d.blue.y_px) / 2.0);
+    assert!(near(mx, my, [255, 255, 255]), "no white line between the markers at ({mx}, {my})");
+    // and the frame without a detection is the frame, unmarked
+    let plain = image::load_from_memory(&annotated_jpeg(&f, w, h, None, 80).unwrap()).unwrap().to_rgb8();
+    let p = plain.get_pixel((d.red.x_px + 8.0) as u32, d.red.y_px as u32).0;
+    assert!(p[0] > 150 && p[1] < 100, "the red marker, unannotated: {p:?}");
 }

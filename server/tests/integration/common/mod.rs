@@ -1,5 +1,5 @@
 //! A loop on the twin, its channels kept by the test.
-#![allow(dead_code)] // each test binary uses a different part
+#![allow(dead_code)] // not every test uses every part
 
 use std::sync::Arc;
 use std::time::Duration;
