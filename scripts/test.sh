@@ -68,10 +68,13 @@ trap summary EXIT
 as_root=""
 [ "$(id -u)" -ne 0 ] && as_root="sudo"
 apt_updated=""
+# apt_install [--no-install-recommends] PACKAGE...
 apt_install() {
+  local opts=()
+  [ "${1:-}" = --no-install-recommends ] && { opts=("$1"); shift; }
   [ $# -gt 0 ] || return 0
   [ -n "$apt_updated" ] || { $as_root apt-get update -qq && apt_updated=1; }
-  DEBIAN_FRONTEND=noninteractive $as_root apt-get install -y -qq --no-install-recommends "$@"
+  DEBIAN_FRONTEND=noninteractive $as_root apt-get install -y -qq "${opts[@]}" "$@"
 }
 
 installs() {
@@ -84,17 +87,18 @@ installs() {
   # Debian's AVR toolchain, Arduino core and simavr's library (the Uno
   # image and its run in the emulator), systemd's analyzer (the units'
   # check), mold (the linker) and Chromium
-  local missing=()
+  local missing=() firmware=()
   command -v ip >/dev/null || missing+=(iproute2)
   command -v c++ >/dev/null || missing+=(g++)
-  command -v avr-gcc >/dev/null || missing+=(gcc-avr binutils-avr)
-  [ -f /usr/lib/avr/include/avr/io.h ] || missing+=(avr-libc)
-  [ -f /usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h ] || missing+=(arduino-core-avr)
-  [ -f /usr/include/simavr/sim_avr.h ] || missing+=(libsimavr-dev)
   command -v systemd-analyze >/dev/null || missing+=(systemd)
   command -v mold >/dev/null || missing+=(mold)
   [ -x /usr/bin/chromium ] || missing+=(chromium)
   apt_install "${missing[@]}"
+  command -v avr-gcc >/dev/null || firmware+=(gcc-avr binutils-avr)
+  [ -f /usr/lib/avr/include/avr/io.h ] || firmware+=(avr-libc)
+  [ -f /usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h ] || firmware+=(arduino-core-avr)
+  [ -f /usr/include/simavr/sim_avr.h ] || firmware+=(libsimavr-dev)
+  apt_install --no-install-recommends "${firmware[@]}"
   # the official zenoh router (the lab tests start it; about 5 min to build
   # once, kept between runs) and the test runner
   command -v zenohd >/dev/null || cargo install zenohd --version 1.10.2 --locked

@@ -202,6 +202,8 @@ codes! {
     HttpBody = "http.body" => 400,
     /// No such HTTP route.
     HttpNotFound = "http.not_found" => 404,
+    /// A route that does not take this method (a POST to a read, a GET to a command).
+    HttpMethodNotAllowed = "http.method_not_allowed" => 405,
     /// A write from another site's page.
     HttpCrossOrigin = "http.cross_origin" => 403,
     /// A reference body that is neither CSV nor JSON.

@@ -427,6 +427,12 @@ async fn get_openapi(State(app): State<AppState>) -> Response {
     reply::json(StatusCode::OK, app.openapi.get().cloned().unwrap_or_default())
 }
 
+/// A route asked with a method it does not take: a JSON 405, never the
+/// router's bodiless one.
+pub async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri) -> Response {
+    error(&ProtoError::new(ErrorCode::HttpMethodNotAllowed, format!("{} does not take {method}; see /api/v1/openapi.json", uri.path())))
+}
+
 /// Unknown API paths: a JSON 404.
 pub async fn not_found(uri: axum::http::Uri) -> Response {
     error(&ProtoError::new(ErrorCode::HttpNotFound, format!("no route {}; see /api/v1/openapi.json", uri.path())))

@@ -113,7 +113,7 @@ pub fn router(app: AppState) -> (axum::Router, utoipa::openapi::OpenApi) {
     let _ = app.openapi.set(openapi_json(&openapi));
     let cfg = &app.config.http;
     // an unknown path under /api/ is a JSON 404, never the dashboard's page
-    let router = api.route("/api/{*rest}", axum::routing::any(api::not_found));
+    let router = api.route("/api/{*rest}", axum::routing::any(api::not_found)).method_not_allowed_fallback(api::method_not_allowed);
     let router = router.fallback_service(dashboard::service(&app.dashboard, dashboard::Home::Rig));
     let router =
         router.with_state(app.clone()).layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, Duration::from_secs_f64(cfg.request_timeout_s)));

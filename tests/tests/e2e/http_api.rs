@@ -13,38 +13,40 @@ use fingerlab_tests::http::{Http, next_json, stream, stream_small_buffers};
 use fingerlab_tests::{ServerProc, binary, query, session, settable, wait_for};
 use serde_json::Value;
 
-/// Every route of the router (method, OpenAPI path).
-const ROUTES: [(&str, &str); 28] = [
-    ("post", "/api/v1/reference"),
-    ("post", "/api/v1/gains"),
-    ("post", "/api/v1/method"),
-    ("post", "/api/v1/run"),
-    ("post", "/api/v1/estop"),
-    ("post", "/api/v1/lease"),
-    ("post", "/api/v1/fault"),
-    ("post", "/api/v1/calibrate"),
-    ("post", "/api/v1/book"),
-    ("get", "/api/v1/status"),
-    ("get", "/api/v1/rigs"),
-    ("get", "/api/v1/session"),
-    ("get", "/api/v1/limits"),
-    ("get", "/api/v1/presets"),
-    ("get", "/api/v1/presets/{name}"),
-    ("get", "/api/v1/runs"),
-    ("get", "/api/v1/runs/{id}"),
-    ("get", "/api/v1/runs/{id}/samples.csv"),
-    ("get", "/api/v1/runs/{id}/scores"),
-    ("get", "/api/v1/runs/{id}/files/{name}"),
-    ("get", "/api/v1/snapshots"),
-    ("get", "/api/v1/snapshots/{id}"),
-    ("get", "/api/v1/snapshots/{id}/files/{name}"),
-    ("get", "/api/v1/audit"),
-    ("get", "/api/v1/stream"),
-    ("get", "/api/v1/camera.jpg"),
-    ("get", "/metrics"),
-    ("get", "/api/v1/openapi.json"),
+/// Every route of the router: method, OpenAPI path, and what a bare
+/// request to it answers on a server without tokens nor camera (a GET to
+/// the path with `x` for an id and `staircase` for a name, a POST of `{}`):
+/// its status and code (`None`: a reply without a code).
+const ROUTES: [(&str, &str, u16, Option<&str>); 28] = [
+    ("post", "/api/v1/reference", 400, Some("trajectory.syntax")),
+    ("post", "/api/v1/gains", 400, Some("schema.missing")),
+    ("post", "/api/v1/method", 400, Some("schema.missing")),
+    ("post", "/api/v1/run", 400, Some("schema.missing")),
+    ("post", "/api/v1/estop", 200, None),
+    ("post", "/api/v1/lease", 400, Some("schema.missing")),
+    ("post", "/api/v1/fault", 400, Some("schema.missing")),
+    ("post", "/api/v1/calibrate", 404, Some("calibrate.no_camera")),
+    ("post", "/api/v1/book", 403, Some("auth.forbidden")),
+    ("get", "/api/v1/status", 200, None),
+    ("get", "/api/v1/rigs", 200, None),
+    ("get", "/api/v1/session", 200, None),
+    ("get", "/api/v1/limits", 200, None),
+    ("get", "/api/v1/presets", 200, None),
+    ("get", "/api/v1/presets/{name}", 200, None),
+    ("get", "/api/v1/runs", 200, None),
+    ("get", "/api/v1/runs/{id}", 404, Some("runs.not_found")),
+    ("get", "/api/v1/runs/{id}/samples.csv", 404, Some("runs.not_found")),
+    ("get", "/api/v1/runs/{id}/scores", 404, Some("runs.not_found")),
+    ("get", "/api/v1/runs/{id}/files/{name}", 404, Some("runs.not_found")),
+    ("get", "/api/v1/snapshots", 200, None),
+    ("get", "/api/v1/snapshots/{id}", 404, Some("runs.not_found")),
+    ("get", "/api/v1/snapshots/{id}/files/{name}", 404, Some("runs.not_found")),
+    ("get", "/api/v1/audit", 200, None),
+    ("get", "/api/v1/stream", 400, Some("stream.not_websocket")),
+    ("get", "/api/v1/camera.jpg", 404, Some("camera.none")),
+    ("get", "/metrics", 200, None),
+    ("get", "/api/v1/openapi.json", 200, None),
 ];
-
 fn hash(token: &str) -> String {
     let out = std::process::Command::new(binary("fingerlab-server")).args(["hash-token", token]).output().unwrap();
     String::from_utf8(out.stdout).unwrap().trim().to_string()
@@ -264,7 +266,7 @@ fn openapi_is_openapi_3_and_lists_every_route() {
             listed.insert((method.clone(), path.clone()));
         }
     }
-    let routes: BTreeSet<(String, String)> = ROUTES.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+    let routes: BTreeSet<(String, String)> = ROUTES.iter().map(|(m, p, _, _)| (m.to_string(), p.to_string())).collect();
     assert_eq!(listed, routes, "the document and the router's routes differ");
     // every $ref resolves
     let text = r.text();
@@ -272,13 +274,21 @@ fn openapi_is_openapi_3_and_lists_every_route() {
         let name = piece.split('"').next().unwrap();
         assert!(doc["components"]["schemas"][name].is_object(), "dangling $ref {name}");
     }
-    // and every documented path is served (none answers the router's not-found)
-    for (method, path) in ROUTES {
+    // and every documented path is served: each answers what its route does
+    // (a route missing from the router answers http.not_found or
+    // http.method_not_allowed instead)
+    for (method, path, status, code) in ROUTES {
         let concrete = path.replace("{name}", "staircase").replace("{id}", "x");
         let r = if method == "get" { h.get(&concrete, None) } else { h.cmd(path.trim_start_matches("/api/v1/"), b"{}", None) };
-        let code = serde_json::from_slice::<Value>(&r.body).ok().and_then(|v| v["code"].as_str().map(str::to_string));
-        assert_ne!(code.as_deref(), Some("http.not_found"), "{method} {path} is documented but not routed");
+        let got = serde_json::from_slice::<Value>(&r.body).ok().and_then(|v| v["code"].as_str().map(str::to_string));
+        assert_eq!((r.status, got.as_deref()), (status, code), "{method} {path}: {}", r.text());
     }
+    // a read asked with POST, a command with GET: the JSON 405, not a bodiless one
+    let r = h.cmd("status", b"{}", None);
+    let got = serde_json::from_slice::<Value>(&r.body).ok().and_then(|v| v["code"].as_str().map(str::to_string));
+    assert_eq!((r.status, got.as_deref()), (405, Some("http.method_not_allowed")), "{}", r.text());
+    let r = h.get("/api/v1/gains", None);
+    assert_eq!((r.status, r.json()["code"].clone()), (405, serde_json::json!("http.method_not_allowed")), "{}", r.text());
 }
 
 #[test]
