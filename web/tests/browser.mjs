@@ -168,14 +168,17 @@ test("the emergency stop sets the command to 0", async () => {
   assert.equal(st.safety.code, "safety.estop");
   assert.equal(st.run.active, false);
   // every sample after the run's last (the trip's step) reached the page at 0 kPa, 60 of them at least
-  await waitFor("60 samples after the e-stop", async () => (await page.evaluate(() => window.fingerlab.lastSeq())) > lastSeq + 60, 10000);
   const number = (await api(base, `/api/v1/runs/${runId}`)).body.run_number;
-  const { run: runOf, cmd } = await page.evaluate(() => ({ run: window.fingerlab.samples().run, cmd: window.fingerlab.plots().pressure[1] }));
-  const end = runOf.lastIndexOf(number);
-  assert.ok(end >= 0, `no sample of run ${number} in the plots`);
-  const after = cmd.slice(end + 1);
-  assert.ok(after.length >= 60, `${after.length} samples after the run`);
+  const afterRun = () => page.evaluate((r) => {
+    const runOf = window.fingerlab.samples().run;
+    const end = runOf.lastIndexOf(r);
+    return end < 0 ? null : window.fingerlab.plots().pressure[1].slice(end + 1);
+  }, number);
+  await waitFor("60 samples after the e-stopped run", async () => ((await afterRun()) ?? []).length >= 60, 10000);
+  const after = await afterRun();
+  assert.ok(after !== null, `no sample of run ${number} in the plots`);
   assert.ok(after.every((c) => c === 0), `a command after the estop is not 0: ${after.filter((c) => c !== 0)}`);
+  assert.ok((await page.evaluate(() => window.fingerlab.lastSeq())) > lastSeq, "samples came after the e-stop");
   assert.equal(await page.textContent("[data-testid=command-now]"), "0.000 kPa");
   assert.ok((await page.textContent("[data-testid=safety-reason]")).includes("safety.estop"));
   await page.screenshot({ path: join(out, "4-estop.png"), fullPage: true });
