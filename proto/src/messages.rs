@@ -151,7 +151,8 @@ pub struct RunState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct SafetyState {
-    /// `ok` or `tripped`.
+    /// `ok`, `degraded` (idle at 0 kPa with the measurement missing, or a
+    /// camera that never sent a frame: no trip, no run can start) or `tripped`.
     pub state: String,
     /// Why it tripped (kept until the next run starts).
     pub reason: Option<String>,
@@ -307,6 +308,27 @@ pub struct StatusMsg {
     /// The camera and its vision, when the rig measures through one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<CameraStatus>,
+    /// The loop thread's scheduling as the OS granted it (`[realtime] priority`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheduling: Option<SchedulingStatus>,
+}
+
+/// What scheduling the loop thread and the camera's threads got (`status.scheduling`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct SchedulingStatus {
+    /// What `[realtime] priority` asked for: `auto`, `0` or a level.
+    pub configured: String,
+    /// The loop thread runs SCHED_FIFO.
+    pub realtime: bool,
+    /// Its SCHED_FIFO level, if it runs SCHED_FIFO.
+    pub priority: Option<i32>,
+    /// The process's memory is locked (mlockall).
+    pub memory_locked: bool,
+    /// The SCHED_FIFO level of the camera process and the vision thread (below the loop), if any.
+    pub camera_priority: Option<i32>,
+    /// What was done and refused, as the banner says it.
+    pub message: String,
 }
 
 /// The camera link and the vision (`status.camera`).

@@ -66,6 +66,11 @@ pub trait MeasurementSource: Send {
     fn missing_trip(&self) -> Trip {
         Trip::MeasurementMissing
     }
+    /// Whether the source has ever delivered (a camera: its first frame);
+    /// the measurement watchdog arms only then, or when a run starts.
+    fn delivered(&self) -> bool {
+        true
+    }
 }
 
 /// The backend's own measurement (the twin's measurement model).

@@ -122,11 +122,16 @@ impl Supervised {
     /// person reads it; its watcher thread is called after it) and starts it
     /// again after `backoff` whenever it ends, until the handle is dropped.
     pub fn spawn(name: &str, command: Vec<String>, backoff: Backoff, on_event: OnEvent) -> anyhow::Result<Self> {
+        Self::spawn_scheduled(name, command, backoff, None, on_event)
+    }
+
+    /// [`Supervised::spawn`], the child (every thread it starts) at SCHED_FIFO `fifo` if given and the OS allows.
+    pub fn spawn_scheduled(name: &str, command: Vec<String>, backoff: Backoff, fifo: Option<i32>, on_event: OnEvent) -> anyhow::Result<Self> {
         anyhow::ensure!(!command.is_empty(), "the command line of the {name} is empty");
         let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(Counters::default());
         let (s, c) = (stop.clone(), counters.clone());
-        let thread = std::thread::Builder::new().name(name.replace(' ', "-")).spawn(move || watch(&command, backoff, &*on_event, &s, &c))?;
+        let thread = std::thread::Builder::new().name(name.replace(' ', "-")).spawn(move || watch(&command, backoff, fifo, &*on_event, &s, &c))?;
         Ok(Self { stop, counters, thread: Some(thread) })
     }
 
@@ -151,10 +156,10 @@ impl Drop for Supervised {
     }
 }
 
-fn watch(command: &[String], backoff: Backoff, on_event: &dyn Fn(&ChildEvent), stop: &AtomicBool, counters: &Counters) {
+fn watch(command: &[String], backoff: Backoff, fifo: Option<i32>, on_event: &dyn Fn(&ChildEvent), stop: &AtomicBool, counters: &Counters) {
     let mut wait = Duration::ZERO;
     while !stop.load(Ordering::Relaxed) {
-        let mut c = match start(command) {
+        let mut c = match start(command, fifo) {
             Ok(c) => c,
             Err(error) => {
                 on_event(&ChildEvent::SpawnFailed { error, retry_in: backoff.spawn_failed });
@@ -192,15 +197,21 @@ fn sleep_unless(stop: &AtomicBool, d: Duration) {
     }
 }
 
-fn start(command: &[String]) -> std::io::Result<Child> {
+fn start(command: &[String], fifo: Option<i32>) -> std::io::Result<Child> {
     use std::os::unix::process::CommandExt;
     let mut cmd = Command::new(&command[0]);
     cmd.args(&command[1..]).stdin(Stdio::null());
-    // SAFETY: prctl is async-signal-safe; it only asks the kernel to send
-    // SIGTERM to the child when the thread that spawned it ends.
+    // SAFETY: prctl and sched_setscheduler are async-signal-safe syscalls; the
+    // first only asks the kernel to send SIGTERM to the child when the thread
+    // that spawned it ends, the second sets the child's scheduling.
     unsafe {
-        cmd.pre_exec(|| {
+        cmd.pre_exec(move || {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            // sched_setscheduler is a plain syscall; a refusal leaves the default scheduler
+            if let Some(p) = fifo {
+                let param = libc::sched_param { sched_priority: p };
+                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+            }
             Ok(())
         });
     }

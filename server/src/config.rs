@@ -173,6 +173,10 @@ pub struct CameraConfig {
     /// Without a calibration, take the first good frame at 0 kPa as the
     /// straight finger (right for the twin, which starts straight).
     pub auto_calibrate: bool,
+    /// A camera that sends no frame this long after the start (s) is
+    /// reported as `camera.not_started` and the rig shown as degraded. Before
+    /// its first frame the camera watchdog is not armed: a slow start never trips.
+    pub start_timeout_s: f64,
     /// Marker colour thresholds.
     pub vision: crate::vision::VisionConfig,
 }
@@ -189,6 +193,7 @@ impl Default for CameraConfig {
             noise_sigma: 3.0,
             base_dir_rad: None,
             auto_calibrate: true,
+            start_timeout_s: 10.0,
             vision: crate::vision::VisionConfig::default(),
         }
     }
@@ -236,6 +241,9 @@ impl CameraConfig {
         }
         if self.base_dir_rad.is_some_and(|b| !b.is_finite()) {
             return Err(ConfigError::Invalid("camera.base_dir_rad must be finite".into()));
+        }
+        if !(self.start_timeout_s > 0.0 && self.start_timeout_s <= 600.0) {
+            return Err(ConfigError::Invalid("camera.start_timeout_s must be in (0, 600]".into()));
         }
         Ok(())
     }
@@ -491,13 +499,38 @@ pub struct SafetyConfig {
     pub slew_kpa_per_s: f64,
     /// Consecutive silent backend periods that trip the safe state.
     pub backend_silent_periods: u32,
-    /// Consecutive missed deadlines that trip the safe state.
-    pub deadline_miss_periods: u32,
+    /// How long the regulator may hold a stale command (ms): the deadline
+    /// watchdog trips once the loop has been behind its schedule this long
+    /// (time, not periods; docs/ARCHITECTURE.md, Safety, gives the figure).
+    pub max_stale_command_ms: f64,
+    /// Replaced by `max_stale_command_ms` (the deadline watchdog counts
+    /// time, not periods): still read so that old files load, but ignored,
+    /// and warned about at start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline_miss_periods: Option<u32>,
 }
 
 impl Default for SafetyConfig {
     fn default() -> Self {
-        Self { u_max_kpa: 60.0, slew_kpa_per_s: 1000.0, backend_silent_periods: 3, deadline_miss_periods: 3 }
+        Self { u_max_kpa: 60.0, slew_kpa_per_s: 1000.0, backend_silent_periods: 3, max_stale_command_ms: 100.0, deadline_miss_periods: None }
+    }
+}
+
+impl SafetyConfig {
+    /// The deadline watchdog's time.
+    pub fn max_stale_command(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.max_stale_command_ms / 1e3)
+    }
+
+    /// The warning at start for a file that still sets `deadline_miss_periods`.
+    pub fn deprecation_warning(&self) -> Option<String> {
+        self.deadline_miss_periods.map(|n| {
+            format!(
+                "WARNING: safety.deadline_miss_periods = {n} is ignored: the deadline watchdog counts time, not periods; \
+                 set safety.max_stale_command_ms (now {} ms) instead",
+                self.max_stale_command_ms
+            )
+        })
     }
 }
 
@@ -525,21 +558,53 @@ impl Default for LeaseConfig {
     }
 }
 
-/// Loop thread scheduling.
+/// Loop thread scheduling (`server/src/rt.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RealtimeConfig {
-    /// SCHED_FIFO priority (1-99) for the loop thread; 0 leaves the default scheduler.
-    pub priority: i32,
+    /// `"auto"`: SCHED_FIFO 50 for the loop thread and memory locked where
+    /// the process may (root, CAP_SYS_NICE, RLIMIT_RTPRIO), else the default
+    /// scheduler and one warning; `0`: the default scheduler; `1`-`99`: that
+    /// SCHED_FIFO level. The camera process and the vision thread run 10
+    /// levels below the loop when it runs SCHED_FIFO.
+    pub priority: crate::rt::Priority,
     /// Pin the loop thread to this CPU.
     pub cpu: Option<usize>,
-    /// Sleep until this long before a deadline, then spin (us).
+    /// Sleep until this long before a deadline, then spin (us; at most
+    /// 2000 and below the period: the bound on the CPU a real-time loop
+    /// keeps from others).
     pub spin_us: u64,
 }
 
 impl Default for RealtimeConfig {
     fn default() -> Self {
-        Self { priority: 0, cpu: None, spin_us: 200 }
+        Self { priority: crate::rt::Priority::Auto, cpu: None, spin_us: 200 }
+    }
+}
+
+impl Serialize for crate::rt::Priority {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Auto => s.serialize_str("auto"),
+            Self::Fixed(p) => s.serialize_i32(*p),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for crate::rt::Priority {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Word(String),
+            Level(i64),
+        }
+        let bad = || serde::de::Error::custom("realtime.priority must be \"auto\", 0 (the default scheduler) or a SCHED_FIFO level 1-99");
+        match Raw::deserialize(d).map_err(|_| bad())? {
+            Raw::Word(w) if w == "auto" => Ok(Self::Auto),
+            Raw::Level(p) if (0..=99).contains(&p) => Ok(Self::Fixed(p as i32)),
+            _ => Err(bad()),
+        }
     }
 }
 
@@ -663,8 +728,15 @@ impl ServerConfig {
         if !(s.slew_kpa_per_s > 0.0 && s.slew_kpa_per_s.is_finite()) {
             return Err(ConfigError::Invalid("safety.slew_kpa_per_s must be > 0".into()));
         }
-        if s.backend_silent_periods == 0 || s.backend_silent_periods > 3 || s.deadline_miss_periods == 0 || s.deadline_miss_periods > 3 {
+        if s.backend_silent_periods == 0 || s.backend_silent_periods > 3 {
             return Err(ConfigError::Invalid("safety watchdogs must trip within 1 to 3 periods".into()));
+        }
+        // above: the board's own vent timeout (serial.vent_timeout_s, 0.3 s) is the next line of defence
+        if !(s.max_stale_command_ms >= 1.0 && s.max_stale_command_ms <= 300.0) {
+            return Err(ConfigError::Invalid(format!(
+                "safety.max_stale_command_ms = {} must be in [1, 300] (the regulator's stale-command limit; docs/ARCHITECTURE.md, Safety)",
+                s.max_stale_command_ms
+            )));
         }
         if !(self.lease.timeout_s > 0.0 && self.lease.timeout_s.is_finite()) {
             return Err(ConfigError::Invalid("lease.timeout_s must be > 0".into()));
@@ -684,8 +756,13 @@ impl ServerConfig {
         if !(0.0..=60.0).contains(&self.recorder.trip_snapshot_s) {
             return Err(ConfigError::Invalid("recorder.trip_snapshot_s must be in [0, 60] (0: no trip snapshots)".into()));
         }
-        if !(0..=99).contains(&self.realtime.priority) {
-            return Err(ConfigError::Invalid("realtime.priority must be 0 (off) or 1-99".into()));
+        if let crate::rt::Priority::Fixed(p) = self.realtime.priority
+            && !(0..=99).contains(&p)
+        {
+            return Err(ConfigError::Invalid("realtime.priority must be \"auto\", 0 (off) or 1-99".into()));
+        }
+        if self.realtime.spin_us > 2000 || self.realtime.spin_us as f64 >= 1e6 / self.rate_hz {
+            return Err(ConfigError::Invalid("realtime.spin_us must be at most 2000 and below the loop period".into()));
         }
         for t in &self.tokens {
             if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
@@ -917,6 +994,38 @@ mod tests {
         assert!(!parsed.http.insecure);
         let e = toml::from_str::<ServerConfig>("[http.tls]\ncert = \"a\"\nkey = \"b\"\nca = \"c\"\n").unwrap_err().to_string();
         assert!(e.contains("unknown field `ca`"), "{e}");
+    }
+
+    #[test]
+    fn realtime_priority_is_auto_a_level_or_off() {
+        use crate::rt::Priority;
+        let p = |t: &str| toml::from_str::<ServerConfig>(&format!("[realtime]\npriority = {t}\n")).map(|c| c.realtime.priority);
+        assert_eq!(ServerConfig::default().realtime.priority, Priority::Auto);
+        assert_eq!(p("\"auto\"").unwrap(), Priority::Auto);
+        assert_eq!(p("0").unwrap(), Priority::Fixed(0));
+        assert_eq!(p("50").unwrap(), Priority::Fixed(50));
+        for bad in ["100", "-1", "\"max\"", "true"] {
+            let e = p(bad).unwrap_err().to_string();
+            assert!(e.contains("\"auto\", 0") && e.contains("1-99"), "{bad}: {e}");
+        }
+        let c = ServerConfig { realtime: RealtimeConfig { spin_us: 40_000, ..RealtimeConfig::default() }, ..ServerConfig::default() };
+        assert!(c.check().unwrap_err().to_string().contains("spin_us"));
+    }
+
+    #[test]
+    fn the_deadline_watchdog_takes_time_and_old_files_still_load() {
+        let c = ServerConfig::default();
+        assert_eq!(c.safety.max_stale_command(), std::time::Duration::from_millis(100));
+        let mut bad = c.clone();
+        bad.safety.max_stale_command_ms = 0.5;
+        assert!(bad.check().unwrap_err().to_string().contains("max_stale_command_ms"));
+        let old: ServerConfig = toml::from_str("[safety]\ndeadline_miss_periods = 3\n").unwrap();
+        old.check().unwrap();
+        assert!(old.safety.deprecation_warning().unwrap().contains("max_stale_command_ms"));
+        assert_eq!(c.safety.deprecation_warning(), None);
+        let mut bad = c;
+        bad.camera.start_timeout_s = 0.0;
+        assert!(bad.check().unwrap_err().to_string().contains("camera.start_timeout_s"));
     }
 
     #[test]

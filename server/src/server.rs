@@ -47,7 +47,8 @@ impl Camera {
     }
 }
 
-fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<LoopShared>) -> anyhow::Result<Camera> {
+/// `fifo`: the SCHED_FIFO level of the camera process and the vision thread, if the loop runs real-time.
+fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<LoopShared>, fifo: Option<i32>) -> anyhow::Result<Camera> {
     let c = &cfg.camera;
     let shared = Arc::new(CameraShared::new(&cfg.data_dir, c.base_dir_rad, c.spawn));
     let h = handler.clone();
@@ -57,11 +58,11 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
     let stale = Duration::from_secs_f64(cfg.safety.backend_silent_periods as f64 / cfg.rate_hz);
     let link_cfg = c.link(&cfg.rig);
     let prefix = link_cfg.prefix.clone();
-    let reader = FrameReader::start(link_cfg, c, stale, shared.clone(), last_command, notify.clone())?;
-    let process = if c.spawn { Some(CameraProcess::spawn(c.command_line(&cfg.rig, cfg.twin.seed), shared.clone(), notify)?) } else { None };
+    let reader = FrameReader::start(link_cfg, c, stale, shared.clone(), last_command, notify.clone(), fifo)?;
+    let process = if c.spawn { Some(CameraProcess::spawn(c.command_line(&cfg.rig, cfg.twin.seed), shared.clone(), notify, fifo)?) } else { None };
     handler.set_camera(shared.clone());
     let banner = format!(
-        "camera: frames over iceoryx2 on {prefix}/camera/frames, {}; {}",
+        "camera: frames over iceoryx2 on {prefix}/camera/frames, {}; {}{}",
         if c.spawn {
             "the server runs the camera process (restarted if it dies)"
         } else {
@@ -71,6 +72,11 @@ fn start_camera(cfg: &ServerConfig, handler: &Arc<Handler>, loop_shared: &Arc<Lo
             Some(b) => format!("calibrated base direction {b:.5} rad"),
             None if c.auto_calibrate => "calibrating on the first frame at 0 kPa".into(),
             None => "not calibrated: send cmd/calibrate at 0 kPa".into(),
+        },
+        match fifo {
+            Some(p) if c.spawn => format!("; camera process and vision thread at real-time (FIFO) priority {p}, below the loop"),
+            Some(p) => format!("; vision thread at real-time (FIFO) priority {p}, below the loop"),
+            None => String::new(),
         }
     );
     Ok(Camera { shared, reader, process, banner })
@@ -161,7 +167,11 @@ impl Server {
         })
         .map_err(|e| anyhow::anyhow!("controller: {e}"))?;
         let s = &cfg.safety;
-        let supervisor = Supervisor::new(s.u_max_kpa * 1e3, s.slew_kpa_per_s * 1e3, dt, s.backend_silent_periods, s.deadline_miss_periods);
+        let supervisor = Supervisor::new(s.u_max_kpa * 1e3, s.slew_kpa_per_s * 1e3, dt, s.backend_silent_periods, 3).with_max_stale(s.max_stale_command());
+        if let Some(w) = s.deprecation_warning() {
+            tracing::warn!("{w}");
+            banner.push(w);
+        }
 
         let handler = Arc::new(Handler::new(cfg.clone(), backend.name(), gains, &reference, cmd_tx, recctl_tx.clone(), shared.clone()));
         if let Some(c) = &link {
@@ -171,7 +181,13 @@ impl Server {
         }
 
         // the camera: its process, the frame link and the vision (measurement = "camera")
-        let camera = if cfg.measurement == MeasurementKind::Camera { Some(start_camera(&cfg, &handler, &shared)?) } else { None };
+        let camera = if cfg.measurement == MeasurementKind::Camera {
+            // below the loop, which is started after the camera (its source reads the camera)
+            let fifo = crate::rt::would_grant(cfg.realtime.priority).map(|p| (p - crate::rt::HELPER_BELOW_LOOP).max(1));
+            Some(start_camera(&cfg, &handler, &shared, fifo)?)
+        } else {
+            None
+        };
         if let Some(c) = &camera {
             banner.push(c.banner.clone());
         }
@@ -260,6 +276,9 @@ impl Server {
         }
         if let Some(s) = handler.scheduling() {
             banner.push(s);
+        }
+        if let Some(w) = handler.scheduling_warning() {
+            banner.push(w);
         }
         Ok(Self {
             handler,

@@ -1,8 +1,28 @@
 //! The safety supervisor (docs/ARCHITECTURE.md, Safety): command clamp and slew limit,
 //! and the watchdogs that trip the safe state. Pure logic, called by the loop.
 
+use std::time::Duration;
+
 use crate::backend::BackendError;
 pub use crate::trip::Trip;
+
+/// How the loop thread woke for a step (what the deadline watchdog judges).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Wake {
+    /// The step's deadline was missed by a period or more.
+    pub missed: bool,
+    /// How long the loop has been behind its schedule: from the first
+    /// deadline it missed in a row until now (zero when on time). All that
+    /// time the regulator holds commands later than the controller meant them.
+    pub behind: Duration,
+}
+
+impl From<bool> for Wake {
+    /// A step on time, or one missed by an unknown time (counted as one period per missed step).
+    fn from(missed: bool) -> Self {
+        Self { missed, behind: Duration::ZERO }
+    }
+}
 
 /// Limits and watchdog counters.
 #[derive(Debug, Clone)]
@@ -10,17 +30,40 @@ pub struct Supervisor {
     u_max_pa: f64,
     slew_pa_per_sample: f64,
     silent_limit: u32,
-    miss_limit: u32,
+    dt: Duration,
+    max_stale: Duration,
     silent: u32,
     missing: u32,
     misses: u32,
+    deadline_tripped: bool,
 }
 
 impl Supervisor {
-    /// From the limits: `u_max` (Pa), slew (Pa/s) at period `dt_s`, and the
-    /// number of consecutive bad periods that trip.
+    /// From the limits: `u_max` (Pa), slew (Pa/s) at period `dt_s`, the
+    /// number of consecutive bad periods that trip the backend and
+    /// measurement watchdogs, and `miss_limit` periods as the deadline
+    /// watchdog's time (see [`Supervisor::with_max_stale`]).
     pub fn new(u_max_pa: f64, slew_pa_per_s: f64, dt_s: f64, silent_limit: u32, miss_limit: u32) -> Self {
-        Self { u_max_pa, slew_pa_per_sample: slew_pa_per_s * dt_s, silent_limit, miss_limit, silent: 0, missing: 0, misses: 0 }
+        let dt = Duration::try_from_secs_f64(dt_s).unwrap_or(Duration::ZERO);
+        Self {
+            u_max_pa,
+            slew_pa_per_sample: slew_pa_per_s * dt_s,
+            silent_limit,
+            dt,
+            max_stale: dt.saturating_mul(miss_limit),
+            silent: 0,
+            missing: 0,
+            misses: 0,
+            deadline_tripped: false,
+        }
+    }
+
+    /// The deadline watchdog trips once the loop has been behind its schedule
+    /// for `max_stale` (`[safety] max_stale_command_ms`): how long the
+    /// regulator may hold a stale command (docs/ARCHITECTURE.md, Safety).
+    pub fn with_max_stale(mut self, max_stale: Duration) -> Self {
+        self.max_stale = max_stale;
+        self
     }
 
     /// The command range this sample allows after `u_prev`: `[0, u_max]`
@@ -64,10 +107,21 @@ impl Supervisor {
         (self.missing == self.silent_limit).then_some(Trip::MeasurementMissing)
     }
 
-    /// Reports whether this period's deadline was missed; trips after `miss_limit` in a row.
-    pub fn deadline(&mut self, missed: bool) -> Option<Trip> {
-        self.misses = if missed { self.misses + 1 } else { 0 };
-        (self.misses == self.miss_limit).then_some(Trip::DeadlineMissed)
+    /// Reports how the loop woke; trips once the loop has been behind its
+    /// schedule for the stale-command limit (time, not periods: a missed
+    /// step counts at least one period), once per stretch behind.
+    pub fn deadline(&mut self, wake: impl Into<Wake>) -> Option<Trip> {
+        let w = wake.into();
+        if !w.missed {
+            self.misses = 0;
+            self.deadline_tripped = false;
+            return None;
+        }
+        self.misses = self.misses.saturating_add(1);
+        let behind = w.behind.max(self.dt.saturating_mul(self.misses));
+        let trip = !self.deadline_tripped && behind >= self.max_stale;
+        self.deadline_tripped |= trip;
+        trip.then_some(Trip::DeadlineMissed)
     }
 
     /// Clears the watchdog counters (a new run).
@@ -75,6 +129,7 @@ impl Supervisor {
         self.silent = 0;
         self.missing = 0;
         self.misses = 0;
+        self.deadline_tripped = false;
     }
 }
 
@@ -118,5 +173,28 @@ mod tests {
         assert_eq!(s.deadline(true), Some(Trip::DeadlineMissed));
         // once per fault, not every period while it lasts
         assert_eq!(s.deadline(true), None);
+    }
+
+    #[test]
+    fn the_deadline_watchdog_counts_time_behind_not_missed_periods() {
+        // 1 kHz with 100 ms of stale command allowed
+        let mut s = Supervisor::new(60e3, 1e6, 0.001, 3, 3).with_max_stale(Duration::from_millis(100));
+        let late = |ms| Wake { missed: true, behind: Duration::from_millis(ms) };
+        // jitter: many missed periods in a row, but never 100 ms behind
+        for ms in [2, 5, 9, 30, 99] {
+            assert_eq!(s.deadline(late(ms)), None, "{ms} ms behind");
+        }
+        assert_eq!(s.deadline(false), None);
+        for _ in 0..50 {
+            assert_eq!(s.deadline(late(3)), None);
+            assert_eq!(s.deadline(false), None);
+        }
+        // one stall of 100 ms trips, once
+        assert_eq!(s.deadline(late(100)), Some(Trip::DeadlineMissed));
+        assert_eq!(s.deadline(late(150)), None);
+        assert_eq!(s.deadline(false), None);
+        // a loop that never catches up trips when its lag adds up
+        assert_eq!(s.deadline(late(60)), None);
+        assert_eq!(s.deadline(late(120)), Some(Trip::DeadlineMissed));
     }
 }

@@ -61,4 +61,16 @@ impl Trip {
             Self::Estop => "emergency stop; command set to 0 kPa and the run stopped",
         }
     }
+
+    /// A sentence for the same cause while idle at 0 kPa (the rig degraded, not tripped).
+    pub fn degraded_message(self) -> &'static str {
+        match self {
+            Self::CameraStale => {
+                "no new camera frame for 3 periods (is the camera process running?); idle at 0 kPa, so no trip: a run can start once frames arrive"
+            }
+            Self::VisionRefused => "the vision refuses the camera frames (a marker missing or too small; see status.camera.refusal); idle at 0 kPa, so no trip",
+            Self::MeasurementMissing => "no angle measurement; idle at 0 kPa, so no trip",
+            other => other.message(),
+        }
+    }
 }

@@ -50,6 +50,10 @@ impl MeasurementSource for CameraAngle {
     fn missing_trip(&self) -> Trip {
         self.cause
     }
+
+    fn delivered(&self) -> bool {
+        self.last.0 != u64::MAX
+    }
 }
 
 #[cfg(test)]
@@ -70,8 +74,10 @@ mod tests {
         let mut a = CameraAngle::new(shared.clone());
         assert_eq!(a.angle(&NO_TRUTH), None);
         assert_eq!(a.missing_trip(), Trip::CameraStale);
+        assert!(!a.delivered(), "no frame yet: the watchdog is not armed");
         shared.post_measurement(frame(0, 0, Outcome::Ok));
         assert_eq!(a.angle(&NO_TRUTH), Some(0.5));
+        assert!(a.delivered());
         // the same frame again: no news
         assert_eq!(a.angle(&NO_TRUTH), None);
         assert_eq!(a.missing_trip(), Trip::CameraStale);

@@ -18,7 +18,8 @@ pub struct CameraProcess {
 impl CameraProcess {
     /// Starts `command` (program and arguments) and starts it again, after a
     /// pause, whenever it ends, until [`CameraProcess::stop`].
-    pub fn spawn(command: Vec<String>, shared: Arc<CameraShared>, notify: Notify) -> anyhow::Result<Self> {
+    /// `fifo`: the SCHED_FIFO level of the process (below the loop's), if the loop runs real-time.
+    pub fn spawn(command: Vec<String>, shared: Arc<CameraShared>, notify: Notify, fifo: Option<i32>) -> anyhow::Result<Self> {
         anyhow::ensure!(!command.is_empty(), "camera.command is empty");
         let program = command[0].clone();
         let on_event = Box::new(move |e: &ChildEvent| match e {
@@ -29,7 +30,7 @@ impl CameraProcess {
                 notify("camera.exited", e.message("camera process", &program));
             }
         });
-        Ok(Self { child: Supervised::spawn("camera process", command, Backoff::default(), on_event)? })
+        Ok(Self { child: Supervised::spawn_scheduled("camera process", command, Backoff::default(), fifo, on_event)? })
     }
 
     /// Stops the camera process.

@@ -39,7 +39,8 @@ enum ReaderState {
 impl FrameReader {
     /// Starts the reader thread on the frame service `frames_cfg`.
     /// `last_command` reads the loop's last applied command (Pa), for
-    /// automatic calibration at 0 kPa. Returns once the service is open.
+    /// automatic calibration at 0 kPa. `fifo`: the thread's SCHED_FIFO level
+    /// (below the loop's), if the loop runs real-time. Returns once the service is open.
     pub fn start(
         frames_cfg: FramesConfig,
         cfg: &CameraConfig,
@@ -47,12 +48,19 @@ impl FrameReader {
         shared: Arc<CameraShared>,
         last_command: LastCommand,
         notify: Notify,
+        fifo: Option<i32>,
     ) -> anyhow::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
         let (vision, auto_calibrate) = (cfg.vision.clone(), cfg.auto_calibrate);
         let s = stop.clone();
         let thread = std::thread::Builder::new().name("camera-link".into()).spawn(move || {
+            // the vision: above ordinary work, below the loop
+            if let Some(p) = fifo
+                && let Err(e) = crate::rt::set_fifo(p)
+            {
+                tracing::warn!("the vision thread stays on the default scheduler: SCHED_FIFO {p} refused ({e})");
+            }
             let opened = (|| -> anyhow::Result<_> {
                 let node = frames::node(&format!("fingerlab-server-{}", std::process::id()))?;
                 let frames = FrameSubscriber::new(&node, &frames_cfg)?;

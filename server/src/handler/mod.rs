@@ -54,7 +54,9 @@ struct State {
     lease: Option<Lease>,
     /// Who waits for the lease (kept in `<data_dir>/lease-queue.json`).
     line: Line,
-    scheduling: Option<String>,
+    scheduling: Option<crate::rt::Scheduling>,
+    /// `camera.not_started` was reported (once).
+    camera_not_started: bool,
 }
 
 /// What the rig is reset to between turns: what it started with.
@@ -130,6 +132,7 @@ impl Handler {
                 Line::restored(places, bookings, last_booking, Instant::now())
             },
             scheduling: None,
+            camera_not_started: false,
         };
         Self {
             auth: Auth::new(&config.tokens),
@@ -208,7 +211,38 @@ impl Handler {
         let happenings = self.lease_policy().tick(&mut st.lease, &mut st.line, Instant::now(), SystemTime::now());
         self.on_happenings(happenings, &mut state);
         self.save_line_if_changed(&before, &state);
+        self.check_camera_started(&mut state);
         self.publish_state(&state);
+    }
+
+    /// A camera that sent no frame within `camera.start_timeout_s` of the
+    /// start is reported once as `camera.not_started` and shown as degraded
+    /// (the watchdog is not armed before a first frame, so it never trips);
+    /// its first frame clears that.
+    fn check_camera_started(&self, state: &mut State) {
+        const NOT_STARTED: &str = "camera.not_started";
+        let Some(camera) = self.camera.get() else { return };
+        let delivered = camera.frame_age().is_some();
+        let degraded_by_it = state.safety.state == "degraded" && state.safety.code.as_deref() == Some(NOT_STARTED);
+        if delivered {
+            if degraded_by_it {
+                state.safety = SafetyState { state: "ok".into(), reason: None, code: None, trips: state.safety.trips };
+            }
+            return;
+        }
+        let timeout = self.config.camera.start_timeout_s;
+        if state.camera_not_started || self.started.elapsed().as_secs_f64() < timeout {
+            return;
+        }
+        state.camera_not_started = true;
+        let message = format!(
+            "the camera sent no frame in the {timeout} s after the start (camera.start_timeout_s): is the camera process running? {}",
+            if self.config.camera.spawn { "the server keeps starting it; see its camera.exited events" } else { "camera.spawn = false: start it" }
+        );
+        if state.safety.state == "ok" {
+            state.safety = SafetyState { state: "degraded".into(), reason: Some(message.clone()), code: Some(NOT_STARTED.into()), trips: state.safety.trips };
+        }
+        self.emit("camera", Some(NOT_STARTED), message, None, state);
     }
 
     fn lease_policy(&self) -> LeasePolicy {
@@ -358,6 +392,7 @@ impl Handler {
             uptime_s: self.t_s(),
             link: self.link.get().map(|(c, device)| c.snapshot(device)),
             camera: self.camera.get().map(|c| c.status(self.stale_after())),
+            scheduling: self.scheduling_status(&state),
         }
     }
 
@@ -390,7 +425,28 @@ impl Handler {
 
     /// The real-time scheduling note of the loop.
     pub fn scheduling(&self) -> Option<String> {
-        self.lock().scheduling.clone()
+        self.lock().scheduling.as_ref().map(|s| s.message.clone())
+    }
+
+    /// The one warning line of `realtime.priority = "auto"` without permission.
+    pub fn scheduling_warning(&self) -> Option<String> {
+        self.lock().scheduling.as_ref().and_then(|s| s.warning.clone())
+    }
+
+    /// The loop's scheduling for `status` (once the loop reported it).
+    fn scheduling_status(&self, state: &State) -> Option<fingerlab_proto::messages::SchedulingStatus> {
+        let s = state.scheduling.as_ref()?;
+        Some(fingerlab_proto::messages::SchedulingStatus {
+            configured: match self.config.realtime.priority {
+                crate::rt::Priority::Auto => "auto".into(),
+                crate::rt::Priority::Fixed(p) => p.to_string(),
+            },
+            realtime: s.fifo.is_some(),
+            priority: s.fifo,
+            memory_locked: s.memory_locked,
+            camera_priority: s.helper_priority().filter(|_| self.camera.get().is_some()),
+            message: s.message.clone(),
+        })
     }
 
     /// `runs/**`: `rest` is what follows `runs` in the key (`""`, `<id>`, `<id>/samples`).
@@ -782,13 +838,31 @@ impl Handler {
                     let _ = tx.try_send(crate::snapshots::SnapshotMsg::Trip { manifest: Box::new(manifest), event });
                 }
             }
+            LoopEvent::Degraded { cause, seq } => {
+                // a trip's reason is kept until the next run; degraded only shows on a rig that is otherwise ok
+                if state.safety.state != "tripped" {
+                    state.safety = SafetyState {
+                        state: "degraded".into(),
+                        reason: Some(cause.degraded_message().into()),
+                        code: Some(cause.code().into()),
+                        trips: state.safety.trips,
+                    };
+                }
+                self.emit("safety_degraded", Some(cause.code()), cause.degraded_message().into(), Some(seq), &state);
+            }
+            LoopEvent::Recovered { cause, seq } => {
+                if state.safety.state == "degraded" {
+                    state.safety = SafetyState { state: "ok".into(), reason: None, code: None, trips: state.safety.trips };
+                }
+                self.emit("safety_recovered", Some(cause.code()), "the measurement is back; the rig is ok".into(), Some(seq), &state);
+            }
             LoopEvent::MethodSwitched { method, seq } => {
                 self.emit("method_switch", None, format!("method is now {method}"), Some(seq), &state);
             }
             LoopEvent::GainsChanged { .. } => {}
             LoopEvent::ReferenceInstalled { old, .. } => drop(old),
-            LoopEvent::Scheduling { message } => {
-                state.scheduling = Some(message);
+            LoopEvent::Scheduling { scheduling } => {
+                state.scheduling = Some(scheduling);
             }
             LoopEvent::Ended { seq } => {
                 self.emit("shutdown", Some("server.shutdown"), "the loop vented to 0 kPa and ended".into(), Some(seq), &state);

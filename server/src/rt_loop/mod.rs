@@ -23,7 +23,7 @@ pub use step::{LoopState, StepOutput};
 
 use crate::backend::{Backend, MeasurementSource};
 use crate::histogram::LatencyHistogram;
-use crate::supervisor::Supervisor;
+use crate::supervisor::{Supervisor, Wake};
 pub use crate::telemetry::Telemetry;
 use crate::telemetry::TelemetryHub;
 use crate::trip::Trip;
@@ -109,6 +109,21 @@ pub enum LoopEvent {
         /// Loop step.
         seq: u64,
     },
+    /// Idle at 0 kPa, the measurement went missing (a camera hiccup): shown
+    /// as degraded, not tripped; a run cannot start until it is back.
+    Degraded {
+        /// What would have tripped during a run.
+        cause: Trip,
+        /// Loop step.
+        seq: u64,
+    },
+    /// The measurement that degraded the rig is back.
+    Recovered {
+        /// What it was.
+        cause: Trip,
+        /// Loop step.
+        seq: u64,
+    },
     /// The method changed.
     MethodSwitched {
         /// New method.
@@ -131,7 +146,7 @@ pub enum LoopEvent {
     /// Real-time scheduling as the OS allowed it.
     Scheduling {
         /// What happened.
-        message: String,
+        scheduling: crate::rt::Scheduling,
     },
     /// The loop vented and ended.
     Ended {
@@ -196,11 +211,11 @@ pub struct LoopParts {
     pub shared: Arc<LoopShared>,
 }
 
-/// Starts the loop thread; `priority` > 0 asks for SCHED_FIFO, `cpu` pins it.
-pub fn spawn(parts: LoopParts, priority: i32, cpu: Option<usize>) -> std::io::Result<JoinHandle<()>> {
+/// Starts the loop thread scheduled as `priority` asks (`crate::rt`), pinned to `cpu` if given.
+pub fn spawn(parts: LoopParts, priority: crate::rt::Priority, cpu: Option<usize>) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("fingerlab-loop".into()).spawn(move || {
-        let message = crate::rt::apply(priority, cpu);
-        let _ = parts.outputs.events.try_send(LoopEvent::Scheduling { message });
+        let scheduling = crate::rt::apply_policy(priority, cpu);
+        let _ = parts.outputs.events.try_send(LoopEvent::Scheduling { scheduling });
         drop(run(parts));
     })
 }
@@ -224,6 +239,8 @@ pub fn run(parts: LoopParts) -> LoopParts {
     let mut k: u64 = 0; // deadline index
     let mut seq: u64 = 0; // step counter
     let mut overrun = 0u32;
+    // the first deadline missed in a row: since then the loop is behind its schedule
+    let mut behind_since: Option<Instant> = None;
     // a step's events wait until its sample is queued, so that a run's stop
     // reaches the handler (and from it the recorder) only after the run's
     // last sample, which the same step produced (telemetry.rs). On the
@@ -236,9 +253,12 @@ pub fn run(parts: LoopParts) -> LoopParts {
         // wait for the deadline: sleep, then spin the last stretch
         let deadline = start + Duration::from_nanos(period_ns.saturating_mul(k));
         crate::rt::sleep_then_spin(deadline, spin);
-        let late = Instant::now().saturating_duration_since(deadline);
+        let woke = Instant::now();
+        let late = woke.saturating_duration_since(deadline);
         shared.lateness.record(late.as_micros() as u64);
         let missed = late >= period;
+        behind_since = if missed { Some(behind_since.unwrap_or(deadline)) } else { None };
+        let wake = Wake { missed, behind: behind_since.map_or(Duration::ZERO, |d| woke.saturating_duration_since(d)) };
         if missed {
             let skipped = (late.as_nanos() / period.as_nanos().max(1)) as u64;
             shared.deadline_misses.fetch_add(skipped, Ordering::Relaxed);
@@ -247,7 +267,7 @@ pub fn run(parts: LoopParts) -> LoopParts {
         k += 1;
 
         // one step: the commands that came, then measure, decide, act
-        let out = state.step(seq, missed, std::iter::from_fn(|| commands.try_recv().ok()), &mut |ev| {
+        let out = state.step(seq, wake, std::iter::from_fn(|| commands.try_recv().ok()), &mut |ev| {
             if held < PENDING_EVENTS {
                 pending[held] = Some(ev);
                 held += 1;

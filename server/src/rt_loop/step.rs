@@ -12,7 +12,7 @@ use fingerlab_proto::validate::FaultCmd;
 
 use super::{LoopCmd, LoopEvent, StopReason};
 use crate::backend::{Backend, MeasurementSource};
-use crate::supervisor::Supervisor;
+use crate::supervisor::{Supervisor, Wake};
 use crate::telemetry::Telemetry;
 use crate::trip::Trip;
 
@@ -49,6 +49,8 @@ pub struct LoopState {
     active: Option<ActiveRun>,
     u_prev: f64,
     y_last: Option<f64>,
+    /// The measurement fault shown as degraded (idle at 0 kPa), until an angle comes again.
+    degraded: Option<Trip>,
 }
 
 impl LoopState {
@@ -61,7 +63,7 @@ impl LoopState {
         supervisor: Supervisor,
         dt_s: f64,
     ) -> Self {
-        Self { backend, source, controller, trajectory, supervisor, dt: dt_s, active: None, u_prev: 0.0, y_last: None }
+        Self { backend, source, controller, trajectory, supervisor, dt: dt_s, active: None, u_prev: 0.0, y_last: None, degraded: None }
     }
 
     /// The parts back, for teardown outside the loop.
@@ -69,12 +71,13 @@ impl LoopState {
         (self.backend, self.source, self.controller, self.trajectory, self.supervisor)
     }
 
-    /// Loop step `seq`: `missed` says the thread woke a period or more late;
+    /// Loop step `seq`: `wake` says whether the thread woke a period or more
+    /// late and how long it has been behind (a `bool`: missed or not);
     /// `commands` are those that arrived since the last step (applied in
     /// order, between samples); events go to `events` as they happen.
-    pub fn step(&mut self, seq: u64, missed: bool, commands: impl IntoIterator<Item = LoopCmd>, events: &mut impl FnMut(LoopEvent)) -> StepOutput {
+    pub fn step(&mut self, seq: u64, wake: impl Into<Wake>, commands: impl IntoIterator<Item = LoopCmd>, events: &mut impl FnMut(LoopEvent)) -> StepOutput {
         // 1. commands, between samples
-        let mut trip: Option<Trip> = self.supervisor.deadline(missed);
+        let mut trip: Option<Trip> = self.supervisor.deadline(wake);
         let mut stop: Option<StopReason> = None;
         let mut shutdown = false;
         let mut overrun = 0;
@@ -123,8 +126,23 @@ impl LoopState {
         }
         let reading = reading.unwrap_or_default();
         let measured = self.source.angle(&reading);
-        if answered && self.supervisor.measurement(measured.is_some()).is_some() {
-            trip = trip.or(Some(self.source.missing_trip()));
+        // the measurement watchdog arms once the source has delivered (a
+        // camera's first frame: a start is not a fault) or a run is active
+        let armed = self.source.delivered() || self.active.is_some();
+        if answered && armed && self.supervisor.measurement(measured.is_some()).is_some() {
+            let cause = self.source.missing_trip();
+            // idle at 0 kPa nothing depends on the angle: degraded, not tripped
+            if self.active.is_some() || self.u_prev != 0.0 {
+                trip = trip.or(Some(cause));
+            } else if self.degraded.is_none() {
+                self.degraded = Some(cause);
+                events(LoopEvent::Degraded { cause, seq });
+            }
+        }
+        if measured.is_some()
+            && let Some(cause) = self.degraded.take()
+        {
+            events(LoopEvent::Recovered { cause, seq });
         }
         // a missing angle (a dropped frame) is held until the supervisor
         // trips, so that one lost frame does not jolt the finger
@@ -273,6 +291,56 @@ mod tests {
             matches!(ev[..], [LoopEvent::RunStarted { run: 2, .. }, LoopEvent::RunStopped { run: 2, samples: 0, .. }, LoopEvent::RunStarted { run: 3, .. }]),
             "{ev:?}"
         );
+    }
+
+    /// A camera-like source: nothing until `from`, angles until `until`, then nothing.
+    struct Frames {
+        k: u64,
+        from: u64,
+        until: u64,
+    }
+
+    impl MeasurementSource for Frames {
+        fn angle(&mut self, _: &crate::backend::Reading) -> Option<f64> {
+            self.k += 1;
+            (self.from..self.until).contains(&self.k).then_some(0.1)
+        }
+        fn missing_trip(&self) -> Trip {
+            Trip::CameraStale
+        }
+        fn delivered(&self) -> bool {
+            self.k >= self.from
+        }
+    }
+
+    fn camera_state(from: u64, until: u64) -> LoopState {
+        let mut s = state(0.1);
+        s.source = Box::new(Frames { k: 0, from, until });
+        s
+    }
+
+    #[test]
+    fn a_late_first_frame_does_not_trip_and_an_idle_hiccup_degrades_but_a_run_trips() {
+        // no frame for 20 steps (a slow start), frames until step 30, then none
+        let mut s = camera_state(21, 31);
+        let (_, ev) = steps(&mut s, 0, 20);
+        assert!(ev.is_empty(), "a start without frames: {ev:?}");
+        let (_, ev) = steps(&mut s, 20, 20);
+        assert!(matches!(ev[..], [LoopEvent::Degraded { cause: Trip::CameraStale, .. }]), "idle at 0 kPa: degraded, not tripped: {ev:?}");
+        // back: recovered
+        let mut s = camera_state(1, 11);
+        steps(&mut s, 0, 15);
+        let mut ev = vec![];
+        s.step(15, false, [LoopCmd::Start { run: 1, seed: 1, samples: 100 }], &mut |e| ev.push(e));
+        // during a run the same loss trips within 3 periods
+        let (_, ev) = steps(&mut s, 16, 3);
+        assert!(ev.iter().any(|e| matches!(e, LoopEvent::Tripped { trip: Trip::CameraStale, .. })), "{ev:?}");
+        let mut s = camera_state(1, 5);
+        let (_, ev) = steps(&mut s, 0, 10);
+        assert!(matches!(ev[..], [LoopEvent::Degraded { .. }]), "{ev:?}");
+        s.source = Box::new(Frames { k: 0, from: 1, until: 100 });
+        let (_, ev) = steps(&mut s, 10, 1);
+        assert!(matches!(ev[..], [LoopEvent::Recovered { cause: Trip::CameraStale, .. }]), "{ev:?}");
     }
 
     #[test]

@@ -270,6 +270,7 @@ pub fn play(args: &ReplayArgs) -> Result<(), Failure> {
         uptime_s: 0.0,
         link: None,
         camera: None,
+        scheduling: None,
     }));
     let steps = Arc::new(AtomicU64::new(0));
     let outlet = Outlet::declare(session, &keys, status.clone(), steps.clone())?;
