@@ -28,8 +28,9 @@ pub enum Command {
         fingerlab sim --method rcf --disturbance none --noise-rad 0 --delay-samples 0 --out rcf_clean.csv")]
     Sim(SimArgs),
     /// Run several methods on the same seeds; write CSVs, a score summary and figures.
-    #[command(after_help = "Scenarios (--scenario): fig09, fig10 (the Fig. 3 scheme simulated), fig11 (the disturbance), \
-        fig12, fig13, fig15, fig16, fig17 (each method under the disturbance), fig18 (all methods), clean, \
+    #[command(after_help = "Scenarios (--scenario): fig09, fig10 (the Fig. 3 scheme simulated), \
+        fig12, fig13, fig15, fig16, fig17 (each method under the disturbance), fig14 (fig13's command and pressure), \
+        fig18 (all methods), disturbance (the twin's output disturbance), clean, \
         regulator-drift, regulator-offset, regulator-sticking (docs/MODEL.md §11).\n\n\
         Example:\n  fingerlab compare --methods all --seeds 5 --out out/compare\n  \
         fingerlab compare --scenario fig13 --out out/fig13\n  \

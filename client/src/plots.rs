@@ -138,10 +138,22 @@ impl Chart {
     }
 
     fn draw_chart<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        self.draw_in(root, None, 30, SeriesLabelPosition::UpperRight)
+    }
+
+    /// Draws on `root`, with the y range `y` instead of the data's if given.
+    fn draw_in<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        y: Option<(f64, f64)>,
+        caption: u32,
+        legend: SeriesLabelPosition,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         root.fill(&WHITE)?;
-        let ((x0, x1), (y0, y1)) = self.ranges();
+        let ((x0, x1), data_y) = self.ranges();
+        let (y0, y1) = y.unwrap_or(data_y);
         let mut chart = ChartBuilder::on(root)
-            .caption(&self.title, ("sans-serif", 30))
+            .caption(&self.title, ("sans-serif", caption))
             .margin(20)
             .x_label_area_size(60)
             .y_label_area_size(90)
@@ -161,13 +173,7 @@ impl Chart {
                 .label(&s.name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 18))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
+        chart.configure_series_labels().label_font(("sans-serif", 18)).background_style(WHITE.mix(0.85)).border_style(BLACK).position(legend).draw()?;
         Ok(())
     }
 }
@@ -175,6 +181,69 @@ impl Chart {
 impl Figure for Chart {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         self.draw_chart(root)
+    }
+}
+
+/// Charts stacked one above the other under one title, for series whose
+/// scales differ too much to share an axis (one method's error of 1 rad next
+/// to others' of 0.1 rad). The panels named in `shared` use one y range, so
+/// that they compare by eye.
+#[derive(Debug, Clone)]
+pub struct Stacked {
+    /// Title over every panel.
+    pub title: String,
+    /// The panels, top to bottom.
+    pub panels: Vec<Chart>,
+    /// Indices of the panels that share their y range.
+    pub shared: Vec<usize>,
+}
+
+impl Figure for Stacked {
+    fn size(&self) -> (u32, u32) {
+        (1200, 60 + 300 * self.panels.len().max(1) as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        root.fill(&WHITE)?;
+        let root = root.titled(&self.title, ("sans-serif", 28))?;
+        let areas = root.split_evenly((self.panels.len().max(1), 1));
+        let ranges: Vec<(f64, f64)> = self.shared.iter().filter_map(|&i| self.panels.get(i)).map(|c| c.ranges().1).collect();
+        let shared = (!ranges.is_empty())
+            .then(|| (ranges.iter().map(|r| r.0).fold(f64::INFINITY, f64::min), ranges.iter().map(|r| r.1).fold(f64::NEG_INFINITY, f64::max)));
+        for (i, (chart, area)) in self.panels.iter().zip(&areas).enumerate() {
+            let y = if self.shared.contains(&i) { shared } else { None };
+            chart.draw_in(area, y, 22, SeriesLabelPosition::UpperRight)?;
+        }
+        Ok(())
+    }
+}
+
+/// A line chart or a stack of them: what a paper figure's analogue is drawn as.
+#[derive(Debug, Clone)]
+pub enum Drawing {
+    /// One chart.
+    Chart(Chart),
+    /// One chart with its legend in the upper left corner (where an x-y
+    /// plot rising to the right has no data).
+    ChartLegendLeft(Chart),
+    /// Stacked panels.
+    Stacked(Stacked),
+}
+
+impl Figure for Drawing {
+    fn size(&self) -> (u32, u32) {
+        match self {
+            Self::Chart(c) | Self::ChartLegendLeft(c) => c.size(),
+            Self::Stacked(s) => s.size(),
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        match self {
+            Self::Chart(c) => c.draw(root),
+            Self::ChartLegendLeft(c) => c.draw_in(root, None, 30, SeriesLabelPosition::UpperLeft),
+            Self::Stacked(s) => s.draw(root),
+        }
     }
 }
 

@@ -183,11 +183,12 @@ fn compare_writes_runs_summary_and_figures() {
 #[test]
 fn each_paper_scenario_runs_with_its_settings_and_names_its_figure() {
     let dir = tmp();
-    let cases: [(&str, &[&str], &str, u64, usize); 5] = [
+    let cases: [(&str, &[&str], &str, u64, usize); 6] = [
         ("fig09", &["rcf"], "fig09_rcf_angle", 1, 0),
         ("fig10", &["rcf"], "fig10_rcf_command", 1, 0),
-        ("fig11", &["proposed"], "fig11_disturbance", 1, 1),
+        ("disturbance", &["proposed"], "disturbance", 1, 1),
         ("fig13", &["proposed"], "fig13_proposed", 5, 1),
+        ("fig14", &["proposed"], "fig14_proposed_command", 5, 1),
         ("fig16", &["c-pd-rcf"], "fig16_c-pd-rcf", 5, 1),
     ];
     for (id, methods, figure, seeds, delay) in cases {
@@ -213,7 +214,8 @@ fn each_paper_scenario_runs_with_its_settings_and_names_its_figure() {
     // a scenario sets the twin, the methods and the seeds itself; unknown ones are refused
     let out = fingerlab(&["compare", "--scenario", "fig13", "--seeds", "2", "--out", s(&dir.path().join("x"))]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
-    let e = fails(&["compare", "--scenario", "fig14", "--out", s(&dir.path().join("y"))], 4, "scenario.unknown");
+    // Fig. 11 is the paper's photograph of the equipment: no scenario stands for it
+    let e = fails(&["compare", "--scenario", "fig11", "--out", s(&dir.path().join("y"))], 4, "scenario.unknown");
     assert!(e.contains("fig13") && e.contains("regulator-sticking"), "{e}");
 }
 
@@ -338,7 +340,7 @@ fn report_regenerates_results_and_check_catches_a_changed_number() {
     let fresh = dir.path().join("fresh");
     ok(&["report", "--out", s(&fresh)]);
     let text = std::fs::read_to_string(fresh.join("RESULTS.md")).unwrap();
-    for id in ["settings", "findings", "fig18", "clean", "figures", "poles", "grid", "model-error", "regulator", "scores"] {
+    for id in ["settings", "findings", "fig18", "clean", "figures", "fig08", "claims", "poles", "sensitivity", "grid", "model-error", "regulator", "scores"] {
         assert!(text.contains(&format!("<!-- generated: {id} ")), "{id}");
     }
     for link in image_links(&text) {
@@ -366,4 +368,20 @@ fn every_figure_results_shows_is_committed_and_the_tables_come_from_their_comman
     let block = &committed[committed.find("<!-- generated: fig18").unwrap()..committed.find("<!-- end: fig18 -->").unwrap()];
     assert!(block.contains("`fingerlab compare --scenario fig18 --out out/fig18`"));
     assert!(block.contains(&table), "{table}");
+}
+
+#[test]
+fn the_docs_name_no_fig_11_analogue_and_declare_the_twins_choices() {
+    // the paper's Fig. 11 is a photograph of the equipment: nothing in the docs stands for it
+    let results = std::fs::read_to_string(docs().join("RESULTS.md")).unwrap();
+    let model = std::fs::read_to_string(docs().join("MODEL.md")).unwrap();
+    for (name, text) in [("RESULTS.md", &results), ("MODEL.md", &model)] {
+        assert!(!text.contains("Fig. 11 analogue") && !text.contains("fig11"), "{name} names a Fig. 11 analogue");
+    }
+    assert!(results.contains("![Fig. 8 analogue](figures/fig08_sweep.png)") && results.contains("![Fig. 14 analogue](figures/fig14_proposed_command.png)"));
+    // the lag, the delay and the disturbance are decisions of the table, and the verdict rule is written down
+    for d in ["| D16 (§7.1) | the pneumatic lag", "| D17 (§7.3) | the measurement is one frame", "| D18 (§7.3) | the output disturbance"] {
+        assert!(model.contains(d), "{d}");
+    }
+    assert!(model.contains("## 14. How a finding is judged") && model.contains("**2 seed standard deviations**"));
 }

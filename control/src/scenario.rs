@@ -1,5 +1,5 @@
 //! The paper's figures as named scenarios (`docs/MODEL.md` §11): each holds
-//! the settings of one figure of the paper's Section 5 (which methods, which
+//! the settings of one figure of the paper's §4.4 (which methods, which
 //! twin, which reference, how many seeds) and says what the figure shows, so
 //! that `fingerlab compare --scenario fig13` and the report run exactly the
 //! same thing.
@@ -9,13 +9,16 @@
 //! reading, stated once here and in `docs/MODEL.md` §11: the reference of every
 //! figure is the staircase preset (60 s); the simulations of Figs. 9-10 have
 //! no camera and so no frame delay, no disturbance and no noise; the
-//! experiments of Figs. 11-18 are the twin with its defaults (§7: one frame of
-//! delay, the "poor regulator" OU disturbance, 5 mrad of noise). Fig. 14 has
-//! no scenario: the method table of §6 names no method for it, and we do not
-//! know what it shows.
+//! experiments of Figs. 12-18 are the twin with its defaults (§7: one frame of
+//! delay, the "poor regulator" OU disturbance, 5 mrad of noise). Fig. 14 is
+//! the input pressure of the Fig. 13 run ("the input pressure is implied in
+//! Figure 14"), so `fig14` is `fig13`'s run drawn as command and pressure, as
+//! `fig10` is `fig09`'s. The paper's Figs. 8 (the K_s measurement, made from
+//! `sweep` and `identify` by the report) and 11 (a photograph of the
+//! equipment) show no closed-loop run and have no scenario.
 //!
-//! Scenarios that stand for no figure of the paper (`clean`, the faulty
-//! regulators of §7.2) carry `figure: None`.
+//! Scenarios that stand for no figure of the paper (`disturbance`, `clean`,
+//! the faulty regulators of §7.2) carry `figure: None`.
 
 use crate::method::Method;
 use crate::regulator::RegulatorParams;
@@ -27,9 +30,10 @@ use crate::twin::{DisturbanceParams, TwinParams};
 pub enum Plot {
     /// Reference, measured and true angle of one method (Figs. 9, 12-17).
     Angle(Method),
-    /// Command and pressure of one method (Fig. 10).
+    /// Command and pressure of one method (Figs. 10, 14).
     Command(Method),
-    /// The output disturbance `Delta_d` (Fig. 11).
+    /// The twin's output disturbance `Delta_d` (no figure of the paper: the
+    /// paper shows the disturbance only through its effect, Fig. 12).
     Disturbance,
     /// The tracking error of several methods (Fig. 18).
     Errors,
@@ -40,7 +44,7 @@ pub enum Plot {
 /// One named scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
-    /// The name on the command line (`fig09`, ..., `clean`, `regulator-drift`).
+    /// The name on the command line (`fig09`, ..., `disturbance`, `clean`, `regulator-drift`).
     pub id: &'static str,
     /// The paper's figure it stands for, if any.
     pub figure: Option<u32>,
@@ -127,11 +131,19 @@ impl Scenario {
                 simulation_twin(),
                 Plot::Command(Method::Rcf),
             ),
-            Self::new("fig11", Some(11), "the output disturbance of the poor regulator", vec![Method::Proposed], 1, TwinParams::default(), Plot::Disturbance),
         ];
         for (n, m) in METHOD_FIGURES {
             out.push(Self::new(FIGURE_IDS[(n - 9) as usize], Some(n), method_title(m), vec![m], 5, TwinParams::default(), Plot::Angle(m)));
         }
+        out.push(Self::new(
+            "fig14",
+            Some(14),
+            "the proposed method under the output disturbance (the run of Fig. 13): command and pressure",
+            vec![Method::Proposed],
+            5,
+            TwinParams::default(),
+            Plot::Command(Method::Proposed),
+        ));
         out.sort_by_key(|s| s.figure);
         out.push(Self::new(
             "fig18",
@@ -141,6 +153,15 @@ impl Scenario {
             5,
             TwinParams::default(),
             Plot::Errors,
+        ));
+        out.push(Self::new(
+            "disturbance",
+            None,
+            "the twin's output disturbance (the poor regulator's OU noise, seed 0)",
+            vec![Method::Proposed],
+            1,
+            TwinParams::default(),
+            Plot::Disturbance,
         ));
         out.push(Self::new("clean", None, "all methods without disturbance or noise, one frame of delay", Method::ALL.to_vec(), 1, clean_twin(), Plot::None));
         for (id, title, regulator) in regulator_faults() {
@@ -166,8 +187,8 @@ impl Scenario {
     }
 }
 
-/// Ids by figure number from 9 (Fig. 14 has none).
-const FIGURE_IDS: [&str; 10] = ["fig09", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"];
+/// Ids by figure number from 9 (Fig. 11, the photograph of the equipment, has none).
+const FIGURE_IDS: [&str; 10] = ["fig09", "fig10", "", "fig12", "fig13", "fig14", "fig15", "fig16", "fig17", "fig18"];
 
 fn method_title(m: Method) -> &'static str {
     match m {
@@ -185,9 +206,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_figure_of_section_5_but_14_has_its_scenario() {
+    fn every_run_figure_of_section_4_4_has_its_scenario() {
+        // Fig. 11 is a photograph of the equipment: nothing stands for it
         let figures: Vec<u32> = Scenario::all().iter().filter_map(|s| s.figure).collect();
-        assert_eq!(figures, vec![9, 10, 11, 12, 13, 15, 16, 17, 18]);
+        assert_eq!(figures, vec![9, 10, 12, 13, 14, 15, 16, 17, 18]);
         for s in Scenario::all() {
             assert_eq!(Scenario::get(s.id).map(|g| g.id), Some(s.id));
             if let Some(n) = s.figure {
@@ -195,7 +217,13 @@ mod tests {
             }
             assert!(s.plotted.iter().all(|m| s.methods.contains(m)));
         }
-        assert!(Scenario::get("fig14").is_none());
+        assert!(Scenario::get("fig11").is_none());
+        let disturbance = Scenario::get("disturbance").unwrap();
+        assert_eq!((disturbance.figure, disturbance.plot), (None, Plot::Disturbance));
+        // Fig. 14 is the input pressure of Fig. 13's run: the same run, drawn as command and pressure
+        let (fig13, fig14) = (Scenario::get("fig13").unwrap(), Scenario::get("fig14").unwrap());
+        assert_eq!((fig14.methods.clone(), fig14.seeds, fig14.twin.clone()), (fig13.methods.clone(), fig13.seeds, fig13.twin.clone()));
+        assert_eq!(fig14.plot, Plot::Command(Method::Proposed));
     }
 
     #[test]

@@ -99,7 +99,8 @@ pub struct TwinParams {
     /// An explicit hysteresis model (e.g. identified from the rig) instead of
     /// the paper's density scaled to `k_s`.
     pub hysteresis: Option<PiParams>,
-    /// Pneumatic time constant `tau_p` (s).
+    /// Pneumatic time constant `tau_p` (s); 0 for no lag (default 0.1 s,
+    /// **D16** of `docs/MODEL.md` §13).
     pub tau_p_s: f64,
     /// Integration sub-step (s), 1 ms.
     pub substep_s: f64,
@@ -218,7 +219,8 @@ impl Twin {
     /// A twin at rest (p = 0) at t = 0, sampled every `dt_s`, seeded with `seed`.
     pub fn new(params: &TwinParams, dt_s: f64, seed: u64) -> Result<Self, TwinError> {
         check("dt_s", dt_s, dt_s > 0.0, "must be > 0")?;
-        check("tau_p_s", params.tau_p_s, params.tau_p_s > 0.0, "must be > 0")?;
+        // 0 is no lag at all (the pressure is H_p at once): exp(-h / 0) = 0
+        check("tau_p_s", params.tau_p_s, params.tau_p_s >= 0.0, "must be >= 0")?;
         check("substep_s", params.substep_s, params.substep_s > 0.0, "must be > 0")?;
         check("noise_rad", params.noise_rad, params.noise_rad >= 0.0, "must be >= 0")?;
         check("k_s", params.k_s, params.k_s > 0.0, "must be > 0")?;

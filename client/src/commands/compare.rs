@@ -16,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::CompareArgs;
 use crate::failure::{Failure, read_text, write_file};
-use crate::plots::{Chart, Figure, PALETTE, Series};
+use crate::plots::{Chart, Drawing, Figure, PALETTE, Series, Stacked};
 use crate::report::{MethodSummary, SeedScores, markdown_table};
 use crate::{run_csv, run_files, setup};
 
@@ -327,35 +327,41 @@ fn firsts(entries: &[Entry]) -> Vec<&Entry> {
     out
 }
 
-/// The file stem of the paper figure a scenario stands for: named after the
-/// figure and what it draws (`fig13_proposed`), `None` for other scenarios.
+/// The file stem of the figure a scenario draws: named after the paper's
+/// figure and what it draws (`fig13_proposed`), `disturbance` for the twin's
+/// output disturbance (no figure of the paper), `None` for other scenarios.
 pub fn paper_figure_stem(s: &Scenario) -> Option<String> {
+    if s.plot == Plot::Disturbance {
+        return Some("disturbance".into());
+    }
     let n = s.figure?;
     Some(match s.plot {
         Plot::Angle(m) if n <= 10 => format!("fig{n:02}_{m}_angle"),
         Plot::Angle(m) => format!("fig{n:02}_{m}"),
         Plot::Command(m) => format!("fig{n:02}_{m}_command"),
-        Plot::Disturbance => format!("fig{n:02}_disturbance"),
         Plot::Errors => format!("fig{n:02}_errors"),
-        Plot::None => return None,
+        Plot::Disturbance | Plot::None => return None,
     })
 }
 
-/// The paper figure's analogue for a scenario, drawn from its simulated
-/// entries (first seed): `(file stem, chart)`.
-pub fn paper_figure(s: &Scenario, entries: &[Entry]) -> Option<(String, Chart)> {
+/// The figure a scenario draws, from its simulated entries (first seed):
+/// `(file stem, drawing)`. For a paper figure its title names the figure.
+pub fn paper_figure(s: &Scenario, entries: &[Entry]) -> Option<(String, Drawing)> {
     let stem = paper_figure_stem(s)?;
-    let n = s.figure?;
+    let analogue = s.figure.map(|n| format!("Fig. {n} analogue: ")).unwrap_or_default();
     let first = |m: Method| entries.iter().find(|e| e.method == Some(m) && e.name == m.id());
     let t = |e: &Entry| col(e, |s| s.t_s);
-    let chart = match s.plot {
+    let drawing = match s.plot {
         Plot::Angle(m) => {
             let e = first(m)?;
-            let mut series = vec![
-                Series::new("reference r", PALETTE[7], t(e), col(e, |s| s.reference_rad)),
-                Series::new("measured angle y", PALETTE[0], t(e), col(e, |s| s.angle_rad)),
-                Series::new("true angle θ (twin)", PALETTE[2], t(e), col(e, |s| s.true_angle_rad)),
-            ];
+            let mut series = vec![Series::new("reference r", PALETTE[7], t(e), col(e, |s| s.reference_rad))];
+            if e.samples.iter().all(|s| s.angle_rad == s.true_angle_rad) {
+                // one line, named for both: drawn twice, the second would hide the first
+                series.push(Series::new("measured angle y = true angle θ (no delay, noise or disturbance)", PALETTE[0], t(e), col(e, |s| s.angle_rad)));
+            } else {
+                series.push(Series::new("measured angle y", PALETTE[0], t(e), col(e, |s| s.angle_rad)));
+                series.push(Series::new("true angle θ (twin)", PALETTE[2], t(e), col(e, |s| s.true_angle_rad)));
+            }
             if e.samples.iter().any(|s| s.disturbance_rad != 0.0) {
                 series.push(Series::new("output disturbance Δd", PALETTE[4], t(e), col(e, |s| s.disturbance_rad)));
             }
@@ -364,46 +370,60 @@ pub fn paper_figure(s: &Scenario, entries: &[Entry]) -> Option<(String, Chart)> 
             } else {
                 format!("under the output disturbance, seed {}", e.seed)
             };
-            Chart { title: format!("Fig. {n} analogue: {m}, {what}"), x_label: "time t (s)".into(), y_label: "bending angle (rad)".into(), series }
+            Drawing::Chart(Chart { title: format!("{analogue}{m}, {what}"), x_label: "time t (s)".into(), y_label: "bending angle (rad)".into(), series })
         }
         Plot::Command(m) => {
             let e = first(m)?;
-            Chart {
-                title: format!("Fig. {n} analogue: {m}, command and pressure, simulated"),
+            let what = if s.twin.delay_samples == 0 && s.twin.disturbance.ou.is_none() {
+                "simulated".to_string()
+            } else {
+                format!("under the output disturbance, seed {}", e.seed)
+            };
+            Drawing::Chart(Chart {
+                title: format!("{analogue}{m}, command and pressure, {what}"),
                 x_label: "time t (s)".into(),
                 y_label: "pressure (kPa)".into(),
                 series: vec![
                     Series::new("command u", PALETTE[1], t(e), col(e, |s| s.command_pa / 1e3)),
                     Series::new("pressure in the finger p (twin)", PALETTE[0], t(e), col(e, |s| s.pressure_pa / 1e3)),
                 ],
-            }
+            })
         }
         Plot::Disturbance => {
             let e = entries.first()?;
-            Chart {
-                title: format!("Fig. {n} analogue: the twin's output disturbance, seed {}", e.seed),
+            Drawing::Chart(Chart {
+                title: format!("The twin's output disturbance Δd (OU, poor regulator), seed {}", e.seed),
                 x_label: "time t (s)".into(),
                 y_label: "output disturbance Δd (rad)".into(),
                 series: vec![Series::new("Δd", PALETTE[4], t(e), col(e, |s| s.disturbance_rad))],
-            }
+            })
         }
         Plot::Errors => {
-            let series: Vec<Series> = s
+            // one panel per method: rcf's error (about 1 rad) would flatten the others'
+            // (about 0.1 rad), and two nearly equal methods would hide each other
+            let panels: Vec<Chart> = s
                 .plotted
                 .iter()
                 .enumerate()
-                .filter_map(|(i, &m)| first(m).map(|e| Series::new(m.id(), PALETTE[i % PALETTE.len()], t(e), col(e, |s| s.error_rad))))
+                .filter_map(|(i, &m)| {
+                    first(m).map(|e| Chart {
+                        title: m.id().to_string(),
+                        x_label: "time t (s)".into(),
+                        y_label: "r - y (rad)".into(),
+                        series: vec![Series::new(format!("error r - y, {m}"), PALETTE[i % PALETTE.len()], t(e), col(e, |s| s.error_rad))],
+                    })
+                })
                 .collect();
-            Chart {
-                title: format!("Fig. {n} analogue: tracking error of the paper's methods, seed 0"),
-                x_label: "time t (s)".into(),
-                y_label: "error r - y (rad)".into(),
-                series,
-            }
+            let shared = s.plotted.iter().enumerate().filter(|(_, m)| **m != Method::Rcf).map(|(i, _)| i).collect();
+            Drawing::Stacked(Stacked {
+                title: format!("{analogue}tracking error of the paper's methods, seed 0 (the panels after rcf share one axis)"),
+                panels,
+                shared,
+            })
         }
         Plot::None => return None,
     };
-    Some((stem, chart))
+    Some((stem, drawing))
 }
 
 /// Generic figures: each group's angle, and every group's error.

@@ -9,8 +9,8 @@ use fingerlab_control::stability::{LinearLoop, OperatingPoint};
 use fingerlab_control::tracking::k_f;
 use fingerlab_control::twin::TwinParams;
 
-use super::studies::{PlanRun, Studies};
-use super::{Block, findings};
+use super::studies::{PlanRun, SENSITIVITY_TAUS_S, SWEEP_AMPLITUDES_KPA, Studies};
+use super::{Block, claims, findings};
 use crate::commands::compare::paper_figure_stem;
 use crate::report::{markdown_table, short, table_legend};
 
@@ -22,12 +22,14 @@ pub fn all(s: &Studies) -> Vec<Block> {
         Block { id: "fig18", heading: "All methods under the disturbance (Fig. 18)", text: scenario_table(s.scenario("fig18"), true) },
         Block { id: "clean", heading: "Without disturbance or noise", text: scenario_table(s.scenario("clean"), false) },
         Block { id: "figures", heading: "The paper's figures", text: figures(s) },
+        Block { id: "fig08", heading: "Fig. 8 analogue: finding K_s", text: fig08(s) },
+        Block { id: "claims", heading: "The paper's words about its figures, measured", text: claims::block(s.scenario("fig18")) },
         Block { id: "floor", heading: "The floor at 0 rad", text: floor(s) },
         Block { id: "k", heading: "K has no effect", text: k_block(s) },
         Block { id: "poles", heading: "The linearised loop", text: poles(s) },
         Block { id: "delay", heading: "The frame delay changes the ranking", text: delay(s) },
+        Block { id: "sensitivity", heading: "Sensitivity to the lag and the delay", text: sensitivity(s) },
         Block { id: "grid", heading: "Robustness grid", text: grid(s) },
-        Block { id: "improved-pd", heading: "When does the improved PD vibrate less?", text: improved_pd(s) },
         Block { id: "model-error", heading: "proposed-inverse with model error", text: model_error(s) },
         Block { id: "regulator", heading: "Pressure-side disturbances", text: regulator(s) },
         Block { id: "scores", heading: "How runs are scored", text: scores() },
@@ -86,22 +88,40 @@ pub fn scenario_table(run: &PlanRun, with_figure: bool) -> String {
 fn figures(s: &Studies) -> String {
     let mut out = String::from(
         "Each figure is one scenario of docs/MODEL.md §11, drawn from its first seed; the file is named after the paper's figure \
-         only because the scenario holds that figure's settings. Fig. 14 has none (§11).\n",
+         only because the scenario holds that figure's settings. Fig. 8 (the K_s measurement) has its own section below; Fig. 11 \
+         is a photograph of the equipment and has no analogue. The paper draws the output disturbance on its own nowhere; the \
+         twin's is shown last, under its own name.\n",
     );
     for run in &s.scenarios {
         let Some(sc) = run.plan.scenario.as_ref() else { continue };
-        let (Some(n), Some(stem)) = (sc.figure, paper_figure_stem(sc)) else { continue };
-        if n == 18 {
+        let Some(stem) = paper_figure_stem(sc) else { continue };
+        if sc.figure == Some(18) {
             continue; // with its table above
         }
         let numbers = match sc.plot {
-            fingerlab_control::scenario::Plot::Angle(m) | fingerlab_control::scenario::Plot::Command(m) => format!(
+            fingerlab_control::scenario::Plot::Angle(m) => format!(
                 " `{m}`: RMSE {} rad against the measurement, {} rad against the truth; vibration of θ {} rad (mean of {} seed(s)).",
                 short(run.mean(m, "rmse_rad")),
                 short(run.mean(m, "truth_rmse_rad")),
                 short(run.mean(m, "truth_vibration_rad")),
                 sc.seeds
             ),
+            fingerlab_control::scenario::Plot::Command(m) => {
+                let e = run.runs(m).next();
+                let col = |f: &dyn Fn(&fingerlab_control::Sample) -> f64| e.map(|e| e.samples.iter().map(f).collect::<Vec<f64>>()).unwrap_or_default();
+                let (u, p) = (col(&|x: &fingerlab_control::Sample| x.command_pa), col(&|x: &fingerlab_control::Sample| x.pressure_pa));
+                let tv = |v: &[f64]| v.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / 1e3;
+                let peak = |v: &[f64]| v.iter().fold(0.0f64, |a, &b| a.max(b)) / 1e3;
+                format!(
+                    " `{m}`, seed 0: command up to {} kPa, pressure up to {} kPa; total variation of the command {} kPa, of the pressure {} kPa (RMSE {} rad against the truth, mean of {} seed(s)).",
+                    short(peak(&u)),
+                    short(peak(&p)),
+                    short(tv(&u)),
+                    short(tv(&p)),
+                    short(run.mean(m, "truth_rmse_rad")),
+                    sc.seeds
+                )
+            }
             fingerlab_control::scenario::Plot::Disturbance => {
                 let d: Vec<f64> = run.entries.first().map(|e| e.samples.iter().map(|x| x.disturbance_rad).collect()).unwrap_or_default();
                 let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len().max(1) as f64).sqrt();
@@ -110,9 +130,36 @@ fn figures(s: &Studies) -> String {
             }
             _ => String::new(),
         };
-        out.push_str(&format!("\n**Fig. {n} analogue**: {}. `{}`.{numbers}\n\n![Fig. {n} analogue](figures/{stem}.png)\n", sc.title, compare_command(sc.id)));
+        let name = match sc.figure {
+            Some(n) => format!("Fig. {n} analogue"),
+            None => "The twin's output disturbance (no figure of the paper)".into(),
+        };
+        out.push_str(&format!("\n**{name}**: {}. `{}`.{numbers}\n\n![{name}](figures/{stem}.png)\n", sc.title, compare_command(sc.id)));
     }
     out
+}
+
+fn fig08(s: &Studies) -> String {
+    let f = &s.fig08;
+    format!(
+        "`fingerlab sweep --out sweep.csv` then `fingerlab identify --run sweep.csv --out model.json` (their defaults: the default \
+         twin of the settings above, seed 0, triangles of {} kPa with 20 s ramps; 64 thresholds, command-to-angle delays up to 5 \
+         samples; the report runs the same functions without the CSV in between). The figure draws the sweep as the paper's Fig. 8 \
+         does the rig's: each measured angle as the effective pressure `N^-1(y) / gamma` it implies, against the command, one loop \
+         per amplitude, with the fitted line `K_s u` and the identified PI model.\n\n\
+         | identified K_s | fit error (kPa) | delay chosen (samples) | samples fitted | the twin's K_s |\n|---|---|---|---|---|\n\
+         | {} | {} | {} | {} | {} |\n\n\
+         The paper's own K_s is not given: its Fig. 8 is the measurement it was read from, and our copy has no value. The twin's \
+         0.75 is our choice (docs/MODEL.md D3); the sweep recovers it, which shows the identification works, not that 0.75 is the \
+         rig's value. On a rig the same two commands give its K_s (`fingerlab sweep` on the hardware backend).\n\n\
+         ![Fig. 8 analogue](figures/fig08_sweep.png)\n",
+        SWEEP_AMPLITUDES_KPA.iter().map(|a| format!("{a}")).collect::<Vec<_>>().join(", "),
+        short(f.model.k_s),
+        short(f.model.fit_rmse_kpa),
+        f.model.lag_samples,
+        f.model.samples,
+        TwinParams::default().k_s
+    )
 }
 
 fn floor(s: &Studies) -> String {
@@ -299,34 +346,58 @@ fn grid(s: &Studies) -> String {
     out
 }
 
-fn improved_pd(s: &Studies) -> String {
-    let (mut cells, mut rcf_less, mut both) = (0, 0, 0);
-    let mut rows = String::new();
+fn sensitivity(s: &Studies) -> String {
+    let mut out = String::from(
+        "The clean twin (no disturbance, no noise, matched K_s) with frame delay 0 / 1 / 2 and lag tau_p 0 / 0.05 / 0.1 / 0.2 s, \
+         staircase, against the truth (`fingerlab report`; tau_p = 0.05-0.2 s are cells of the robustness grid below, tau_p = 0 is \
+         run for this table; `fingerlab compare --seeds 1 --disturbance none --noise-rad 0 --delay-samples D --tau-p T --out out/d-t` prints \
+         one row). Each cell: rank by RMSE (1 is best) / vibration of θ (rad). The twin's defaults are 1 frame and 0.1 s \
+         (docs/MODEL.md D16, D17).\n\n| delay | tau_p (s) |",
+    );
+    for m in Method::ALL {
+        out.push_str(&format!(" `{m}` |"));
+    }
+    out.push_str(" best |\n|---|---|");
+    out.push_str(&"---|".repeat(Method::ALL.len() + 1));
+    out.push('\n');
     for d in DELAYS {
-        for tau in TAUS_S {
-            for r in RATIOS {
-                let v = |m: Method| s.cell(m, d, tau, r).map(|c| c.vibration_rad).unwrap_or(f64::NAN);
-                let (p, h, rc) = (v(Method::Proposed), v(Method::HsCPdRcf), v(Method::Rcf));
-                cells += 1;
-                let less = findings::vibrates_less;
-                rcf_less += usize::from(less(rc, h));
-                both += usize::from(less(p, h) && less(rc, h));
-                if less(p, h) {
-                    rows.push_str(&format!("| {d} | {tau} | {r} | {} | {} | {} |\n", short(p), short(h), short(rc)));
-                }
+        for tau in SENSITIVITY_TAUS_S {
+            let rmse = |m: Method| s.sensitivity_cell(m, d, tau).map(|c| c.rmse_rad).unwrap_or(f64::NAN);
+            out.push_str(&format!("| {d} | {tau} |"));
+            for m in Method::ALL {
+                let rank = 1 + Method::ALL.iter().filter(|&&o| rmse(o) < rmse(m)).count();
+                let v = s.sensitivity_cell(m, d, tau).map(|c| c.vibration_rad).unwrap_or(f64::NAN);
+                out.push_str(&format!(" {rank} / {} |", short(v)));
             }
+            let best = Method::ALL.iter().copied().min_by(|&a, &b| rmse(a).total_cmp(&rmse(b))).unwrap_or(Method::Proposed);
+            out.push_str(&format!(" `{best}` |\n"));
         }
     }
-    let n = rows.lines().count();
-    let mut out = format!(
-        "Over the {cells} cells of the robustness grid, `proposed` vibrates less than `hs-c-pd-rcf` (by more than 1 %) in {n}; \
-         `rcf` vibrates less than `hs-c-pd-rcf` in {rcf_less}, and both hold in {both}."
-    );
-    if n > 0 {
-        out.push_str(" The cells where `proposed` vibrates less:\n\n| delay | tau_p (s) | ratio | `proposed` (rad) | `hs-c-pd-rcf` (rad) | `rcf` (rad) |\n|---|---|---|---|---|---|\n");
-        out.push_str(&rows);
-    } else {
-        out.push('\n');
+    let (held, cells) = findings::brake_holds(s);
+    let g = s.base.gains;
+    let kf = k_f(g.lambda(), g.kp(), super::studies::LARGEST_STEP_RAD);
+    out.push_str(&format!(
+        "\nThe brake check (finding 6): K_F only scales the PD's brake down, to no less than K_F({} rad) = {} of it on this \
+         staircase, whose steps are {} rad. So `proposed` should vibrate at least as much as `hs-c-pd-rcf` (the full brake) and \
+         at most as much as `hs-c-pd-rcf` with Kp and Kd x {} (the weakest brake, Kp = {}). It fails if either inequality does (by more than \
+         rounding, 1e-9 relative); it holds in {held} of {cells} cells:\n\n\
+         | delay | tau_p (s) | `hs-c-pd-rcf` (rad) | `proposed` (rad) | weakest brake (rad) | holds |\n|---|---|---|---|---|---|\n",
+        super::studies::LARGEST_STEP_RAD,
+        short(kf),
+        super::studies::LARGEST_STEP_RAD,
+        short(kf),
+        short(g.kp() * kf)
+    ));
+    for b in &s.brake {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            b.delay,
+            b.tau_p_s,
+            short(b.full),
+            short(b.proposed),
+            short(b.weakest),
+            if b.holds() { "yes" } else { "**no**" }
+        ));
     }
     out
 }

@@ -10,7 +10,7 @@ use fingerlab_control::{ControllerConfig, GainUpdate, Method};
 use super::studies::Studies;
 use crate::commands::compare::paper_figure;
 use crate::failure::Failure;
-use crate::plots::{Figure, Formats, HeatMap, PALETTE, Panel, PoleMap, PoleSet};
+use crate::plots::{Chart, Drawing, Figure, Formats, HeatMap, PALETTE, Panel, PoleMap, PoleSet, Series};
 
 /// Writes every figure into `dir`.
 pub fn write_all(s: &Studies, dir: &Path) -> Result<(), Failure> {
@@ -19,12 +19,40 @@ pub fn write_all(s: &Studies, dir: &Path) -> Result<(), Failure> {
             chart.write_as(&dir.join(stem), Formats::Png)?;
         }
     }
+    fig08(s).write_as(&dir.join("fig08_sweep"), Formats::Png)?;
     pole_map().write_as(&dir.join("poles"), Formats::Png)?;
     for m in Method::ALL {
         heat_map(s, m).write_as(&dir.join(format!("robustness_{m}")), Formats::Png)?;
     }
     Ok(())
 }
+
+/// The Fig. 8 analogue: the sweep's loops in effective pressure against the
+/// command, one colour per amplitude, with the fitted `K_s u` line.
+fn fig08(s: &Studies) -> Drawing {
+    let f = &s.fig08;
+    let finger = &s.base.finger;
+    let mut series: Vec<Series> = vec![];
+    // each amplitude's triangle is 2 ramps; the rest at 0 closes the last loop
+    let per = (20.0 / s.base.dt_s).round() as usize * 2;
+    for (i, a) in super::studies::SWEEP_AMPLITUDES_KPA.iter().enumerate() {
+        let part = f.samples.iter().skip(i * per).take(if i + 1 == super::studies::SWEEP_AMPLITUDES_KPA.len() { usize::MAX } else { per });
+        let (u, p): (Vec<f64>, Vec<f64>) = part.map(|x| (x.command_pa / 1e3, finger.pressure_for(x.angle_rad) / 1e3)).unzip();
+        series.push(Series::new(format!("measured, triangle to {a} kPa"), PALETTE[i % PALETTE.len()], u, p));
+    }
+    let u: Vec<f64> = f.samples.iter().map(|x| x.command_pa / 1e3).collect();
+    series.push(Series::new("identified PI model H_p(u)", PALETTE[4], u.clone(), f.model_pa.iter().map(|p| p / 1e3)));
+    let top = u.iter().copied().fold(0.0, f64::max);
+    series.push(Series::new(format!("K_s u, identified K_s = {:.4}", f.model.k_s), BLACKISH, [0.0, top], [0.0, f.model.k_s * top]));
+    Drawing::ChartLegendLeft(Chart {
+        title: "Fig. 8 analogue: sweeps of the default twin (seed 0) and the fitted K_s".into(),
+        x_label: "command u (kPa)".into(),
+        y_label: "effective pressure N^-1(y) / γ (kPa)".into(),
+        series,
+    })
+}
+
+const BLACKISH: plotters::style::RGBColor = plotters::style::RGBColor(20, 20, 20);
 
 fn points(l: &LinearLoop) -> Vec<(f64, f64)> {
     l.poles().iter().map(|z| (z.re, z.im)).collect()

@@ -10,9 +10,11 @@
 //! prints, at the printed precision — a test runs it on the committed file.
 
 mod blocks;
+mod claims;
 mod figures;
 mod findings;
 mod studies;
+mod verdict;
 
 use fingerlab_control::{ControllerConfig, Method};
 
