@@ -115,7 +115,7 @@ pub fn reference(args: &ReferenceArgs, gains: &Gains) -> Result<(Trajectory, f64
         return Err(Failure::refused(
             "trajectory.angle_out_of_range",
             format!(
-                "the reference reaches {} rad, beyond {:.4} rad (min(pi, the convergence bound of eq. 16))",
+                "the reference reaches {} rad, beyond {:.4} rad (min(pi, the convergence bound of docs/MODEL.md §4.3))",
                 trajectory.max_angle(),
                 gains.reference_limit()
             ),

@@ -88,9 +88,10 @@ fn refused_gains_name_the_bound_and_exit_4() {
     fails(&["sim", "--method", "pid"], 4, "method.unknown");
     fails(&["sim", "--dt", "0"], 4, "config.dt_out_of_range");
     fails(&["sim", "--duration", "-1"], 4, "config.duration_out_of_range");
-    fails(&["sim", "--tau-p", "0"], 4, "twin.param_out_of_range");
+    // 0 is no lag (the sensitivity table runs it); a negative lag is refused
+    fails(&["sim", "--tau-p", "-0.1"], 4, "twin.param_out_of_range");
     fails(&["sim", "--reference", "nonexistent-preset"], 4, "reference.unknown");
-    // a small lambda pulls the convergence bound (eq. 16) below the staircase's 1.5 rad
+    // a small lambda pulls the convergence bound (§4.3) below the staircase's 1.5 rad
     let e = fails(&["sim", "--lambda", "1.0"], 4, "trajectory.angle_out_of_range");
     assert!(e.contains("convergence bound"), "{e}");
     fails(&["compare", "--methods", "proposed,nope", "--out", "/tmp/never"], 4, "method.unknown");

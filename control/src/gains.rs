@@ -1,4 +1,4 @@
-//! Controller gains and their admissibility (`docs/MODEL.md` §3-4; Table 1, eq. 16).
+//! Controller gains and their admissibility (`docs/MODEL.md` §3-4; Table 1 and the convergence bound stated before eq. 16).
 //!
 //! A [`Gains`] value can only be built through [`Gains::new`] (or a
 //! [`GainUpdate`]), so holding one means the gains are admissible.
@@ -156,7 +156,7 @@ impl Gains {
         self.k_s
     }
 
-    /// The convergence bound of eq. 16: every reference must stay below
+    /// The convergence bound (stated just before eq. 16, unnumbered; `docs/MODEL.md` §4.3): every reference must stay below
     /// `lambda (Kp + 1) / Kp^2` (3.8221 rad for Table 1).
     pub fn convergence_bound(&self) -> f64 {
         self.lambda * (self.kp + 1.0) / (self.kp * self.kp)

@@ -3,7 +3,7 @@
 //!
 //! A [`Trajectory`] cannot hold a NaN, a negative or non-increasing time, a
 //! time beyond [`MAX_T_S`], or an angle outside `[0, limit]`, where the limit
-//! is `min(pi, convergence bound)` (docs/MODEL.md §2 and §4, eq. 16).
+//! is `min(pi, convergence bound)` (docs/MODEL.md §2 and §4.3; the paper states it just before eq. 16).
 //! Points are checked one at a time by a [`TrajectoryBuilder`], so that a
 //! parser can say on which line a point was refused.
 
@@ -64,7 +64,7 @@ pub enum TrajectoryError {
         previous_t_s: f64,
     },
     /// Angle outside `[0, limit]`.
-    #[error("angle {angle_rad} rad is outside [0, {limit_rad:.4}] rad (the finger's range and the convergence bound of eq. 16)")]
+    #[error("angle {angle_rad} rad is outside [0, {limit_rad:.4}] rad (the finger's range and the convergence bound, §4.3)")]
     AngleOutOfRange {
         /// The angle.
         angle_rad: f64,
