@@ -21,6 +21,7 @@ mod lab_replay;
 mod lab_sites;
 mod recording;
 mod replay;
+mod safety_faults;
 mod serial_backend;
 mod server_commands;
 mod server_lifecycle;
