@@ -1,8 +1,9 @@
 //! `fingerlab compare`: every method on the same seeds, and any recorded runs
 //! beside them, scored by `docs/MODEL.md` §8 and drawn. With `--scenario` the
 //! settings are those of one of the paper's figures (§11) and the figure file
-//! is named after it; without, the figures have generic names, because a
-//! comparison with other settings is not the paper's figure.
+//! is named after it (`disturbance` draws the twin's output disturbance, no
+//! figure of the paper, under that name); without, the figures have generic
+//! names, because a comparison with other settings is not the paper's figure.
 //! A fetched hardware or remote run goes through exactly the same scoring and
 //! plotting as a simulated one.
 
