@@ -500,8 +500,8 @@ pub struct SafetyConfig {
     /// Consecutive silent backend periods that trip the safe state.
     pub backend_silent_periods: u32,
     /// How long the regulator may hold a stale command (ms): the deadline
-    /// watchdog trips once the loop has been behind its schedule this long
-    /// (time, not periods; docs/ARCHITECTURE.md, Safety, gives the figure).
+    /// watchdog trips when no loop step has run for this long (time, not
+    /// periods; docs/ARCHITECTURE.md, Safety, gives the figure).
     pub max_stale_command_ms: f64,
     /// Replaced by `max_stale_command_ms` (the deadline watchdog counts
     /// time, not periods): still read so that old files load, but ignored,

@@ -11,16 +11,16 @@ pub use crate::trip::Trip;
 pub struct Wake {
     /// The step's deadline was missed by a period or more.
     pub missed: bool,
-    /// How long the loop has been behind its schedule: from the first
-    /// deadline it missed in a row until now (zero when on time). All that
-    /// time the regulator holds commands later than the controller meant them.
-    pub behind: Duration,
+    /// How long the regulator has held the command in force: since the
+    /// previous step applied it (`None`: not measured, and a missed step
+    /// counts one period for each in a row).
+    pub held: Option<Duration>,
 }
 
 impl From<bool> for Wake {
-    /// A step on time, or one missed by an unknown time (counted as one period per missed step).
+    /// A step on time, or one missed by an unmeasured time.
     fn from(missed: bool) -> Self {
-        Self { missed, behind: Duration::ZERO }
+        Self { missed, held: None }
     }
 }
 
@@ -58,8 +58,7 @@ impl Supervisor {
         }
     }
 
-    /// The deadline watchdog trips once the loop has been behind its schedule
-    /// for `max_stale` (`[safety] max_stale_command_ms`): how long the
+    /// The deadline watchdog trips when no step has run for `max_stale` (`[safety] max_stale_command_ms`): how long the
     /// regulator may hold a stale command (docs/ARCHITECTURE.md, Safety).
     pub fn with_max_stale(mut self, max_stale: Duration) -> Self {
         self.max_stale = max_stale;
@@ -76,6 +75,11 @@ impl Supervisor {
     pub fn clamp(&self, u: f64, u_prev: f64) -> f64 {
         let (lo, hi) = self.limits(u_prev);
         if u.is_nan() { lo } else { u.clamp(lo, hi) }
+    }
+
+    /// The deadline watchdog's stale-command limit.
+    pub fn max_stale(&self) -> Duration {
+        self.max_stale
     }
 
     /// The upper command limit (Pa).
@@ -107,9 +111,9 @@ impl Supervisor {
         (self.missing == self.silent_limit).then_some(Trip::MeasurementMissing)
     }
 
-    /// Reports how the loop woke; trips once the loop has been behind its
-    /// schedule for the stale-command limit (time, not periods: a missed
-    /// step counts at least one period), once per stretch behind.
+    /// Reports how the loop woke; trips when no step has run for the
+    /// stale-command limit (time, not periods: jitter that delays steps but
+    /// keeps the command fresh never trips), once per stretch of missed steps.
     pub fn deadline(&mut self, wake: impl Into<Wake>) -> Option<Trip> {
         let w = wake.into();
         if !w.missed {
@@ -118,8 +122,8 @@ impl Supervisor {
             return None;
         }
         self.misses = self.misses.saturating_add(1);
-        let behind = w.behind.max(self.dt.saturating_mul(self.misses));
-        let trip = !self.deadline_tripped && behind >= self.max_stale;
+        let held = w.held.unwrap_or_else(|| self.dt.saturating_mul(self.misses));
+        let trip = !self.deadline_tripped && held >= self.max_stale;
         self.deadline_tripped |= trip;
         trip.then_some(Trip::DeadlineMissed)
     }
@@ -176,13 +180,17 @@ mod tests {
     }
 
     #[test]
-    fn the_deadline_watchdog_counts_time_behind_not_missed_periods() {
+    fn the_deadline_watchdog_counts_the_time_a_command_is_held_not_missed_periods() {
         // 1 kHz with 100 ms of stale command allowed
         let mut s = Supervisor::new(60e3, 1e6, 0.001, 3, 3).with_max_stale(Duration::from_millis(100));
-        let late = |ms| Wake { missed: true, behind: Duration::from_millis(ms) };
-        // jitter: many missed periods in a row, but never 100 ms behind
+        let late = |ms| Wake { missed: true, held: Some(Duration::from_millis(ms)) };
+        // jitter: many missed periods in a row, the command never held 100 ms
         for ms in [2, 5, 9, 30, 99] {
-            assert_eq!(s.deadline(late(ms)), None, "{ms} ms behind");
+            assert_eq!(s.deadline(late(ms)), None, "held {ms} ms");
+        }
+        // a loop at half its rate for a long time: fresh commands, no trip
+        for _ in 0..1000 {
+            assert_eq!(s.deadline(late(2)), None);
         }
         assert_eq!(s.deadline(false), None);
         for _ in 0..50 {
@@ -193,8 +201,6 @@ mod tests {
         assert_eq!(s.deadline(late(100)), Some(Trip::DeadlineMissed));
         assert_eq!(s.deadline(late(150)), None);
         assert_eq!(s.deadline(false), None);
-        // a loop that never catches up trips when its lag adds up
-        assert_eq!(s.deadline(late(60)), None);
         assert_eq!(s.deadline(late(120)), Some(Trip::DeadlineMissed));
     }
 }

@@ -239,8 +239,8 @@ pub fn run(parts: LoopParts) -> LoopParts {
     let mut k: u64 = 0; // deadline index
     let mut seq: u64 = 0; // step counter
     let mut overrun = 0u32;
-    // the first deadline missed in a row: since then the loop is behind its schedule
-    let mut behind_since: Option<Instant> = None;
+    // when the previous step ran: the command it applied is held since
+    let mut previous = start;
     // a step's events wait until its sample is queued, so that a run's stop
     // reaches the handler (and from it the recorder) only after the run's
     // last sample, which the same step produced (telemetry.rs). On the
@@ -257,8 +257,8 @@ pub fn run(parts: LoopParts) -> LoopParts {
         let late = woke.saturating_duration_since(deadline);
         shared.lateness.record(late.as_micros() as u64);
         let missed = late >= period;
-        behind_since = if missed { Some(behind_since.unwrap_or(deadline)) } else { None };
-        let wake = Wake { missed, behind: behind_since.map_or(Duration::ZERO, |d| woke.saturating_duration_since(d)) };
+        let wake = Wake { missed, held: Some(woke.saturating_duration_since(previous)) };
+        previous = woke;
         if missed {
             let skipped = (late.as_nanos() / period.as_nanos().max(1)) as u64;
             shared.deadline_misses.fetch_add(skipped, Ordering::Relaxed);
@@ -293,11 +293,12 @@ pub fn run(parts: LoopParts) -> LoopParts {
             let (backend, source, controller, trajectory, supervisor) = state.into_parts();
             return LoopParts { backend, source, controller, trajectory, supervisor, period, spin, commands, outputs, shared };
         }
-        // fault injection: overrun the deadline for a number of steps
+        // fault injection: overrun the deadline for a number of steps, each
+        // one past the stale-command limit and 3 periods more (a fault on its own)
         overrun = overrun.max(out.overrun);
         if overrun > 0 {
             overrun -= 1;
-            let until = Instant::now() + period * 2 + period / 2;
+            let until = Instant::now() + state.max_stale() + period * 3 + period / 2;
             while Instant::now() < until {
                 std::hint::spin_loop();
             }

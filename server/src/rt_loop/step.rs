@@ -66,13 +66,18 @@ impl LoopState {
         Self { backend, source, controller, trajectory, supervisor, dt: dt_s, active: None, u_prev: 0.0, y_last: None, degraded: None }
     }
 
+    /// The deadline watchdog's stale-command limit (fault injection overruns past it).
+    pub fn max_stale(&self) -> std::time::Duration {
+        self.supervisor.max_stale()
+    }
+
     /// The parts back, for teardown outside the loop.
     pub fn into_parts(self) -> LoopParts {
         (self.backend, self.source, self.controller, self.trajectory, self.supervisor)
     }
 
     /// Loop step `seq`: `wake` says whether the thread woke a period or more
-    /// late and how long it has been behind (a `bool`: missed or not);
+    /// late and how long the command in force was held (a `bool`: missed or not);
     /// `commands` are those that arrived since the last step (applied in
     /// order, between samples); events go to `events` as they happen.
     pub fn step(&mut self, seq: u64, wake: impl Into<Wake>, commands: impl IntoIterator<Item = LoopCmd>, events: &mut impl FnMut(LoopEvent)) -> StepOutput {
