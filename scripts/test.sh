@@ -3,9 +3,11 @@
 # fresh machine has only the Rust toolchain, Node.js with npm, Python 3 and
 # git). The phases, in order:
 #
-#   installs  pip packages, Debian's packages (iproute2, g++, the AVR
-#             toolchain and simavr, systemd's analyzer, chromium, mold),
-#             zenohd 1.10.2, cargo-nextest, the dashboard's npm packages
+#   installs  what the build needs: pip packages, mold, cargo-nextest, the
+#             dashboard's npm packages; then, in the background while the
+#             build runs, what the tests need: Debian's packages (iproute2,
+#             g++, the AVR toolchain and simavr, systemd's analyzer,
+#             chromium) and zenohd 1.10.2
 #   gates     rustfmt; the dashboard's build (tsc, the HTML-sink lint,
 #             vite), its pure rules in Node
 #   build     every test and bench binary once, linted by clippy with
@@ -13,6 +15,7 @@
 #             compiler: one build, not a check build and then a test build),
 #             the camera's `v4l2` feature included, linked with mold
 #   unit      every package's unit, property and integration tests
+#   tools     the wait, if any, for the background installs
 #   e2e       the end-to-end tests against the real binaries, and a smoke
 #             run of every benchmark
 #   lab       hosts made of network namespaces, the official zenohd
@@ -63,7 +66,13 @@ summary() {
   printf '%-10s %8d\n' total "$(($(date +%s) - t_start))"
   FAILED_PHASES="${failures[*]}" python3 scripts/test_summary.py "$out" || true
 }
-trap summary EXIT
+# a failing phase ends the script early: installs_for_tests is left to
+# finish (an apt or dpkg ended midway leaves the machine's packages broken)
+on_exit() {
+  if [ -n "${tools_pid:-}" ]; then wait "$tools_pid"; fi
+  summary
+}
+trap on_exit EXIT
 
 as_root=""
 [ "$(id -u)" -ne 0 ] && as_root="sudo"
@@ -77,21 +86,33 @@ apt_install() {
   DEBIAN_FRONTEND=noninteractive $as_root apt-get install -y -qq "${opts[@]}" "$@"
 }
 
+# What the build needs is installed first; what only the tests need
+# (Chromium, the AVR toolchain, simavr, systemd's analyzer, zenohd) is
+# installed in the background while the build runs, at a lower priority
+# (the build is the critical path; apt waits on the network and zenohd's
+# build fills the cores the build leaves idle while it links). `tools`
+# waits for it before the first phase that uses it.
 installs() {
   python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore "eclipse-zenoh==1.10.2" "mcap==1.6.0" "jsonschema==4.26.0"
   local tool
   for tool in rustfmt clippy; do
     cargo "${tool/rustfmt/fmt}" --version >/dev/null 2>&1 || rustup component add "$tool"
   done
-  # iproute2's `ip` (the lab's hosts), a C++ compiler (the sketch test),
-  # Debian's AVR toolchain, Arduino core and simavr's library (the Uno
-  # image and its run in the emulator), systemd's analyzer (the units'
-  # check), mold (the linker) and Chromium
+  command -v mold >/dev/null || apt_install mold
+  command -v cargo-nextest >/dev/null || cargo install cargo-nextest --locked
+  # the dashboard's npm packages (its build is a gate)
+  (cd web && { [ -f node_modules/.package-lock.json ] && [ ! package-lock.json -nt node_modules/.package-lock.json ] || npm ci --no-audit --no-fund; })
+}
+# iproute2's `ip` (the lab's hosts), a C++ compiler (the sketch test),
+# Debian's AVR toolchain, Arduino core and simavr's library (the Uno image
+# and its run in the emulator), systemd's analyzer (the units' check),
+# Chromium, and the official zenoh router (the lab and gateway tests start
+# it; about 5 min to build once, kept between runs)
+installs_for_tests() {
   local missing=() firmware=()
   command -v ip >/dev/null || missing+=(iproute2)
   command -v c++ >/dev/null || missing+=(g++)
   command -v systemd-analyze >/dev/null || missing+=(systemd)
-  command -v mold >/dev/null || missing+=(mold)
   [ -x /usr/bin/chromium ] || missing+=(chromium)
   apt_install "${missing[@]}"
   command -v avr-gcc >/dev/null || firmware+=(gcc-avr binutils-avr)
@@ -99,15 +120,27 @@ installs() {
   [ -f /usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h ] || firmware+=(arduino-core-avr)
   [ -f /usr/include/simavr/sim_avr.h ] || firmware+=(libsimavr-dev)
   apt_install --no-install-recommends "${firmware[@]}"
-  # the official zenoh router (the lab tests start it; about 5 min to build
-  # once, kept between runs) and the test runner
-  command -v zenohd >/dev/null || cargo install zenohd --version 1.10.2 --locked
-  command -v cargo-nextest >/dev/null || cargo install cargo-nextest --locked
-  # the dashboard's npm packages (its build is a gate)
-  (cd web && { [ -f node_modules/.package-lock.json ] && [ ! package-lock.json -nt node_modules/.package-lock.json ] || npm ci --no-audit --no-fund; })
+  command -v zenohd >/dev/null || [ -x "$HOME/.cargo/bin/zenohd" ] || cargo install zenohd --version 1.10.2 --locked
 }
 phase installs installs
 [ $rc -eq 0 ] || exit 1
+(renice -n 10 -p "$BASHPID" >/dev/null; set -e; installs_for_tests) >"$out/installs-for-tests.log" 2>&1 &
+tools_pid=$!
+# tools: waits for installs_for_tests (in this shell: a phase's subshell
+# cannot wait for it); its output is in the log named
+tools() {
+  local t0=$(date +%s%N)
+  echo "==== tools: waiting for installs_for_tests ($out/installs-for-tests.log)"
+  wait "$tools_pid"
+  rc=$?
+  tools_pid=""
+  phases+=("tools $((($(date +%s%N) - t0) / 1000000)) $rc")
+  tail -3 "$out/installs-for-tests.log"
+  if [ $rc -ne 0 ]; then
+    failures+=(tools)
+    echo "==== tools FAILED (exit $rc)"
+  fi
+}
 
 # One set of flags for every cargo command below, so that they share one
 # build: clippy's lints run inside the build of our own crates
@@ -184,6 +217,9 @@ lab='binary(e2e) & test(/^(lab_|https::across_hosts)/)'
 firmware='binary(e2e) & test(/^firmware_avr::/)'
 
 phase unit nextest unit -E 'not binary(e2e)'
+# the time the tests waited for installs_for_tests, which ran beside the build
+tools
+[ $rc -eq 0 ] || exit 1
 e2e() {
   local status=0
   nextest e2e -E "binary(e2e) & not ($lab) & not ($firmware)" || status=$?
