@@ -98,9 +98,14 @@ pub trait Figure {
         };
         let png = stem.with_extension("png");
         {
-            let root = BitMapBackend::new(&png, self.size()).into_drawing_area();
-            self.draw(&root).map_err(|e| fail(&png, e.to_string()))?;
-            root.present().map_err(|e| fail(&png, e.to_string()))?;
+            let (w, h) = self.size();
+            let mut rgb = vec![0u8; w as usize * h as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+                self.draw(&root).map_err(|e| fail(&png, e.to_string()))?;
+                root.present().map_err(|e| fail(&png, e.to_string()))?;
+            }
+            image::save_buffer(&png, &rgb, w, h, image::ExtendedColorType::Rgb8).map_err(|e| fail(&png, e.to_string()))?;
         }
         if formats == Formats::PngAndSvg {
             let svg = stem.with_extension("svg");
