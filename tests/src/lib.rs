@@ -21,6 +21,7 @@ pub mod camera;
 pub mod corpus;
 pub mod http;
 pub mod lab;
+pub mod load;
 pub mod netns;
 
 /// A binary of this workspace (built by `cargo build --workspace --bins`, which the test script runs).

@@ -3,6 +3,7 @@
 //! One module per subject; the helpers they share are `fingerlab_tests`.
 
 mod audit;
+mod busy_machine;
 mod camera_loop;
 mod cli_http;
 mod cli_remote;
