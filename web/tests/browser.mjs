@@ -325,6 +325,41 @@ test("the camera view shows the frames with the markers, and the twin's true ang
   }
 });
 
+test("an idle rig whose camera stops is shown degraded in amber, not tripped, and recovers", async () => {
+  const cam = await startServer({ camera: true });
+  const p = await context.newPage();
+  let pid = null;
+  try {
+    await p.goto(cam.base + "/");
+    await p.waitForSelector("body[data-ready='1']");
+    await waitFor("the camera calibrated and safety ok", async () => {
+      const s = await status(cam.base);
+      return s.camera.calibrated && s.safety.state === "ok" && (await p.textContent("[data-testid=safety]")) === "safety: ok";
+    }, 30000);
+    pid = (await status(cam.base)).camera.process_id;
+    assert.ok(Number.isInteger(pid), `the camera's pid: ${pid}`);
+    process.kill(pid, "SIGSTOP");
+    await waitFor("degraded on the page", async () => (await p.textContent("[data-testid=safety]")) === "safety: degraded", 10000);
+    const badge = p.locator("[data-testid=safety]");
+    assert.equal(await badge.getAttribute("class"), "badge warn");
+    const amber = await badge.evaluate((e) => getComputedStyle(e).backgroundColor);
+    assert.equal(amber, "rgb(251, 227, 166)");
+    assert.ok((await p.textContent("[data-testid=safety-reason]")).includes("safety.camera_stale"));
+    const s = await status(cam.base);
+    assert.deepEqual([s.safety.state, s.safety.trips], ["degraded", 0]);
+    await p.screenshot({ path: join(out, "7b-camera-degraded.png") });
+    process.kill(pid, "SIGCONT");
+    pid = null;
+    await waitFor("ok again on the page", async () => (await p.textContent("[data-testid=safety]")) === "safety: ok", 15000);
+    assert.equal(await badge.getAttribute("class"), "badge ok");
+  } finally {
+    if (pid !== null) process.kill(pid, "SIGCONT");
+    await p.close();
+    await cam.stop();
+    rmSync(cam.dir, { recursive: true, force: true });
+  }
+});
+
 securityTests(test, { browser, server, out });
 layoutTests(test, { page, out });
 labTests(test, { chromiumBin, launchArgs, out });

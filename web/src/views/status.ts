@@ -1,5 +1,7 @@
-// The header's state: the rig, the connection, safety (and why it tripped)
-// and the run in progress.
+// The header's state: the rig, the connection, safety (and why it tripped,
+// or why it is degraded) and the run in progress. Safety's three states
+// have three colours: ok green, degraded amber (an idle rig at 0 kPa whose
+// measurement is missing: nothing tripped), tripped red.
 
 import type { App } from "../app";
 import { byId, setText } from "../dom";
@@ -15,7 +17,7 @@ export class StatusView {
     const ok = s.safety.state === "ok";
     const safety = byId("safety");
     safety.textContent = `safety: ${s.safety.state}`;
-    safety.className = `badge ${ok ? "ok" : "bad"}`;
+    safety.className = `badge ${ok ? "ok" : s.safety.state === "degraded" ? "warn" : "bad"}`;
     setText("safety-reason", ok ? "" : `${s.safety.reason ?? ""} (${s.safety.code ?? ""})`);
     const run = s.run.active ? `running ${s.run.run_id ?? ""}${s.run.label ? ` "${s.run.label}"` : ""}` : "idle";
     setText("runstate", run);
