@@ -61,6 +61,9 @@ export async function startServer({ camera = false, rate = 100, dir = null, leas
       `[[tokens]]\nname = "vic"\nrole = "viewer"\nsha256 = "${hash(VIEWER)}"\n` +
       `[[tokens]]\nname = "root"\nrole = "admin"\nsha256 = "${hash(ADMIN)}"\n` +
       (lease ? `[lease]\n${Object.entries(lease).map(([k, v]) => `${k} = ${JSON.stringify(v)}\n`).join("")}` : "") +
+      // a camera of its own: the default prefix (fingerlab/<rig>) is shared
+      // by every server and camera on the machine through iceoryx2
+      (camera ? `[camera]\nprefix = "fingerlab-browser/${process.pid}-${zport}"\n` : "") +
       `[zenoh]\nlisten = ["tcp/127.0.0.1:${zport}"]\n[http]\nlisten = "127.0.0.1:${hport}"\nweb_dir = ${JSON.stringify(join(web, "dist"))}\n`,
   );
   const child = spawn(serverBin, ["--config", config], { stdio: ["ignore", "pipe", "pipe"] });
