@@ -32,7 +32,7 @@ mod lease;
 mod run_book;
 pub mod views;
 
-use lease::{Happening, Lease, LeaseAction, LeasePolicy, Line, TurnEnd};
+use lease::{Lease, LeaseAction, LeaseEvent, LeasePolicy, Queue, TurnEnd};
 use run_book::RunBook;
 
 /// Where the handler's events and state go (each adapter registers one).
@@ -53,7 +53,7 @@ struct State {
     safety: SafetyState,
     lease: Option<Lease>,
     /// Who waits for the lease (kept in `<data_dir>/lease-queue.json`).
-    line: Line,
+    line: Queue,
     scheduling: Option<crate::rt::Scheduling>,
     /// `camera.not_started` was reported (once).
     camera_not_started: bool,
@@ -132,7 +132,7 @@ impl Handler {
             lease: None,
             line: {
                 let (places, bookings, last_booking) = load_line(&config.data_dir);
-                Line::restored(places, bookings, last_booking, Instant::now())
+                Queue::restored(places, bookings, last_booking, Instant::now())
             },
             scheduling: None,
             camera_not_started: false,
@@ -255,11 +255,11 @@ impl Handler {
 
     /// Announces what the lease's time and commands did; with turns, each
     /// turn's end resets the rig before the next holder is announced.
-    fn on_happenings(&self, happenings: Vec<Happening>, state: &mut State) {
+    fn on_happenings(&self, happenings: Vec<LeaseEvent>, state: &mut State) {
         let turns = self.config.lease.turn_s > 0.0;
         for h in happenings {
             match h {
-                Happening::TurnEnded { holder, why } => {
+                LeaseEvent::TurnEnded { holder, why } => {
                     let how = match &why {
                         TurnEnd::Released => "released the lease".to_string(),
                         TurnEnd::Silent => format!("went silent for {} s", self.config.lease.timeout_s),
@@ -276,14 +276,14 @@ impl Handler {
                         self.emit("lease", Some("lease.expired"), format!("the lease of {holder} ended: {holder} {how}"), None, state);
                     }
                 }
-                Happening::Granted { holder, name } => {
+                LeaseEvent::Granted { holder, name } => {
                     let turn = if turns { format!(" for a turn of {} s", self.config.lease.turn_s) } else { String::new() };
                     self.emit("lease", Some("lease.granted"), format!("the lease is granted to {name} ({holder}), next in line{turn}"), None, state);
                 }
-                Happening::Warning { holder, left_s } => {
+                LeaseEvent::Warning { holder, left_s } => {
                     self.emit("lease", Some("lease.turn_warning"), format!("the turn of {holder} ends in {left_s} s"), None, state);
                 }
-                Happening::BookingBegan { name, until } => {
+                LeaseEvent::BookingBegan { name, until } => {
                     self.emit(
                         "lease",
                         Some("lease.booking_began"),
@@ -292,10 +292,10 @@ impl Handler {
                         state,
                     );
                 }
-                Happening::BookingEnded { name } => {
+                LeaseEvent::BookingEnded { name } => {
                     self.emit("lease", Some("lease.booking_ended"), format!("the booking for {name} ended; the line resumes"), None, state);
                 }
-                Happening::LeftLine { who } => {
+                LeaseEvent::LeftQueue { who } => {
                     self.emit(
                         "lease",
                         Some("lease.left_line"),
@@ -343,7 +343,7 @@ impl Handler {
         self.emit("lease", Some("lease.reset"), format!("the rig is reset after the turn of {after}: {}", done.join(", ")), seq, state);
     }
 
-    fn save_line_if_changed(&self, before: &(Vec<lease::SavedPlace>, Vec<lease::Slot>), state: &State) {
+    fn save_line_if_changed(&self, before: &(Vec<lease::SavedPlace>, Vec<lease::Booking>), state: &State) {
         let now = (state.line.saved(), state.line.saved_bookings());
         if &now == before {
             return;
@@ -886,12 +886,12 @@ impl Handler {
 }
 
 /// The line as the last server left it (`<data_dir>/lease-queue.json`); none if there is no file or it cannot be read.
-fn load_line(data_dir: &std::path::Path) -> (Vec<lease::SavedPlace>, Vec<lease::Slot>, u64) {
+fn load_line(data_dir: &std::path::Path) -> (Vec<lease::SavedPlace>, Vec<lease::Booking>, u64) {
     #[derive(serde::Deserialize)]
     struct Saved {
         queue: Vec<lease::SavedPlace>,
         #[serde(default)]
-        bookings: Vec<lease::Slot>,
+        bookings: Vec<lease::Booking>,
         #[serde(default)]
         last_booking: u64,
     }

@@ -3,14 +3,15 @@
 
 use std::time::SystemTime;
 
-use fingerlab_proto::{Booking, ErrorCode, ProtoError};
+use fingerlab_proto::{ErrorCode, ProtoError};
 use serde::{Deserialize, Serialize};
 
-use super::{Line, ms, refuse, rfc3339};
+use super::{Queue, ms, refuse, rfc3339};
 
-/// A booking as it is kept (`<data_dir>/lease-queue.json`, beside the line).
+/// A booking as it is kept (`<data_dir>/lease-queue.json`, beside the line);
+/// the `state` stream shows it as a [`fingerlab_proto::Booking`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub(in crate::handler) struct Slot {
+pub(in crate::handler) struct Booking {
     pub(super) id: u64,
     pub(super) name: String,
     pub(super) from_unix_ms: u64,
@@ -21,9 +22,9 @@ pub(in crate::handler) struct Slot {
     pub(super) began: bool,
 }
 
-impl Line {
+impl Queue {
     /// The booking on at `wall`.
-    pub(super) fn booking_at(&self, wall: SystemTime) -> Option<&Slot> {
+    pub(super) fn booking_at(&self, wall: SystemTime) -> Option<&Booking> {
         let t = ms(wall);
         self.booked.iter().find(|b| b.from_unix_ms <= t && t < b.to_unix_ms)
     }
@@ -49,7 +50,7 @@ impl Line {
         }
         let id = self.last_booking.max(self.booked.iter().map(|b| b.id).max().unwrap_or(0)) + 1;
         self.last_booking = id;
-        self.booked.push(Slot { id, name: name.into(), from_unix_ms: from, to_unix_ms: to, by: by.into(), began: false });
+        self.booked.push(Booking { id, name: name.into(), from_unix_ms: from, to_unix_ms: to, by: by.into(), began: false });
         self.booked.sort_by_key(|b| b.from_unix_ms);
         Ok(id)
     }
@@ -61,11 +62,11 @@ impl Line {
     }
 
     /// The bookings as the `state` stream shows them.
-    pub(in crate::handler) fn bookings(&self, wall: SystemTime) -> Vec<Booking> {
+    pub(in crate::handler) fn bookings(&self, wall: SystemTime) -> Vec<fingerlab_proto::Booking> {
         let now = ms(wall);
         self.booked
             .iter()
-            .map(|b| Booking {
+            .map(|b| fingerlab_proto::Booking {
                 id: b.id,
                 for_name: b.name.clone(),
                 from: rfc3339(b.from_unix_ms),
@@ -77,7 +78,7 @@ impl Line {
     }
 
     /// The bookings as they are kept on disk.
-    pub(in crate::handler) fn saved_bookings(&self) -> Vec<Slot> {
+    pub(in crate::handler) fn saved_bookings(&self) -> Vec<Booking> {
         self.booked.clone()
     }
 

@@ -7,7 +7,7 @@ use fingerlab_proto::{Interface, Role};
 use serde::{Deserialize, Serialize};
 
 use super::queue::Waiting;
-use super::{Line, Slot};
+use super::{Booking, Queue};
 use crate::auth::Caller;
 
 /// A place in line as it is kept on disk (`<data_dir>/lease-queue.json`), so
@@ -24,7 +24,7 @@ pub(in crate::handler) struct SavedPlace {
     joined_unix_ms: u64,
 }
 
-impl Line {
+impl Queue {
     /// The places as they are kept on disk.
     pub(in crate::handler) fn saved(&self) -> Vec<SavedPlace> {
         self.waiting
@@ -42,7 +42,7 @@ impl Line {
     }
 
     /// A line read back from disk: each place is kept for a timeout from `now`.
-    pub(in crate::handler) fn restored(places: Vec<SavedPlace>, booked: Vec<Slot>, last_booking: u64, now: Instant) -> Self {
+    pub(in crate::handler) fn restored(places: Vec<SavedPlace>, booked: Vec<Booking>, last_booking: u64, now: Instant) -> Self {
         let waiting = places
             .into_iter()
             .map(|p| Waiting {

@@ -13,16 +13,16 @@
 //!   or without a token the same name, interface and host) renews by writing.
 //! - Every accepted write but an emergency stop (and the lease's own
 //!   release, line and turn actions) leaves the caller holding the lease.
-//! - **The line**: `queue` puts the caller in line (or gives the lease at
+//! - **The line** ([`Queue`]): `queue` puts the caller in line (or gives the lease at
 //!   once when it is free and nobody is ahead); a place is kept while its
 //!   holder sends `queue` again within `lease.timeout_s`. While people
 //!   wait, a free lease goes to the first of them only ([`LeasePolicy::tick`]
 //!   hands it over); anyone else's write is refused with `lease.queued`.
 //! - **Turns** (`lease.turn_s > 0`): a holding lasts at most `turn_s`;
 //!   warnings at `warn_s` left; an admin extends or ends a turn. Each turn's
-//!   end is reported ([`Happening::TurnEnded`]) so that the handler resets
+//!   end is reported ([`LeaseEvent::TurnEnded`]) so that the handler resets
 //!   the rig before the next holder gets it.
-//! - **Bookings** (`cmd/book`, admins): during a booking only its person
+//! - **Bookings** ([`Booking`], `cmd/book`, admins): during a booking only its person
 //!   (and admins) may hold the lease; whoever else holds it when the
 //!   booking begins has their turn ended, the line waits (the booked person
 //!   is let through from any place in it), and resumes when the booking ends
@@ -30,7 +30,7 @@
 //!
 //! Where each part lives: this file has the lease and the words the
 //! decisions are told in; `policy` admits a write, carries out `cmd/lease`
-//! and grants the lease; `queue` the line; `turns` what time does (turns,
+//! and grants the lease; `queue` the line ([`Queue`]); `turns` what time does (turns,
 //! warnings, handing the lease on); `bookings` the bookings; `disk` the
 //! line as `<data_dir>/lease-queue.json` keeps it.
 
@@ -49,9 +49,9 @@ use fingerlab_proto::{ErrorCode, ProtoError, Role};
 
 use crate::auth::Caller;
 
-pub(super) use bookings::Slot;
+pub(super) use bookings::Booking;
 pub(super) use disk::SavedPlace;
-pub(super) use queue::Line;
+pub(super) use queue::Queue;
 
 /// Who holds the lease, when they were last heard of, and their turn.
 #[derive(Debug, Clone)]
@@ -144,7 +144,7 @@ pub(super) enum TurnEnd {
 
 /// What the lease's time did, for the handler to announce and act on.
 #[derive(Debug, Clone, PartialEq)]
-pub(super) enum Happening {
+pub(super) enum LeaseEvent {
     /// `holder`'s turn ended.
     TurnEnded { holder: String, why: TurnEnd },
     /// `holder` got the lease from the line.
@@ -152,7 +152,7 @@ pub(super) enum Happening {
     /// `holder`'s turn ends in `left_s`.
     Warning { holder: String, left_s: f64 },
     /// `who` lost their place in line (no news within the timeout).
-    LeftLine { who: String },
+    LeftQueue { who: String },
     /// The booking for `name` began.
     BookingBegan { name: String, until: String },
     /// The booking for `name` ended.

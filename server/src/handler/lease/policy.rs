@@ -7,7 +7,7 @@ use fingerlab_proto::validate::LeaseCmd;
 use fingerlab_proto::{Command, ErrorCode, LeaseState, ProtoError, Role};
 
 use super::queue::Waiting;
-use super::{Admission, Happening, Lease, LeaseAction, LeasePolicy, Line, TurnEnd, refuse, rfc3339};
+use super::{Admission, Lease, LeaseAction, LeaseEvent, LeasePolicy, Queue, TurnEnd, refuse, rfc3339};
 use crate::auth::Caller;
 
 impl LeasePolicy {
@@ -17,7 +17,7 @@ impl LeasePolicy {
     pub(in crate::handler) fn admit(
         &self,
         lease: Option<&Lease>,
-        line: &Line,
+        queue: &Queue,
         caller: &Caller,
         role: Role,
         cmd: Command,
@@ -39,7 +39,7 @@ impl LeasePolicy {
             }
             _ => {}
         }
-        if let Some(b) = line.booking_at(wall)
+        if let Some(b) = queue.booking_at(wall)
             && cmd != Command::Estop
             && role != Role::Admin
             && caller.name != b.name
@@ -65,17 +65,17 @@ impl LeasePolicy {
                     format!("the control lease is held by {holder}; it expires in {left:.0} s without news from them: wait, {how}"),
                 ));
             }
-        } else if let Some(first) = line.ahead_of(caller)
+        } else if let Some(first) = queue.ahead_of(caller)
             // during a booking the line waits: its person goes first
-            && line.booking_at(wall).is_none()
+            && queue.booking_at(wall).is_none()
             && self.live(lease, now).is_none()
             && cmd != Command::Estop
             && !take
             && action != Some(LeaseCmd::Release)
         {
-            let n = line.waiting.len();
+            let n = queue.waiting.len();
             let mine =
-                line.position(caller).map(|p| format!("you are number {} in line", p + 1)).unwrap_or_else(|| "join the line with action \"queue\"".into());
+                queue.position(caller).map(|p| format!("you are number {} in line", p + 1)).unwrap_or_else(|| "join the line with action \"queue\"".into());
             return Err(refuse(
                 ErrorCode::LeaseQueued,
                 format!("the control lease is free, but {} is next in line ({n} waiting): {mine}", first.who.describe()),
@@ -85,28 +85,28 @@ impl LeasePolicy {
     }
 
     /// `cmd/lease` with `action`, once admitted. A release, the line's and
-    /// the turn's actions take effect here (`happenings` get what the
+    /// the turn's actions take effect here (`events` get what the
     /// handler announces and acts on); taking or keeping the lease happens
     /// through [`LeasePolicy::grant`] when [`LeaseAction::holds`].
     #[allow(clippy::too_many_arguments)]
     pub(in crate::handler) fn act(
         &self,
         lease: &mut Option<Lease>,
-        line: &mut Line,
+        queue: &mut Queue,
         caller: &Caller,
         role: Role,
         action: LeaseCmd,
         admission: &Admission,
         now: Instant,
         wall: SystemTime,
-        happenings: &mut Vec<Happening>,
+        events: &mut Vec<LeaseEvent>,
     ) -> Result<LeaseAction, ProtoError> {
         match action {
             LeaseCmd::Release => {
                 if let Some(l) = lease.as_ref().filter(|l| l.holder.same_holder(caller)) {
-                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Released });
+                    events.push(LeaseEvent::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Released });
                     *lease = None;
-                    self.next(lease, line, now, wall, happenings);
+                    self.next(lease, queue, now, wall, events);
                 }
                 return Ok(LeaseAction::Released);
             }
@@ -115,10 +115,10 @@ impl LeasePolicy {
             }
             LeaseCmd::Take => {
                 if let Some(l) = self.live(lease.as_ref(), now).filter(|l| !l.holder.same_holder(caller)) {
-                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::TakenOverBy(caller.describe()) });
+                    events.push(LeaseEvent::TurnEnded { holder: l.holder.describe(), why: TurnEnd::TakenOverBy(caller.describe()) });
                     *lease = None;
                 }
-                line.waiting.retain(|w| !w.who.same_holder(caller));
+                queue.waiting.retain(|w| !w.who.same_holder(caller));
             }
             // an own lease that lapsed may still be renewed: nobody took it meanwhile
             LeaseCmd::Renew if lease.as_ref().is_none_or(|l| !l.holder.same_holder(caller)) => {
@@ -130,28 +130,28 @@ impl LeasePolicy {
                 }
                 let free = self.live(lease.as_ref(), now).is_none();
                 // during a booking only its person (or an admin) is given a free lease
-                let booking = line.booking_at(wall).map(|b| b.name == caller.name || role == Role::Admin);
+                let booking = queue.booking_at(wall).map(|b| b.name == caller.name || role == Role::Admin);
                 let first = match booking {
                     Some(mine) => mine,
-                    None => line.ahead_of(caller).is_none(),
+                    None => queue.ahead_of(caller).is_none(),
                 };
                 if free && first {
-                    line.waiting.retain(|w| !w.who.same_holder(caller));
+                    queue.waiting.retain(|w| !w.who.same_holder(caller));
                     return Ok(LeaseAction::Held);
                 }
-                return Ok(LeaseAction::Queued(match line.position(caller) {
+                return Ok(LeaseAction::Queued(match queue.position(caller) {
                     Some(p) => {
-                        line.waiting[p].last_seen = now;
+                        queue.waiting[p].last_seen = now;
                         p + 1
                     }
                     None => {
-                        line.waiting.push(Waiting { who: caller.clone(), role, joined: wall, last_seen: now });
-                        line.waiting.len()
+                        queue.waiting.push(Waiting { who: caller.clone(), role, joined: wall, last_seen: now });
+                        queue.waiting.len()
                     }
                 }));
             }
             LeaseCmd::Leave => {
-                line.waiting.retain(|w| !w.who.same_holder(caller));
+                queue.waiting.retain(|w| !w.who.same_holder(caller));
                 return Ok(LeaseAction::Left);
             }
             LeaseCmd::Extend { seconds } => {
@@ -174,9 +174,9 @@ impl LeasePolicy {
             }
             LeaseCmd::End => {
                 if let Some(l) = lease.take() {
-                    happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::EndedBy(caller.describe()) });
+                    events.push(LeaseEvent::TurnEnded { holder: l.holder.describe(), why: TurnEnd::EndedBy(caller.describe()) });
                 }
-                self.next(lease, line, now, wall, happenings);
+                self.next(lease, queue, now, wall, events);
                 return Ok(LeaseAction::Ended);
             }
             LeaseCmd::Acquire | LeaseCmd::Renew => {}
@@ -186,18 +186,18 @@ impl LeasePolicy {
 
     /// After an accepted `cmd`: the caller holds (or renews) the lease,
     /// unless it was an emergency stop. A new holder begins a turn and
-    /// leaves the line.
+    /// leaves the queue.
     #[allow(clippy::too_many_arguments)]
     pub(in crate::handler) fn grant(
         &self,
         lease: &mut Option<Lease>,
-        line: &mut Line,
+        queue: &mut Queue,
         cmd: Command,
         caller: &Caller,
         role: Role,
         now: Instant,
         wall: SystemTime,
-        happenings: &mut Vec<Happening>,
+        events: &mut Vec<LeaseEvent>,
     ) {
         if cmd == Command::Estop {
             return;
@@ -209,10 +209,10 @@ impl LeasePolicy {
         }
         // a lapsed turn someone else takes before the tick ended it: it ends now
         if let Some(l) = lease.as_ref().filter(|_| self.turns()) {
-            happenings.push(Happening::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
+            events.push(LeaseEvent::TurnEnded { holder: l.holder.describe(), why: TurnEnd::Silent });
         }
-        line.waiting.retain(|w| !w.who.same_holder(caller));
-        *lease = Some(self.turn_for(caller.clone(), role, now, line, wall));
+        queue.waiting.retain(|w| !w.who.same_holder(caller));
+        *lease = Some(self.turn_for(caller.clone(), role, now, queue, wall));
     }
 
     /// The live lease as the `state` stream shows it.

@@ -1,14 +1,14 @@
-//! The line: who waits for the lease, first first, and how the `state`
+//! The queue: who waits for the lease, first first, and how the `state`
 //! stream shows them.
 
 use std::time::{Instant, SystemTime};
 
 use fingerlab_proto::{QueueEntry, Role};
 
-use super::{Lease, LeasePolicy, Slot};
+use super::{Booking, Lease, LeasePolicy};
 use crate::auth::Caller;
 
-/// One person in line.
+/// One person in queue.
 #[derive(Debug, Clone)]
 pub(super) struct Waiting {
     pub(super) who: Caller,
@@ -17,21 +17,21 @@ pub(super) struct Waiting {
     pub(super) last_seen: Instant,
 }
 
-/// Who waits for the lease, first first, and the rig's bookings.
+/// The line: who waits for the lease, first first, and the rig's bookings.
 #[derive(Debug, Clone, Default)]
-pub(in crate::handler) struct Line {
+pub(in crate::handler) struct Queue {
     pub(super) waiting: Vec<Waiting>,
-    pub(super) booked: Vec<Slot>,
+    pub(super) booked: Vec<Booking>,
     /// The last booking number given (numbers never repeat, so a stale cancel cannot hit another).
     pub(super) last_booking: u64,
 }
 
-impl Line {
+impl Queue {
     pub(super) fn position(&self, caller: &Caller) -> Option<usize> {
         self.waiting.iter().position(|w| w.who.same_holder(caller))
     }
 
-    /// Whether `caller` waits in line.
+    /// Whether `caller` waits in queue.
     pub(in crate::handler) fn contains(&self, caller: &Caller) -> bool {
         self.position(caller).is_some()
     }
@@ -47,7 +47,7 @@ impl Line {
         self.waiting.is_empty()
     }
 
-    /// The first in line, unless it is `caller`.
+    /// The first in queue, unless it is `caller`.
     pub(super) fn ahead_of(&self, caller: &Caller) -> Option<&Waiting> {
         self.waiting.first().filter(|w| !w.who.same_holder(caller))
     }
@@ -56,9 +56,10 @@ impl Line {
 impl LeasePolicy {
     /// The line as the `state` stream shows it, with each one's expected
     /// wait when the rig has turns.
-    pub(in crate::handler) fn queue(&self, lease: Option<&Lease>, line: &Line, now: Instant, wall: SystemTime) -> Vec<QueueEntry> {
+    pub(in crate::handler) fn queue(&self, lease: Option<&Lease>, queue: &Queue, now: Instant, wall: SystemTime) -> Vec<QueueEntry> {
         let holder_left = self.live(lease, now).and_then(|l| l.turn_left_s(now)).unwrap_or(0.0);
-        line.waiting
+        queue
+            .waiting
             .iter()
             .enumerate()
             .map(|(k, w)| QueueEntry {

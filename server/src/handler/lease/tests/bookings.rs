@@ -42,8 +42,8 @@ fn a_booking_keeps_the_lease_for_its_person_and_the_line_resumes_after_it() {
     assert_eq!(
         said,
         [
-            Happening::BookingBegan { name: "cyd".into(), until: rfc3339(ms(w0 + Duration::from_secs(20))) },
-            Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Booked("cyd".into()) },
+            LeaseEvent::BookingBegan { name: "cyd".into(), until: rfc3339(ms(w0 + Duration::from_secs(20))) },
+            LeaseEvent::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Booked("cyd".into()) },
         ]
     );
     assert!(rig.lease.is_none());
@@ -65,8 +65,8 @@ fn a_booking_keeps_the_lease_for_its_person_and_the_line_resumes_after_it() {
         said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, n, w));
     }
     // the booking ends: cyd's holding with it, and bob (first in line) is next
-    assert!(said.contains(&Happening::BookingEnded { name: "cyd".into() }), "{said:?}");
-    assert!(said.contains(&Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{said:?}");
+    assert!(said.contains(&LeaseEvent::BookingEnded { name: "cyd".into() }), "{said:?}");
+    assert!(said.contains(&LeaseEvent::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{said:?}");
     assert_eq!(holder(&TURNS, &rig, at(20).0), Some("bob".into()));
     assert!(rig.line.bookings(at(20).1).is_empty());
     // cancelling

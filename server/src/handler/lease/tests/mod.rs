@@ -29,8 +29,8 @@ fn anonymous(name: &str, interface: Interface, host: &str) -> Caller {
 #[derive(Default)]
 struct Rig {
     lease: Option<Lease>,
-    line: Line,
-    said: Vec<Happening>,
+    line: Queue,
+    said: Vec<LeaseEvent>,
 }
 
 /// `caller` sends `cmd` (with `action` for cmd/lease) at `now`, and the rig changes as the handler would change it.

@@ -22,8 +22,8 @@ fn a_busy_rig_puts_callers_in_line_and_a_release_hands_the_lease_to_the_first() 
     send(&TOKENS, &mut rig, &ada, Command::Lease, Some(LeaseCmd::Release), t0).unwrap();
     assert_eq!(holder(&TOKENS, &rig, t0), Some("bob".into()));
     assert_eq!(names(&TOKENS, &rig, t0), ["cyd"]);
-    assert!(rig.said.contains(&Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Released }), "{:?}", rig.said);
-    assert!(rig.said.contains(&Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{:?}", rig.said);
+    assert!(rig.said.contains(&LeaseEvent::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Released }), "{:?}", rig.said);
+    assert!(rig.said.contains(&LeaseEvent::Granted { holder: "bob via zenoh".into(), name: "bob".into() }), "{:?}", rig.said);
     // cyd leaves; the line is empty
     assert_eq!(send(&TOKENS, &mut rig, &cyd, Command::Lease, Some(LeaseCmd::Leave), t0).unwrap(), Some(LeaseAction::Left));
     assert!(rig.line.is_empty());
@@ -44,9 +44,9 @@ fn a_free_lease_waits_for_the_first_in_line_and_a_silent_place_is_freed() {
     assert_eq!(
         said,
         [
-            Happening::LeftLine { who: "bob via zenoh".into() },
-            Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Silent },
-            Happening::Granted { holder: "cyd via zenoh".into(), name: "cyd".into() }
+            LeaseEvent::LeftQueue { who: "bob via zenoh".into() },
+            LeaseEvent::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::Silent },
+            LeaseEvent::Granted { holder: "cyd via zenoh".into(), name: "cyd".into() }
         ],
         "bob sent nothing for 10 s either: his place is freed, so cyd is next"
     );
@@ -79,7 +79,7 @@ fn the_line_kept_on_disk_reads_back_as_the_same_people_in_the_same_order() {
     send(&TOKENS, &mut rig, &anon, Command::Lease, Some(LeaseCmd::Queue), t0).unwrap();
     let saved = rig.line.saved();
     let text = serde_json::to_string(&saved).unwrap();
-    let back = Line::restored(serde_json::from_str(&text).unwrap(), vec![], 0, t0);
+    let back = Queue::restored(serde_json::from_str(&text).unwrap(), vec![], 0, t0);
     assert_eq!(back.saved(), saved);
     assert_eq!(back.position(&ada), Some(0));
     assert_eq!(back.position(&anon), Some(1));

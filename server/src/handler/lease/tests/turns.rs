@@ -23,10 +23,10 @@ fn a_turn_warns_twice_then_ends_and_the_next_begins_a_whole_turn() {
     assert_eq!(
         said,
         [
-            Happening::Warning { holder: "ada via zenoh".into(), left_s: 30.0 },
-            Happening::Warning { holder: "ada via zenoh".into(), left_s: 10.0 },
-            Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::TimeUp },
-            Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() },
+            LeaseEvent::Warning { holder: "ada via zenoh".into(), left_s: 30.0 },
+            LeaseEvent::Warning { holder: "ada via zenoh".into(), left_s: 10.0 },
+            LeaseEvent::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::TimeUp },
+            LeaseEvent::Granted { holder: "bob via zenoh".into(), name: "bob".into() },
         ]
     );
     assert_eq!(TURNS.state(rig.lease.as_ref(), at(100)).unwrap().turn_left_s, Some(100.0));
@@ -64,14 +64,14 @@ fn an_admin_extends_and_ends_a_turn_and_an_operator_may_not() {
         send(&TURNS, &mut rig, &bob, Command::Lease, Some(LeaseCmd::Queue), at).unwrap();
         said.extend(TURNS.tick(&mut rig.lease, &mut rig.line, at, SystemTime::now()));
     }
-    assert_eq!(said, [Happening::Warning { holder: "ada via zenoh".into(), left_s: 30.0 }]);
+    assert_eq!(said, [LeaseEvent::Warning { holder: "ada via zenoh".into(), left_s: 30.0 }]);
     rig.said.clear();
     assert_eq!(send(&TURNS, &mut rig, &root, Command::Lease, Some(LeaseCmd::End), t0 + Duration::from_secs(131)).unwrap(), Some(LeaseAction::Ended));
     assert_eq!(
         rig.said,
         [
-            Happening::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::EndedBy("root via zenoh".into()) },
-            Happening::Granted { holder: "bob via zenoh".into(), name: "bob".into() }
+            LeaseEvent::TurnEnded { holder: "ada via zenoh".into(), why: TurnEnd::EndedBy("root via zenoh".into()) },
+            LeaseEvent::Granted { holder: "bob via zenoh".into(), name: "bob".into() }
         ]
     );
     // without turns there is nothing to extend
