@@ -13,9 +13,6 @@ mod recording;
 mod safety;
 mod zenoh;
 
-#[cfg(test)]
-mod tests;
-
 use std::path::{Path, PathBuf};
 
 use fingerlab_control::{GainUpdate, Gains, Method};
@@ -180,3 +177,6 @@ impl ServerConfig {
         self.gains.apply(&Gains::default()).map_err(|e| ConfigError::Invalid(format!("gains.{}: {e}", e.field())))
     }
 }
+
+#[cfg(test)]
+mod tests;

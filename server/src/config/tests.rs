@@ -1,4 +1,5 @@
-//! The configuration's defaults, checks and spelling in TOML.
+//! The configuration's defaults, checks and spelling in TOML (a test
+//! module: `#[cfg(test)] mod tests` in mod.rs).
 
 use super::*;
 

@@ -40,9 +40,6 @@ mod policy;
 mod queue;
 mod turns;
 
-#[cfg(test)]
-mod tests;
-
 use std::time::{Instant, SystemTime};
 
 use fingerlab_proto::{ErrorCode, ProtoError, Role};
@@ -184,3 +181,6 @@ impl LeasePolicy {
         self.turn_s > 0.0
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,6 +1,7 @@
 //! The lease's rules, shown by a rig changed as the handler changes it:
 //! holding and taking over (`holding`), the line (`queue`), turns
-//! (`turns`) and bookings (`bookings`).
+//! (`turns`) and bookings (`bookings`). Test modules: `#[cfg(test)] mod
+//! tests` in lease/mod.rs.
 
 use super::*;
 use fingerlab_proto::validate::LeaseCmd;
