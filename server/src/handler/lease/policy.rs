@@ -186,7 +186,7 @@ impl LeasePolicy {
 
     /// After an accepted `cmd`: the caller holds (or renews) the lease,
     /// unless it was an emergency stop. A new holder begins a turn and
-    /// leaves the queue.
+    /// leaves the line.
     #[allow(clippy::too_many_arguments)]
     pub(in crate::handler) fn grant(
         &self,

@@ -1,5 +1,5 @@
-//! The queue: who waits for the lease, first first, and how the `state`
-//! stream shows them.
+//! The line ([`Queue`]): who waits for the lease, first first, and how
+//! the `state` stream shows them.
 
 use std::time::{Instant, SystemTime};
 
@@ -8,7 +8,7 @@ use fingerlab_proto::{QueueEntry, Role};
 use super::{Booking, Lease, LeasePolicy};
 use crate::auth::Caller;
 
-/// One person in queue.
+/// One person in line.
 #[derive(Debug, Clone)]
 pub(super) struct Waiting {
     pub(super) who: Caller,
@@ -31,7 +31,7 @@ impl Queue {
         self.waiting.iter().position(|w| w.who.same_holder(caller))
     }
 
-    /// Whether `caller` waits in queue.
+    /// Whether `caller` waits in line.
     pub(in crate::handler) fn contains(&self, caller: &Caller) -> bool {
         self.position(caller).is_some()
     }
@@ -47,7 +47,7 @@ impl Queue {
         self.waiting.is_empty()
     }
 
-    /// The first in queue, unless it is `caller`.
+    /// The first in line, unless it is `caller`.
     pub(super) fn ahead_of(&self, caller: &Caller) -> Option<&Waiting> {
         self.waiting.first().filter(|w| !w.who.same_holder(caller))
     }

@@ -1,5 +1,5 @@
 //! What time does to the lease: a new holding's turn, the lease handed on
-//! to the next in queue, and the tick that ends bookings and turns, gives
+//! to the next in line, and the tick that ends bookings and turns, gives
 //! warnings and frees silent places.
 
 use std::time::{Instant, SystemTime};
@@ -25,8 +25,8 @@ impl LeasePolicy {
         Lease { holder, role, last_seen: now, turn_ends, warned }
     }
 
-    /// A free lease to the first in queue, if anyone waits; during a booking,
-    /// only to its person, from wherever they are in queue.
+    /// A free lease to the first in line, if anyone waits; during a booking,
+    /// only to its person, from wherever they are in line.
     pub(super) fn next(&self, lease: &mut Option<Lease>, queue: &mut Queue, now: Instant, wall: SystemTime, events: &mut Vec<LeaseEvent>) {
         if lease.is_some() || queue.waiting.is_empty() {
             return;
@@ -46,7 +46,7 @@ impl LeasePolicy {
     /// What time did (the handler calls it at 1 Hz, and before each
     /// command): bookings that ended or began, turns that ran out or went
     /// silent end, warnings fall due, silent places in line are freed, and a
-    /// free lease goes to the next in queue. Without turns and with nobody
+    /// free lease goes to the next in line. Without turns and with nobody
     /// waiting, a lapsed lease stays its holder's to renew.
     pub(in crate::handler) fn tick(&self, lease: &mut Option<Lease>, queue: &mut Queue, now: Instant, wall: SystemTime) -> Vec<LeaseEvent> {
         let mut out = vec![];
