@@ -295,6 +295,12 @@ impl Server {
         })
     }
 
+    /// What the frame reader, the loop and the handler share about the
+    /// camera (`measurement = "camera"`), e.g. for a bench's latencies.
+    pub fn camera(&self) -> Option<Arc<CameraShared>> {
+        self.camera.as_ref().map(|c| c.shared.clone())
+    }
+
     /// Vents to 0 kPa, stops the run, closes the recording and the session.
     pub fn shutdown(mut self) {
         self.handler.shutdown();

@@ -27,6 +27,9 @@ pub struct FrameReader {
     thread: Option<JoinHandle<()>>,
 }
 
+/// Truths remembered for the truth to angle time (a frame is rendered from one of the last few).
+const SENT_TRUTH: usize = 8;
+
 /// The reader's view of the frames, for events on changes only.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ReaderState {
@@ -82,6 +85,7 @@ impl FrameReader {
                         notify,
                         stop: s,
                         last_truth: u64::MAX,
+                        sent_truth: [(u64::MAX, 0); SENT_TRUTH],
                         state: ReaderState::Waiting,
                         epoch: 0,
                         last_restarts: 0,
@@ -119,6 +123,9 @@ struct Reader {
     stop: Arc<AtomicBool>,
     /// The loop step whose truth was sent last.
     last_truth: u64,
+    /// The last truths sent, (step, when the loop posted it), by step modulo
+    /// the length: a frame's truth to angle time.
+    sent_truth: [(u64, u64); SENT_TRUTH],
     state: ReaderState,
     /// Camera process starts seen (a restart starts the frame sequence again).
     epoch: u64,
@@ -128,8 +135,9 @@ struct Reader {
 impl Reader {
     fn run(mut self) {
         while !self.stop.load(Ordering::Relaxed) {
-            if let Some(t) = self.shared.take_truth(self.last_truth) {
+            if let Some((t, posted)) = self.shared.take_truth(self.last_truth) {
                 self.last_truth = t.seq;
+                self.sent_truth[(t.seq % SENT_TRUTH as u64) as usize] = (t.seq, posted);
                 let _ = self.truth.publish(t);
             }
             let frame = match self.frames.latest() {
@@ -188,6 +196,8 @@ impl Reader {
             detection: detected.as_ref().ok().copied(),
             refusal: why.clone(),
             vision_ns: t0.elapsed().as_nanos() as u64,
+            capture_unix_ns: h.capture_unix_ns,
+            truth_posted_ns: self.sent_truth.iter().find(|(seq, _)| *seq == h.truth_seq && h.truth_seq != u64::MAX).map(|&(_, at)| at),
             received: self.frames.received,
             lost: self.frames.lost,
             pixels: frame.payload(),

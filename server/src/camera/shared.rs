@@ -13,6 +13,7 @@ use fingerlab_proto::{ErrorCode, ProtoError};
 
 use super::calibration::CalibrationStore;
 use super::seqlock::{Measurement, MeasurementCell, Outcome};
+use crate::histogram::LatencyHistogram;
 use crate::vision::{self, Detection};
 
 /// What the frame reader, the loop and the handler share. The measurement
@@ -24,6 +25,8 @@ pub struct CameraShared {
     // truth: loop -> frame reader
     truth_seq: AtomicU64,
     truth_angle: AtomicU64,
+    /// When the loop posted the newest truth (ns since `started`).
+    truth_posted_ns: AtomicU64,
     // measurement: frame reader -> loop
     measurement: MeasurementCell,
     base_dir: AtomicU64,
@@ -37,6 +40,15 @@ pub struct CameraShared {
     pub camera_restarts: AtomicU64,
     /// Vision time of the last frame (ns).
     pub vision_ns: AtomicU64,
+    /// From a frame's capture (its pixels complete: the header's time, taken
+    /// by the camera process just before it sends) to its angle posted for
+    /// the loop (us): the frame link and the vision.
+    pub capture_to_angle: LatencyHistogram,
+    /// From the loop posting the truth a frame was rendered from to that
+    /// frame's angle posted for the loop (us): the whole camera path of the
+    /// twin, the camera process's wake-up and render included. The loop
+    /// takes the angle at its next step, one period after the truth.
+    pub truth_to_angle: LatencyHistogram,
     /// When the last frame arrived (ns since `started`; 0: never).
     last_frame_ns: AtomicU64,
     /// The camera process id, when the server started it (0: none).
@@ -69,6 +81,11 @@ pub(super) struct FrameRecord<'a> {
     pub(super) detection: Option<Detection>,
     pub(super) refusal: Option<String>,
     pub(super) vision_ns: u64,
+    /// The header's capture time (ns since the Unix epoch; 0: none).
+    pub(super) capture_unix_ns: u64,
+    /// When the loop posted the truth this frame was rendered from (ns since
+    /// [`CameraShared`] started), if the reader still knew it.
+    pub(super) truth_posted_ns: Option<u64>,
     /// The subscriber's counters after this frame.
     pub(super) received: u64,
     pub(super) lost: u64,
@@ -86,6 +103,7 @@ impl CameraShared {
             started: Instant::now(),
             truth_seq: AtomicU64::new(u64::MAX),
             truth_angle: AtomicU64::new(0f64.to_bits()),
+            truth_posted_ns: AtomicU64::new(0),
             measurement: MeasurementCell::new(),
             base_dir: AtomicU64::new(base.to_bits()),
             received: AtomicU64::new(0),
@@ -93,6 +111,8 @@ impl CameraShared {
             refused: AtomicU64::new(0),
             camera_restarts: AtomicU64::new(0),
             vision_ns: AtomicU64::new(0),
+            capture_to_angle: LatencyHistogram::default(),
+            truth_to_angle: LatencyHistogram::default(),
             last_frame_ns: AtomicU64::new(0),
             pid: AtomicU32::new(0),
             detail: Mutex::new(Detail::default()),
@@ -108,16 +128,21 @@ impl CameraShared {
     /// Posts the truth of loop step `seq` for the camera (loop thread; atomics only).
     pub fn post_truth(&self, seq: u64, angle_rad: f64) {
         self.truth_angle.store(angle_rad.to_bits(), Ordering::Relaxed);
+        self.truth_posted_ns.store(self.elapsed_ns(), Ordering::Relaxed);
         self.truth_seq.store(seq, Ordering::Release);
     }
 
-    /// The newest truth, unless it is step `last` (already sent) or there is none yet.
-    pub(super) fn take_truth(&self, last: u64) -> Option<TruthMsg> {
+    fn elapsed_ns(&self) -> u64 {
+        self.started.elapsed().as_nanos() as u64
+    }
+
+    /// The newest truth, unless it is step `last` (already sent) or there is
+    /// none yet, and when the loop posted it (ns since this started).
+    pub(super) fn take_truth(&self, last: u64) -> Option<(TruthMsg, u64)> {
         let seq = self.truth_seq.load(Ordering::Acquire);
-        (seq != u64::MAX && seq != last).then(|| TruthMsg {
-            seq,
-            angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)),
-            unix_ns: frames::unix_ns(),
+        (seq != u64::MAX && seq != last).then(|| {
+            let truth = TruthMsg { seq, angle_rad: f64::from_bits(self.truth_angle.load(Ordering::Relaxed)), unix_ns: frames::unix_ns() };
+            (truth, self.truth_posted_ns.load(Ordering::Relaxed))
         })
     }
 
@@ -138,7 +163,14 @@ impl CameraShared {
         let outcome = f.measurement.outcome;
         self.vision_ns.store(f.vision_ns, Ordering::Relaxed);
         self.measurement.write(f.measurement);
-        self.last_frame_ns.store(self.started.elapsed().as_nanos().max(1) as u64, Ordering::Relaxed);
+        let posted = self.elapsed_ns();
+        if f.capture_unix_ns != 0 {
+            self.capture_to_angle.record(frames::unix_ns().saturating_sub(f.capture_unix_ns) / 1000);
+        }
+        if let Some(t) = f.truth_posted_ns {
+            self.truth_to_angle.record(posted.saturating_sub(t) / 1000);
+        }
+        self.last_frame_ns.store(posted.max(1), Ordering::Relaxed);
         self.received.store(f.received, Ordering::Relaxed);
         self.lost.store(f.lost, Ordering::Relaxed);
         if outcome != Outcome::Ok {
@@ -289,8 +321,9 @@ mod tests {
         let s = CameraShared::new(dir.path(), None, false);
         assert!(s.take_truth(u64::MAX).is_none());
         s.post_truth(7, 0.3);
-        let t = s.take_truth(u64::MAX).unwrap();
+        let (t, posted) = s.take_truth(u64::MAX).unwrap();
         assert_eq!((t.seq, t.angle_rad), (7, 0.3));
+        assert!(posted > 0 && posted <= s.elapsed_ns());
         assert!(s.take_truth(7).is_none());
     }
 }
