@@ -21,8 +21,12 @@
 //! [`FrameWriter`], so a frame can be rendered straight into a loaned,
 //! uninitialised shared-memory sample, and one that was not completely
 //! drawn cannot be sent.
-//! Sensor noise comes from a seeded table of Gaussian levels indexed by a fast
-//! per-pixel generator seeded per frame (same seed, same frames).
+//! Only the pixels near the centre line are drawn: each row's span of them
+//! comes from points along the arc, and the rest of the frame is copied from
+//! a noisy background made once (issue 25: a full pass over every pixel cost
+//! the camera process most of its CPU; see [`Renderer`]).
+//! Sensor noise comes from a seeded table of Gaussian levels, one per byte,
+//! read from an offset drawn per frame (same seed, same frames).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -95,19 +99,39 @@ const BODY: [f32; 3] = [225.0, 215.0, 190.0];
 const RED: [f32; 3] = [215.0, 30.0, 35.0];
 const BLUE: [f32; 3] = [30.0, 60.0, 210.0];
 const LAYERS: [[f32; 3]; 3] = [BODY, RED, BLUE];
-/// Entries of the noise table (a power of two).
-const NOISE_TABLE: usize = 1 << 16;
+/// Pixels by which a frame's noise may start shifted into the noise table
+/// (a frame's offset is drawn from these).
+const NOISE_SHIFTS: usize = 1 << 16;
+/// At most this many pixels of noise before the frame's noise repeats
+/// (larger frames wrap around in the table).
+const NOISE_SPAN_MAX: usize = 1 << 20;
 /// Copies of the finger drawn for motion blur.
 const BLUR_COPIES: usize = 5;
 
 /// Renders frames into caller-owned buffers (so a frame can be written in
 /// place into shared memory). Allocates only in [`Renderer::new`].
+///
+/// The sensor noise is a table of independent Gaussian levels, one per
+/// byte of a frame (up to [`NOISE_SPAN_MAX`] pixels) and [`NOISE_SHIFTS`]
+/// pixels more; each frame reads it from an offset drawn per frame, so
+/// within a frame every byte has its own draw and from one frame to the next
+/// each pixel's noise changes. Beside it the noisy background is kept, byte
+/// for byte the background level plus that noise, clamped: what a pixel the
+/// finger does not touch is. A frame is then the noisy background copied row
+/// by row, and only the pixels near the finger's centre line (each row's
+/// span, from points along the arc) drawn.
 #[derive(Debug, Clone)]
 pub struct Renderer {
     config: RenderConfig,
     rng: ChaCha8Rng,
     /// Gaussian noise levels, `noise_sigma` standard deviation, rounded.
     noise: Vec<i16>,
+    /// `BACKGROUND[k % 3] + noise[k]`, clamped to a byte.
+    background: Vec<u8>,
+    /// Bytes of noise a frame reads before it wraps around (a multiple of 3).
+    span: usize,
+    /// Per row, the first and last pixel the finger may touch (first > last: none).
+    rows: Vec<(usize, usize)>,
 }
 
 /// The finger's centre line for one angle, in pixels.
@@ -190,18 +214,10 @@ impl Arc {
     }
 }
 
-/// A fast generator for noise indices (xorshift64*), seeded per frame.
-#[derive(Debug, Clone, Copy)]
-struct NoiseStream(u64);
-
-impl NoiseStream {
-    #[inline]
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
+/// A channel's level with noise added, as the sensor gives it: rounded, clamped to a byte.
+#[inline]
+fn level(clean: f32, noise: i16) -> u8 {
+    (clean.round() as i16 + noise).clamp(0, 255) as u8
 }
 
 impl Renderer {
@@ -210,8 +226,12 @@ impl Renderer {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let sigma = if config.noise_sigma.is_finite() { config.noise_sigma.max(0.0) } else { 0.0 };
         let normal = Normal::new(0.0, sigma).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero noise"));
-        let noise = (0..NOISE_TABLE).map(|_| normal.sample(&mut rng).round().clamp(-255.0, 255.0) as i16).collect();
-        Self { config, rng, noise }
+        let span = (config.width * config.height).clamp(1, NOISE_SPAN_MAX) * BYTES_PER_PIXEL;
+        let len = span + NOISE_SHIFTS * BYTES_PER_PIXEL;
+        let noise: Vec<i16> = (0..len).map(|_| normal.sample(&mut rng).round().clamp(-255.0, 255.0) as i16).collect();
+        let background = noise.iter().enumerate().map(|(k, &n)| level(BACKGROUND[k % BYTES_PER_PIXEL], n)).collect();
+        let rows = vec![(1, 0); config.height];
+        Self { config, rng, noise, background, span, rows }
     }
 
     /// The configuration.
@@ -224,29 +244,33 @@ impl Renderer {
         self.config.width * self.config.height * BYTES_PER_PIXEL
     }
 
-    /// The pixel box (x0, y0, x1, y1), inclusive, that the finger can touch
-    /// at any of `arcs`.
-    fn bounds(&self, arcs: &[Arc], reach: f64) -> Option<(usize, usize, usize, usize)> {
-        let c = &self.config;
-        let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    /// For each row, the first and last pixel within `reach` of any of
+    /// `arcs` (into `self.rows`; first > last where none is).
+    ///
+    /// Points are taken along each arc at most one pixel of arc length
+    /// apart, so every point of the arc is within half a pixel of one; a
+    /// pixel whose centre is within `reach` of the arc is then within
+    /// `reach + 0.5` of a point, and inside the box of half-width
+    /// `reach + 1` around it, rounded outwards. Every pixel the finger
+    /// colours is in its row's span: the spans are a superset, never a cut.
+    fn spans(&mut self, arcs: &[Arc], reach: f64) {
+        let (w, h) = (self.config.width, self.config.height);
+        self.rows.fill((1, 0));
+        let r = reach + 1.0;
+        let clamp = |v: f64, n: usize| v.clamp(0.0, (n - 1) as f64) as usize;
         for arc in arcs {
-            for i in 0..=64 {
-                let (x, y) = arc.point(i as f64 / 64.0);
-                x0 = x0.min(x);
-                y0 = y0.min(y);
-                x1 = x1.max(x);
-                y1 = y1.max(y);
+            let n = arc.length_px.ceil().max(1.0) as usize;
+            for i in 0..=n {
+                let (x, y) = arc.point(i as f64 / n as f64);
+                if !(x + r >= 0.0 && y + r >= 0.0 && x - r < w as f64 && y - r < h as f64) {
+                    continue;
+                }
+                let (x0, x1) = (clamp((x - r).floor(), w), clamp((x + r).ceil(), w));
+                for row in &mut self.rows[clamp((y - r).floor(), h)..=clamp((y + r).ceil(), h)] {
+                    *row = if row.0 > row.1 { (x0, x1) } else { (row.0.min(x0), row.1.max(x1)) };
+                }
             }
         }
-        // the chords between the 65 points sag at most r (1 - cos(dphi / 2)) < 1 px
-        let pad = reach + 2.0;
-        let (x0, y0, x1, y1) = (x0 - pad, y0 - pad, x1 + pad, y1 + pad);
-        if x1 < 0.0 || y1 < 0.0 || x0 >= c.width as f64 || y0 >= c.height as f64 {
-            return None;
-        }
-        let clampx = |v: f64| v.clamp(0.0, (c.width - 1) as f64) as usize;
-        let clampy = |v: f64| v.clamp(0.0, (c.height - 1) as f64) as usize;
-        Some((clampx(x0), clampy(y0), clampx(x1.ceil()), clampy(y1.ceil())))
     }
 
     /// Draws the finger at `theta_rad` through `out`: appends the frame's
@@ -276,22 +300,35 @@ impl Renderer {
         let arcs = &arcs[..copies];
         let half_w = c.thickness_m * c.px_per_m / 2.0;
         let reach = half_w + 0.5;
-        let bounds = self.bounds(arcs, reach);
-        let mut noise = NoiseStream(self.rng.random::<u64>() | 1);
-        let table = &self.noise[..];
-        let mask = (NOISE_TABLE - 1) as u64;
-        let occlusion = c.occlusion;
-        let (width, mf) = (c.width, c.marker_fraction);
-        for i in 0..pixels {
-            let (x, y) = (i % width, i / width);
-            let mut rgb = BACKGROUND;
-            let inside = bounds.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1);
-            let occluded = occlusion.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x < x1 && y >= y0 && y < y1);
-            if inside && !occluded {
+        self.spans(arcs, reach);
+        // this frame's noise: the table from a random pixel on
+        let offset = (self.rng.random::<u64>() % NOISE_SHIFTS as u64) as usize * BYTES_PER_PIXEL;
+        let c = &self.config;
+        let (width, mf, occlusion) = (c.width, c.marker_fraction, c.occlusion);
+        let (span, noise, background) = (self.span, &self.noise[..], &self.background[..]);
+        // the noisy background of bytes `k..k + n` of the frame
+        let copy_background = |out: &mut FrameWriter<'_>, mut k: usize, mut n: usize| {
+            while n > 0 {
+                let at = k % span;
+                let m = n.min(span - at);
+                out.extend_from_slice(&background[offset + at..offset + at + m]);
+                (k, n) = (k + m, n - m);
+            }
+        };
+        for (y, &(x0, x1)) in self.rows.iter().enumerate() {
+            let row = y * width * BYTES_PER_PIXEL;
+            if x0 > x1 {
+                copy_background(out, row, width * BYTES_PER_PIXEL);
+                continue;
+            }
+            copy_background(out, row, x0 * BYTES_PER_PIXEL);
+            for x in x0..=x1 {
+                let k = row + x * BYTES_PER_PIXEL;
+                let occluded = occlusion.is_some_and(|(ox0, oy0, ox1, oy1)| x >= ox0 && x < ox1 && y >= oy0 && y < oy1);
                 let (fx, fy) = (x as f64 + 0.5, y as f64 + 0.5);
                 let mut acc = [0.0f32; 3];
                 let mut hit = false;
-                for arc in arcs {
+                for arc in arcs.iter().filter(|_| !occluded) {
                     match arc.nearest(fx, fy, reach) {
                         Some((d, u)) => {
                             hit = true;
@@ -310,14 +347,15 @@ impl Renderer {
                         None => (0..3).for_each(|ch| acc[ch] += BACKGROUND[ch]),
                     }
                 }
-                if hit {
-                    let n = copies as f32;
-                    rgb = [acc[0] / n, acc[1] / n, acc[2] / n];
+                if !hit {
+                    copy_background(out, k, BYTES_PER_PIXEL);
+                    continue;
                 }
+                let n = copies as f32;
+                let at = offset + k % span;
+                out.push_rgb([level(acc[0] / n, noise[at]), level(acc[1] / n, noise[at + 1]), level(acc[2] / n, noise[at + 2])]);
             }
-            let r = noise.next();
-            let level = |ch: usize| (rgb[ch].round() as i16 + table[((r >> (16 * ch)) & mask) as usize]).clamp(0, 255) as u8;
-            out.push_rgb([level(0), level(1), level(2)]);
+            copy_background(out, row + (x1 + 1) * BYTES_PER_PIXEL, (width - 1 - x1) * BYTES_PER_PIXEL);
         }
     }
 
@@ -369,6 +407,95 @@ mod tests {
                 assert_eq!(w.into_init().expect("every byte written"), &zeros[..]);
             }
         }
+    }
+
+    /// The frame without noise as a full pass over every pixel draws it:
+    /// each pixel's colour from its distance to the arc(s), none skipped.
+    fn full_pass(c: &RenderConfig, theta: f64) -> Vec<u8> {
+        let copies = if c.blur_rad > 0.0 { BLUR_COPIES } else { 1 };
+        let arcs: Vec<Arc> =
+            (0..copies).map(|a| Arc::new(c, if copies > 1 { theta + c.blur_rad * (a as f64 / (copies - 1) as f64 - 0.5) } else { theta })).collect();
+        let half_w = c.thickness_m * c.px_per_m / 2.0;
+        let mut out = Vec::with_capacity(c.width * c.height * 3);
+        for y in 0..c.height {
+            for x in 0..c.width {
+                let occluded = c.occlusion.is_some_and(|(x0, y0, x1, y1)| x >= x0 && x < x1 && y >= y0 && y < y1);
+                let mut acc = [0.0f32; 3];
+                let mut hit = false;
+                for arc in &arcs {
+                    let near = if occluded { None } else { arc.nearest(x as f64 + 0.5, y as f64 + 0.5, half_w + 0.5) };
+                    let (cover, layer) = near.map_or((0.0, 0), |(d, u)| {
+                        hit = true;
+                        (
+                            (half_w + 0.5 - d).clamp(0.0, 1.0) as f32,
+                            if u < c.marker_fraction {
+                                1
+                            } else if u > 1.0 - c.marker_fraction {
+                                2
+                            } else {
+                                0
+                            },
+                        )
+                    });
+                    (0..3).for_each(|ch| acc[ch] += cover * LAYERS[layer][ch] + (1.0 - cover) * BACKGROUND[ch]);
+                }
+                let rgb = if hit { acc.map(|a| a / copies as f32) } else { BACKGROUND };
+                out.extend(rgb.map(|v| level(v, 0)));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn only_the_finger_is_drawn_and_nothing_of_it_is_cut() {
+        // without noise, the row spans give exactly the full pass's frame
+        let configs = [
+            RenderConfig { noise_sigma: 0.0, ..RenderConfig::default() },
+            RenderConfig { noise_sigma: 0.0, blur_rad: 0.3, ..RenderConfig::default() },
+            RenderConfig { noise_sigma: 0.0, occlusion: Some((200, 100, 300, 200)), ..RenderConfig::default() },
+            // pointing up and left, its base near the edge: the finger leaves the frame
+            RenderConfig { noise_sigma: 0.0, base_dir_rad: 2.4, base_px: (20.0, 300.0), ..RenderConfig::default() },
+            RenderConfig { noise_sigma: 0.0, ..RenderConfig::default() }.scaled_to(160, 90),
+        ];
+        for cfg in configs {
+            for theta in [0.0, 0.05, 0.7, 1.6, 2.5, std::f64::consts::PI, -1.0] {
+                let got = Renderer::new(cfg.clone(), 3).frame(theta);
+                let want = full_pass(&cfg, theta);
+                let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+                assert_eq!(differ, 0, "{differ} bytes differ from the full pass (theta {theta}, {cfg:?})");
+                assert!(want.chunks(3).any(|p| p[0] > 150), "the finger is in the frame (theta {theta})");
+            }
+        }
+    }
+
+    #[test]
+    fn the_noise_is_gaussian_per_byte_and_new_every_frame() {
+        let cfg = RenderConfig::default();
+        let clean = full_pass(&cfg, 1.0);
+        let mut r = Renderer::new(cfg, 5);
+        let (a, b) = (r.frame(1.0), r.frame(1.0));
+        let noise: Vec<f64> = a.iter().zip(&clean).map(|(&p, &q)| p as f64 - q as f64).collect();
+        let mean = noise.iter().sum::<f64>() / noise.len() as f64;
+        let sd = (noise.iter().map(|n| (n - mean) * (n - mean)).sum::<f64>() / noise.len() as f64).sqrt();
+        assert!(mean.abs() < 0.05 && (sd - 3.0).abs() < 0.1, "noise mean {mean}, sd {sd}");
+        // neighbours are independent: no correlation between a byte and the next of its channel
+        let lag: f64 = noise.windows(4).map(|w| (w[0] - mean) * (w[3] - mean)).sum::<f64>() / (noise.len() - 3) as f64 / (sd * sd);
+        assert!(lag.abs() < 0.02, "correlation of neighbouring pixels {lag}");
+        // the next frame of the same scene has other noise at (nearly) every pixel
+        let same = a.iter().zip(&b).filter(|(p, q)| p == q).count() as f64 / a.len() as f64;
+        assert!(same < 0.2, "{same} of the bytes kept their noise from one frame to the next");
+    }
+
+    #[test]
+    fn a_frame_larger_than_the_noise_table_is_written_whole() {
+        // 1100x1000 px: more than NOISE_SPAN_MAX pixels, its noise wraps around
+        let cfg = RenderConfig::default().scaled_to(1100, 1000);
+        assert!(cfg.width * cfg.height > NOISE_SPAN_MAX);
+        let len = cfg.width * cfg.height * BYTES_PER_PIXEL;
+        let mut mem = vec![std::mem::MaybeUninit::<u8>::uninit(); len];
+        let mut w = FrameWriter::new(&mut mem);
+        Renderer::new(cfg, 1).render_into(0.8, &mut w);
+        assert!(w.into_init().is_ok(), "every byte written");
     }
 
     #[test]
