@@ -32,7 +32,6 @@
 //! window with one busy loop.
 
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -43,6 +42,7 @@ use fingerlab_server::config::ServerConfig;
 use fingerlab_server::histogram::LatencyHistogram;
 use fingerlab_server::server::Server;
 use fingerlab_tests::camera::{killed_camera, prefix, staircase_through_images};
+use fingerlab_tests::load::BusyLoops;
 use fingerlab_tests::{binary, collect, free_port, query, rerun_once_if_stalled, session, wait_for};
 
 /// `--NAME=VALUE` from the command line (the dispatcher passes every argument on).
@@ -67,37 +67,6 @@ pub fn main() {
     for rate in [30.0, 10.0] {
         rerun_once_if_stalled(&format!("staircase through images at {rate} Hz"), || staircase_through_images(rate, None));
         rerun_once_if_stalled(&format!("killed camera at {rate} Hz"), || killed_camera(rate));
-    }
-}
-
-/// Busy loops (`sh -c 'while :; do :; done'`), killed when dropped: at the
-/// end of a window and when a panic unwinds through it.
-struct BusyLoops(Vec<Child>);
-
-impl BusyLoops {
-    fn start(n: usize) -> Self {
-        Self(
-            (0..n)
-                .map(|_| {
-                    Command::new("sh")
-                        .args(["-c", "while :; do :; done"])
-                        .stdin(Stdio::null())
-                        .stdout(Stdio::null())
-                        .stderr(Stdio::null())
-                        .spawn()
-                        .expect("start a busy loop")
-                })
-                .collect(),
-        )
-    }
-}
-
-impl Drop for BusyLoops {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 
