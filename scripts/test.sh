@@ -98,20 +98,22 @@ installs() {
   for tool in rustfmt clippy; do
     cargo "${tool/rustfmt/fmt}" --version >/dev/null 2>&1 || rustup component add "$tool"
   done
-  command -v mold >/dev/null || apt_install mold
+  # mold (the linker) and a C++ compiler (link's sketch test, in the unit phase)
+  local build=()
+  command -v mold >/dev/null || build+=(mold)
+  command -v c++ >/dev/null || build+=(g++)
+  apt_install "${build[@]}"
   command -v cargo-nextest >/dev/null || cargo install cargo-nextest --locked
   # the dashboard's npm packages (its build is a gate)
   (cd web && { [ -f node_modules/.package-lock.json ] && [ ! package-lock.json -nt node_modules/.package-lock.json ] || npm ci --no-audit --no-fund; })
 }
-# iproute2's `ip` (the lab's hosts), a C++ compiler (the sketch test),
-# Debian's AVR toolchain, Arduino core and simavr's library (the Uno image
-# and its run in the emulator), systemd's analyzer (the units' check),
-# Chromium, and the official zenoh router (the lab and gateway tests start
+# iproute2's `ip` (the lab's hosts), Debian's AVR toolchain, Arduino core
+# and simavr's library (the Uno image and its run in the emulator),
+# systemd's analyzer (the units' check), Chromium, and the official zenoh router (the lab and gateway tests start
 # it; about 5 min to build once, kept between runs)
 installs_for_tests() {
   local missing=() firmware=()
   command -v ip >/dev/null || missing+=(iproute2)
-  command -v c++ >/dev/null || missing+=(g++)
   command -v systemd-analyze >/dev/null || missing+=(systemd)
   [ -x /usr/bin/chromium ] || missing+=(chromium)
   apt_install "${missing[@]}"
