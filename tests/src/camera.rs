@@ -342,3 +342,47 @@ pub fn killed_camera(rate: f64) -> Result<(), Stalled> {
     assert!(st["camera"]["camera_restarts"].as_u64().unwrap() >= 2, "{}", st["camera"]);
     Ok(())
 }
+
+/// The `safety_trip` events among `events`.
+pub fn trips(events: &Collected) -> Vec<Value> {
+    events.lock().unwrap_or_else(|p| p.into_inner()).iter().filter(|e| e["kind"] == "safety_trip").cloned().collect()
+}
+
+/// SIGCONT for a stopped process when dropped, also when a test panics.
+struct Resume(u32);
+
+impl Drop for Resume {
+    fn drop(&mut self) {
+        let _ = Command::new("kill").args(["-CONT", &self.0.to_string()]).status();
+    }
+}
+
+/// SIGSTOPs the camera process `pid` during the commanding run `run_id` and
+/// checks that safety still trips for it (issue 25, item 3): a
+/// `safety.camera_stale` trip within 3 periods of the last frame, the run
+/// stopped with that code, and 0 kPa on `pressure` from the trip on. The
+/// camera is resumed (SIGCONT) before this returns, or panics. Returns the
+/// trip event.
+pub fn stopped_camera_trips(s: &zenoh::Session, run_id: &str, pid: u32, events: &Collected, pressure: &Collected) -> Value {
+    let resume = Resume(pid);
+    assert!(Command::new("kill").args(["-STOP", &pid.to_string()]).status().unwrap().success());
+    assert!(wait_for(Duration::from_secs(10), || !trips(events).is_empty()), "a stopped camera did not trip");
+    drop(resume);
+    let trip = trips(events).remove(0);
+    assert_eq!(trip["code"], "safety.camera_stale", "{trip}");
+    let trip_seq = trip["seq"].as_u64().unwrap();
+    let m = closed_manifest(s, run_id, Duration::from_secs(10));
+    assert_eq!(m["stop_code"], "safety.camera_stale", "{m}");
+    let (_, rows) = recording(s, run_id);
+    // the recording ends with the samples run on the held angle after the last frame
+    let held = trailing_held(&rows) as u64;
+    let last_frame_step = trip_seq - 1 - held;
+    assert!(trip_seq - last_frame_step <= 3, "tripped {} periods after the last frame", trip_seq - last_frame_step);
+    let from_trip = || -> Vec<f64> {
+        pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).map(|m| m["command_kpa"].as_f64().unwrap()).collect()
+    };
+    assert!(wait_for(Duration::from_secs(5), || from_trip().len() >= 3));
+    let after = from_trip();
+    assert!(after.iter().all(|u| *u == 0.0), "the command after the trip: {after:?}");
+    trip
+}

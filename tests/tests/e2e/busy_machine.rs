@@ -12,19 +12,14 @@
 //! default completed 0 of 2 and 1 of 2 60 s runs under this load, every
 //! failure `safety.camera_stale`.
 
-use std::process::Command;
 use std::time::Duration;
 
-use fingerlab_tests::camera::prefix;
+use fingerlab_tests::camera::{prefix, stopped_camera_trips, trips};
 use fingerlab_tests::load::BusyLoops;
 use fingerlab_tests::{ServerProc, closed_manifest, collect, query, session, status, wait_for};
 use serde_json::Value;
 
 const BUSY_LOOPS: usize = 6;
-
-fn trips(events: &fingerlab_tests::Collected) -> Vec<Value> {
-    events.lock().unwrap().iter().filter(|e| e["kind"] == "safety_trip").cloned().collect()
-}
 
 /// Starts a run (`extra` is added to the start command) and returns its
 /// closed manifest.
@@ -33,16 +28,6 @@ fn run(s: &zenoh::Session, extra: &str, timeout: Duration) -> Value {
     let r = query(s, "fingerlab/twin/cmd/run", Some(body.as_bytes()), None);
     assert_eq!(r["ok"], true, "{r}");
     closed_manifest(s, r["data"]["run_id"].as_str().unwrap(), timeout)
-}
-
-/// A SIGCONT for the camera when the test ends, also when it fails, so
-/// that the server's drop can end it.
-struct Resume(u64);
-
-impl Drop for Resume {
-    fn drop(&mut self) {
-        let _ = Command::new("kill").args(["-CONT", &self.0.to_string()]).status();
-    }
 }
 
 #[test]
@@ -85,23 +70,7 @@ fn the_main_job_under_six_busy_loops_completes_its_runs_and_a_stopped_camera_tri
         pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64() >= Some(start_seq) && m["command_kpa"].as_f64().is_some_and(|u| u > 1.0)).count() >= 10
     }));
     let pid = status(&s)["camera"]["process_id"].as_u64().expect("the server reports its camera's pid");
-    let _resume = Resume(pid);
-    assert!(Command::new("kill").args(["-STOP", &pid.to_string()]).status().unwrap().success());
-    assert!(wait_for(Duration::from_secs(10), || !trips(&events).is_empty()), "a stopped camera did not trip");
-    let trip = trips(&events).remove(0);
-    assert_eq!(trip["code"], "safety.camera_stale", "{trip}");
-    let trip_seq = trip["seq"].as_u64().unwrap();
-    let m3 = closed_manifest(&s, &run_id, Duration::from_secs(10));
-    assert_eq!(m3["stop_code"], "safety.camera_stale", "{m3}");
-    let (_, rows) = fingerlab_tests::recording(&s, &run_id);
-    // the recording ends with the samples run on the held angle after the last frame
-    let held = rows.windows(2).rev().take_while(|w| w[0][2] == w[1][2]).count() as u64;
-    let last_frame_step = trip_seq - 1 - held;
-    assert!(trip_seq - last_frame_step <= 3, "tripped {} periods after the last frame", trip_seq - last_frame_step);
-    assert!(wait_for(Duration::from_secs(5), || pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).count() >= 3));
-    let after: Vec<f64> =
-        pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).map(|m| m["command_kpa"].as_f64().unwrap()).collect();
-    assert!(after.iter().all(|u| *u == 0.0), "the command after the trip: {after:?}");
+    stopped_camera_trips(&s, &run_id, pid as u32, &events, &pressure);
     // the load was what it claims to the end
     assert_eq!(busy.running(), BUSY_LOOPS, "a busy loop ended early: the load was lighter than claimed");
 }

@@ -9,9 +9,8 @@
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use fingerlab_tests::camera::prefix;
+use fingerlab_tests::camera::{prefix, stopped_camera_trips, trips};
 use fingerlab_tests::{ServerProc, binary, closed_manifest, collect, query, session, status, wait_for};
-use serde_json::Value;
 
 /// A camera process on `prefix` (killed when dropped), whose pid the test signals.
 struct CameraProc(Child);
@@ -38,10 +37,6 @@ impl Drop for CameraProc {
         let _ = Command::new("kill").args(["-CONT", &self.0.id().to_string()]).status();
         self.kill();
     }
-}
-
-fn trips(events: &fingerlab_tests::Collected) -> Vec<Value> {
-    events.lock().unwrap().iter().filter(|e| e["kind"] == "safety_trip").cloned().collect()
 }
 
 fn snapshots(s: &zenoh::Session) -> usize {
@@ -98,32 +93,10 @@ fn a_start_without_a_camera_and_an_idle_hiccup_degrade_and_a_stopped_camera_mid_
     assert!(wait_for(Duration::from_secs(20), || {
         pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64() >= Some(start_seq) && m["command_kpa"].as_f64().is_some_and(|u| u > 1.0)).count() >= 10
     }));
-    let pid = camera_pid(&camera);
-    Command::new("kill").args(["-STOP", &pid.to_string()]).status().unwrap();
-    assert!(wait_for(Duration::from_secs(10), || !trips(&events).is_empty()), "a stopped camera did not trip");
-    Command::new("kill").args(["-CONT", &pid.to_string()]).status().unwrap();
-    let trip = trips(&events).remove(0);
-    assert_eq!(trip["code"], "safety.camera_stale", "{trip}");
-    let trip_seq = trip["seq"].as_u64().unwrap();
-    let m = closed_manifest(&s, &run_id, Duration::from_secs(10));
-    assert_eq!(m["stop_code"], "safety.camera_stale", "{m}");
-    let (_, rows) = fingerlab_tests::recording(&s, &run_id);
-    // the recording ends with the samples run on the held angle after the last frame
-    let held = rows.windows(2).rev().take_while(|w| w[0][2] == w[1][2]).count() as u64;
-    let last_frame_step = trip_seq - 1 - held;
-    assert!(trip_seq - last_frame_step <= 3, "tripped {} periods after the last frame", trip_seq - last_frame_step);
-    assert!(wait_for(Duration::from_secs(5), || pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).count() >= 3));
-    let after: Vec<f64> =
-        pressure.lock().unwrap().iter().filter(|m| m["seq"].as_u64().unwrap() >= trip_seq).map(|m| m["command_kpa"].as_f64().unwrap()).collect();
-    assert!(after.iter().all(|u| *u == 0.0), "the command after the trip: {after:?}");
+    stopped_camera_trips(&s, &run_id, camera.0.id(), &events, &pressure);
     let st = status(&s);
     assert_eq!((st["safety"]["state"].as_str(), st["safety"]["trips"].as_u64()), (Some("tripped"), Some(1)), "{}", st["safety"]);
     assert!(wait_for(Duration::from_secs(10), || snapshots(&s) == 1), "the trip during the run wrote no snapshot");
-}
-
-/// The pid of a camera the test started.
-fn camera_pid(c: &CameraProc) -> u32 {
-    c.0.id()
 }
 
 #[test]
